@@ -1,0 +1,19 @@
+# Two commands: `make install` (everything a developer needs) and `make test` (the whole suite).
+PYTHON ?= python
+PIP = $(PYTHON) -m pip
+
+.PHONY: install test test-fast bench
+
+install:
+	$(PIP) install torch==2.13.0
+	$(PIP) install -e ".[dev]"
+	$(PIP) install -e domains/aac-orgym -e domains/aac-industrial-benchmark -e domains/aac-dmc
+	# upstream reference packages, used only by the conformance tests
+	$(PIP) install scipy pandas networkx matplotlib
+	$(PIP) install --no-deps or-gym==0.5.0 industrial-benchmark-python==2.0 gym==0.26.2 cloudpickle gym-notices
+
+test:
+	$(PYTHON) -m pytest -q
+
+test-fast:
+	$(PYTHON) -m pytest -q -m "not slow"

@@ -1,0 +1,42 @@
+"""aactool domains from OR-Gym, rewritten on gymnasium.
+
+Registers two domains under the entry-point group ``aactool.domains``:
+
+* ``newsvendor`` - or-gym ``Newsvendor-v0`` (:class:`NewsvendorEnv`),
+* ``inventory`` - or-gym ``InvManagement-v1``, lost sales (:class:`InvManagementEnv`).
+
+Training defaults follow the paper's OR-Gym settings: k_max 5 (episodes are only 40 and 30
+steps), 500-step epochs, batch 128, population 20, 10,000 warm-up steps. Newsvendor rewards
+are scaled by 1e-4 for learning (returns reach -1e8); reported returns stay in env units.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from aactool.domains import Domain, DomainDefaults
+
+from .inventory_env import InvManagementEnv
+from .newsvendor_env import NewsvendorEnv
+
+__version__ = "0.1.0"
+
+__all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_DEFAULTS"]
+
+OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=3,
+                             reward_scale=1.0, population=20, warmup_steps=10_000)
+
+newsvendor = Domain(
+    name="newsvendor",
+    description="OR-Gym Newsvendor-v0: multi-period newsvendor with a 5-period lead time, "
+                "40 periods (Balaji et al. 2019)",
+    make_env=NewsvendorEnv,
+    defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
+)
+
+inventory = Domain(
+    name="inventory",
+    description="OR-Gym InvManagement-v1: 3-stage supply chain with lost sales, 30 periods "
+                "(Hubbs et al. 2020)",
+    make_env=InvManagementEnv,
+    defaults=OR_DEFAULTS,
+)

@@ -1,0 +1,109 @@
+"""The Python API, mirroring the CLI: ``aactool.train(config) -> Run``.
+
+    import aactool
+    run = aactool.train({"domain": "gym:Pendulum-v1", "total_steps": 20000, "population": 4})
+    print(run.best_fitness)
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+from . import checkpoint as ckpt
+from .config import RunConfig, resolve_config
+from .domains import Domain, resolve
+from .errors import RunDirError
+from .presets import preset_for
+
+
+def domain_defaults(domain: Domain) -> dict[str, Any]:
+    d = domain.defaults
+    return {"k_max": d.k_max, "epoch_steps": d.epoch_steps, "batch_size": d.batch_size,
+            "eval_episodes": d.eval_episodes, "reward_scale": d.reward_scale, "population": d.population,
+            "warmup_steps": d.warmup_steps}
+
+
+def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
+    """Resolve the domain named by the layers, then merge domain defaults <- preset <- layers."""
+    from .config import validate_mapping
+    merged: dict[str, Any] = {}
+    for layer in layers:
+        merged.update(validate_mapping(layer))
+    name = merged.get("domain")
+    if not name:
+        from .errors import ConfigError
+        raise ConfigError("no domain given", "pass --domain NAME (see `aac domains`) or set domain: in the config")
+    domain = resolve(name)
+    algo = merged.get("algo", "aac")
+    cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain))
+    return cfg, domain
+
+
+class Run:
+    """A run directory and what can be done with it."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.info = ckpt.read_run_json(self.path)
+        self.config_dict = ckpt.read_config(self.path)
+
+    @property
+    def config(self) -> RunConfig:
+        return RunConfig(**self.config_dict)
+
+    def metrics(self) -> list[dict[str, Any]]:
+        import json
+        p = self.path / ckpt.METRICS
+        if not p.exists():
+            return []
+        return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+
+    def final(self) -> dict[str, Any]:
+        return ckpt.load_state(self.path / ckpt.FINAL, "final population")
+
+    @property
+    def best_fitness(self) -> float | None:
+        m = self.metrics()
+        return m[-1]["best_fitness"] if m else None
+
+    def resume(self, callbacks=None) -> "Run":
+        return _run_trainer(self.config, self.path, resume=True, callbacks=callbacks)
+
+
+def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Run:
+    from .trainer import Trainer, write_config
+    domain = resolve(cfg.domain)
+    if not resume:
+        write_config(run_dir, cfg)
+        ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
+        ckpt.point_latest(run_dir)
+    else:
+        info = ckpt.read_run_json(run_dir)
+        if info.get("domain") != cfg.domain:
+            raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
+                              "resume a run with its own config")
+        ckpt.write_run_json(run_dir, status="running")
+    trainer = Trainer(cfg, domain, run_dir, callbacks)
+    trainer.run(resume=resume)
+    return Run(run_dir)
+
+
+def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
+    """Train from a config mapping (same keys as the YAML file) and return the :class:`Run`."""
+    if isinstance(config, RunConfig):
+        cfg, _ = build_config([config.to_dict()])
+    else:
+        cfg, _ = build_config([dict(config)])
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks)
+
+
+def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> Run:
+    return Run(ckpt.resolve_run(path, runs_root))
+
+
+def resume(path: str | Path, callbacks=None) -> Run:
+    run = load_run(path)
+    ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work
+    return run.resume(callbacks)

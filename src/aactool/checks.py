@@ -1,0 +1,60 @@
+"""`aac domains check`: gymnasium's env checker plus the checks AAC itself needs."""
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from .domains import Domain
+from .envs import PersistenceWrapper, check_spaces
+from .errors import AacError
+
+
+def check_domain(domain: Domain, env_kwargs: dict[str, Any] | None = None, steps: int = 50) -> list[tuple[bool, str]]:
+    """Returns ``[(passed, message), ...]``; never raises for a faulty env."""
+    results: list[tuple[bool, str]] = []
+    try:
+        env = domain.make(**(env_kwargs or {}))
+    except AacError as exc:
+        return [(False, f"make_env: {exc}")]
+    except Exception as exc:
+        return [(False, f"make_env raised {type(exc).__name__}: {exc}")]
+    results.append((True, f"make_env returned {type(env.unwrapped).__name__}"))
+    try:
+        check_spaces(env, f"domain {domain.name!r}")
+        results.append((True, f"spaces: obs {env.observation_space.shape}, action {env.action_space}"))
+    except AacError as exc:
+        return results + [(False, str(exc))]
+    try:
+        from gymnasium.utils.env_checker import check_env
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_env(env.unwrapped, skip_render_check=True)
+        notes = sorted({str(w.message).splitlines()[0][:120] for w in caught})
+        results.append((True, "gymnasium check_env" + (f" (warnings: {'; '.join(notes)})" if notes else "")))
+    except Exception as exc:
+        results.append((False, f"gymnasium check_env: {type(exc).__name__}: {exc}"))
+    try:
+        wrapped = PersistenceWrapper(env, k_max=3, k=2)
+        obs, _ = wrapped.reset(seed=0)
+        obs2, _ = PersistenceWrapper(domain.make(**(env_kwargs or {})), k_max=3, k=2).reset(seed=0)
+        results.append((bool(np.array_equal(obs, obs2)), "reset(seed=0) is reproducible"))
+        n_done = 0
+        for t in range(steps):
+            o, r, term, trunc, info = wrapped.step(wrapped.action_space.sample())
+            if not (np.all(np.isfinite(o)) and np.all(np.isfinite(r))):
+                results.append((False, f"non-finite observation or reward at step {t}"))
+                break
+            if r.shape != (3,) or not 1 <= info["n_steps"] <= 2:
+                results.append((False, f"persistence wrapper: bad reward array {r.shape} / n_steps {info['n_steps']}"))
+                break
+            if term or trunc:
+                n_done += 1
+                wrapped.reset()
+        else:
+            results.append((True, f"{steps} persistence-wrapped steps at k=2: finite observations and reward arrays"
+                                  + (f", {n_done} episode end(s)" if n_done else "")))
+    except Exception as exc:
+        results.append((False, f"rollout raised {type(exc).__name__}: {exc}"))
+    return results

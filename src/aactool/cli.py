@@ -1,0 +1,291 @@
+"""The ``aac`` command line: parses, builds a config, calls the library, prints with Rich.
+
+All user errors are one red line with a hint and exit code 2 (usage/config) or 1 (runtime);
+``--debug`` shows the traceback.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any, List, Optional
+
+import click
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .errors import AacError, UsageError
+
+app = typer.Typer(
+    name="aac",
+    help="Automatic Actor-Critic: a self-tuning population of SAC agents for continuous control.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+domains_app = typer.Typer(help="List installed domains, or check one with `aac domains check NAME`.",
+                          invoke_without_command=True)
+app.add_typer(domains_app, name="domains")
+
+console = Console(stderr=False, highlight=False)
+err_console = Console(stderr=True, highlight=False)
+_state = {"debug": False}
+
+
+@app.callback()
+def _root(debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors.")):
+    _state["debug"] = debug
+
+
+def _env_kwargs(items: Optional[List[str]]) -> dict[str, Any]:
+    from .config import parse_assignments
+    return parse_assignments(items, "--env-kwargs")
+
+
+# ----------------------------------------------------------------------------- train
+@app.command()
+def train(
+    domain: Optional[str] = typer.Option(None, "--domain", "-d", help="Domain name (`aac domains`), gym:<id>, or module:callable."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Transitions collected by the whole population (paper accounting)."),
+    population: Optional[int] = typer.Option(None, "--population", "-p", help="Population size M (domain default: 20)."),
+    algo: Optional[str] = typer.Option(None, "--algo", help="aac | sac | k-sac | sr-sac | rand-sac."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML config file (overrides domain defaults)."),
+    set_: Optional[List[str]] = typer.Option(None, "--set", help="key=value config override (repeatable; dotted keys like search_space.c.max=20)."),
+    env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs (repeatable or comma-separated)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda."),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 (autocast matmuls)."),
+    run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
+    runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
+    resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
+):
+    """Train a population with AAC (or a baseline preset) and write a run directory."""
+    from . import api
+    from .config import load_yaml, parse_set_flags
+    from . import checkpoint as ckpt
+
+    cb = _callbacks(quiet)
+    if resume is not None:
+        if any(v is not None for v in (domain, steps, population, algo, config, seed)) or set_ or env_kwargs:
+            raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
+                             "drop the other flags, or start a new run")
+        run_path = ckpt.resolve_run(resume)
+        with cb:
+            run = api.resume(run_path, callbacks=cb.callbacks)
+        _print_done(run)
+        return
+    layers: list[dict[str, Any]] = []
+    if config is not None:
+        layers.append(load_yaml(config))
+    layers.append(parse_set_flags(set_))
+    flags: dict[str, Any] = {}
+    for key, value in (("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
+                       ("seed", seed), ("device", device), ("precision", precision),
+                       ("run_dir", str(run_dir) if run_dir else None),
+                       ("runs_root", str(runs_root) if runs_root else None)):
+        if value is not None:
+            flags[key] = value
+    if env_kwargs:
+        flags["env_kwargs"] = _env_kwargs(env_kwargs)
+    layers.append(flags)
+    cfg, dom = api.build_config(layers)
+    # build the env once now so a bad kwarg or space fails before a run directory exists
+    from .envs import make_wrapped
+    make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
+    run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
+    run_path.mkdir(parents=True, exist_ok=True)
+    cfg.run_dir = str(run_path)
+    if not quiet:
+        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{cfg.domain}[/]: {cfg.total_steps} steps, "
+                      f"population {cfg.population}, epochs of {cfg.epoch_steps} steps -> {run_path}")
+    with cb:
+        run = api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
+    _print_done(run)
+
+
+def _print_done(run) -> None:
+    m = run.metrics()
+    best = m[-1]["best_fitness"] if m else None
+    console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
+                  f"next: aac eval {run.path} --ensemble")
+
+
+class _Display:
+    """Rich live display: progress over steps with ETA and steps/s, a table row per epoch."""
+
+    def __init__(self, quiet: bool):
+        from .trainer import Callbacks
+        self.quiet = quiet
+        self.progress = None
+        self.task = None
+        self._t0 = None
+        self._s0 = None
+        self.callbacks = Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch)
+
+    def __enter__(self):
+        if not self.quiet:
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                                       TimeRemainingColumn)
+            self.progress = Progress(TextColumn("[bold]epoch {task.fields[epoch]}/{task.fields[epochs]}"),
+                                     BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]} steps/s"),
+                                     TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False)
+            self.progress.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.progress is not None:
+            self.progress.stop()
+        return False
+
+    def on_step(self, p) -> None:
+        now = time.monotonic()
+        if self.task is None:
+            self.task = self.progress.add_task("train", total=p.total_steps, epoch=p.epoch + 1, epochs=p.epochs,
+                                               rate="-")
+            self._t0, self._s0 = now, p.steps
+        el = now - self._t0
+        rate = f"{(p.steps - self._s0) / el:.0f}" if el > 0 else "-"
+        self.progress.update(self.task, completed=p.steps, epoch=p.epoch + 1, epochs=p.epochs, rate=rate)
+
+    def on_epoch(self, rec: dict) -> None:
+        b = rec["best_member"]
+        hp = rec["hparams"][b]
+        gamma = rec["gamma"][b]
+        fmt = lambda v: "-" if v is None else f"{v:.4g}"
+        line = (f"epoch {rec['epoch']}: steps {rec['steps']} (raw {rec['raw_steps']}), best {fmt(rec['best_fitness'])} "
+                f"median {fmt(rec['median_fitness'])} | best a={hp['a']} c={hp['c']} k={hp['k']} "
+                f"gamma={gamma:.4f} H={hp['h']:.2f}x-|A| | {rec['epoch_seconds']:.1f}s")
+        if rec["diverged"]:
+            line += f" | diverged: {rec['diverged']}"
+        if self.progress is not None:
+            self.progress.console.print(line)
+        else:
+            console.print(line)
+
+
+def _callbacks(quiet: bool) -> _Display:
+    return _Display(quiet)
+
+
+# ----------------------------------------------------------------------------- readers
+_RUN_HELP = "Run directory (default: runs/latest)."
+
+
+@app.command("eval")
+def eval_(
+    run: Optional[Path] = typer.Argument(None, help=_RUN_HELP),
+    member: str = typer.Option("best", "--member", help="best | member index."),
+    ensemble: bool = typer.Option(False, "--ensemble", help="Evaluate the mean action of the population."),
+    top: Optional[int] = typer.Option(None, "--top", help="Ensemble only the N fittest members."),
+    k: Optional[int] = typer.Option(None, "--k", help="Persistence k (default: the member's own / best member's k)."),
+    misleading_k: Optional[int] = typer.Option(None, "--misleading-k", help="Show this k in the state while the env repeats --k times."),
+    episodes: int = typer.Option(10, "--episodes", help="Seeded evaluation episodes."),
+    seed: int = typer.Option(12345, "--seed", help="Seed of the first evaluation episode."),
+    json_out: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    plots: bool = typer.Option(False, "--plots", help="Also write the training plots into the run directory."),
+):
+    """Evaluate one member or the ensemble of a trained run."""
+    from .readers import cmd_eval
+    cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console)
+
+
+@app.command("sweep-k")
+def sweep_k(
+    run: Optional[Path] = typer.Argument(None, help=_RUN_HELP),
+    k_range: Optional[str] = typer.Option(None, "--k-range", help="e.g. 1-10 or 1,2,4,8 (default 1..k_max)."),
+    episodes: int = typer.Option(10, "--episodes", help="Episodes per k per policy."),
+    members: bool = typer.Option(False, "--members", help="Also sweep every member."),
+    top: Optional[int] = typer.Option(None, "--top", help="Ensemble only the N fittest members."),
+    seed: int = typer.Option(12345, "--seed"),
+    json_out: bool = typer.Option(False, "--json", help="Machine-readable output."),
+):
+    """Evaluate best member and ensemble at each k, with and without misleading k; table + PNG."""
+    from .readers import cmd_sweep_k
+    cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console)
+
+
+@app.command()
+def ensemble(
+    run: Optional[Path] = typer.Argument(None, help=_RUN_HELP),
+    out: Path = typer.Option(Path("policy.pt"), "--out", "-o", help="Output file (TorchScript; loads with plain torch)."),
+    top: Optional[int] = typer.Option(None, "--top", help="Ensemble only the N fittest members."),
+    member: Optional[int] = typer.Option(None, "--member", help="Export a single member instead."),
+):
+    """Export the ensemble as a self-contained TorchScript file plus a JSON model card."""
+    from .readers import cmd_ensemble
+    cmd_ensemble(run, out, top, member, console)
+
+
+# ----------------------------------------------------------------------------- domains
+@domains_app.callback()
+def domains_list(ctx: typer.Context):
+    """List installed domain plugins with distribution, version and status."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from .domains import discover
+    infos = discover()
+    table = Table(title="aactool domains")
+    for col in ("name", "distribution", "version"):
+        table.add_column(col, no_wrap=True)
+    table.add_column("status")
+    table.add_column("description", no_wrap=True, overflow="ellipsis", max_width=60)
+    for i in infos:
+        status = "[green]ok[/]" if i.status == "ok" else f"[red]{i.status}[/]"
+        table.add_row(i.name, i.distribution, i.version, status, i.domain.description if i.domain else "")
+    console.print(table)
+    console.print("also: gym:<gymnasium-id>, <module>:<callable>")
+
+
+@domains_app.command("check")
+def domains_check(
+    name: str = typer.Argument(..., help="Domain to check."),
+    env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs."),
+):
+    """Run gymnasium's env checker and aactool's own checks on a domain."""
+    from .domains import resolve
+    from .checks import check_domain
+    dom = resolve(name)
+    results = check_domain(dom, _env_kwargs(env_kwargs))
+    failed = False
+    for ok, msg in results:
+        console.print(("[green]PASS[/] " if ok else "[red]FAIL[/] ") + msg)
+        failed |= not ok
+    if failed:
+        raise typer.Exit(1)
+    console.print(f"[green]domain {name!r} passes all checks[/]")
+
+
+# ----------------------------------------------------------------------------- entry
+def main(argv: list[str] | None = None) -> None:
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args
+    try:
+        app(args=args, standalone_mode=False, prog_name="aac")
+    except AacError as exc:
+        if debug:
+            traceback.print_exc()
+        msg = exc.message + (f"\n  hint: {exc.hint}" if exc.hint and False else "")
+        err_console.print(f"[red]error:[/] {exc.message}" + (f" [dim](hint: {exc.hint})[/]" if exc.hint else ""),
+                          soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        err_console.print("[red]aborted[/]")
+        sys.exit(130)
+    except click.ClickException as exc:
+        if debug:
+            traceback.print_exc()
+        err_console.print(f"[red]error:[/] {exc.format_message()} [dim](hint: see `aac {' '.join(a for a in args[:1])} --help`)[/]",
+                          soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        err_console.print("[red]interrupted[/]")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

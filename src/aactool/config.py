@@ -1,0 +1,379 @@
+"""Run configuration and the hyperparameter search space, with validation.
+
+Precedence (lowest first): built-in defaults <- the domain's defaults <- a YAML file <-
+``--set key=value`` flags <- explicit CLI flags. :func:`resolve_config` does the merging and
+validates everything before any work starts; every problem is a :class:`ConfigError` naming
+the field and value and saying how to fix it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .errors import ConfigError
+
+HPARAMS = ("a", "c", "k", "g", "h")
+INTEGER_HPARAMS = ("a", "c", "k")
+
+
+@dataclass(frozen=True)
+class HParamRange:
+    """One searched hyperparameter: sampled in [min, max], perturbed by up to delta."""
+
+    min: float
+    max: float
+    delta: float
+
+
+def default_search_space(k_max: int) -> dict[str, HParamRange]:
+    """Table "search-range" of the paper (Appendix C)."""
+    return {
+        "a": HParamRange(1, 10, 2),  # actor updates per step
+        "c": HParamRange(1, 40, 5),  # critic updates per step
+        "k": HParamRange(1, k_max, 2),  # action persistence
+        "g": HParamRange(-6.5, -1.0, 0.5),  # gamma = 1 - exp(g)
+        "h": HParamRange(0.25, 1.75, 0.25),  # target entropy = h * -|A|
+    }
+
+
+@dataclass
+class RunConfig:
+    """Everything a run needs. Field docstrings double as documentation of the YAML keys."""
+
+    domain: str = ""
+    """Domain name (`aac domains`), gym:<id>, or <module>:<callable>."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the domain's make_env."""
+    algo: str = "aac"
+    """aac | sac | k-sac | sr-sac | rand-sac."""
+    total_steps: int = 500_000
+    """Transitions collected by the whole population (the paper's step accounting)."""
+    population: int | None = None
+    """Population size M (domain default when unset)."""
+    epoch_steps: int | None = None
+    """Training steps per evolutionary epoch."""
+    batch_size: int | None = None
+    """Replay batch per member update."""
+    eval_episodes: int | None = None
+    """Episodes per member per fitness evaluation."""
+    warmup_steps: int | None = None
+    """Random transitions before learning, split evenly over k = 1..k_max."""
+    reward_scale: float | None = None
+    """Reward multiplier for learning; reported returns stay in the env's units."""
+    k_max: int | None = None
+    """Largest action persistence searched."""
+    buffer_size: int = 2_000_000
+    """Replay capacity (transitions); oldest overwritten."""
+    hidden: int = 256
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 1e-4
+    init_alpha: float = 0.1
+    sr_anchor: str = "step"
+    """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
+    target_tau: float | None = None
+    """Polyak rate for target critics; null = no target networks (AAC)."""
+    target_delay: int = 2
+    elite_fraction: float = 0.2
+    """Fraction of the population that is elite (copied) and that is replaced."""
+    search_space: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Overrides of the search ranges, e.g. {c: {min: 1, max: 20, delta: 4}}."""
+    fixed_hparams: dict[str, float] = field(default_factory=dict)
+    """Hyperparameters held fixed (not sampled, not evolved), e.g. {k: 1} for SAC."""
+    evolve: bool = True
+    """Run truncation selection at the end of each epoch."""
+    k_schedule: str = "evolved"
+    """evolved | fixed | incremental | sampled | delayed-sampled (k-SAC schedules, Appendix B)."""
+    device: str = "auto"
+    precision: str = "fp32"
+    seed: int = 0
+    checkpoint_every: int = 1
+    """Epochs between checkpoints."""
+    checkpoint_seconds: float = 600.0
+    """Also checkpoint when this much wall time passed since the last one."""
+    runs_root: str = "runs"
+    run_dir: str | None = None
+
+    def space(self) -> dict[str, HParamRange]:
+        base = default_search_space(int(self.k_max or 1))
+        for key, over in self.search_space.items():
+            cur = dataclasses.asdict(base[key])
+            cur.update(over)
+            base[key] = HParamRange(**cur)
+        return base
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
+_CHOICES = {
+    "algo": ("aac", "sac", "k-sac", "sr-sac", "rand-sac"),
+    "sr_anchor": ("step", "none"),
+    "precision": ("fp32", "bf16"),
+    "k_schedule": ("evolved", "fixed", "incremental", "sampled", "delayed-sampled"),
+}
+_POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
+                 "buffer_size", "hidden", "target_delay", "checkpoint_every")
+_NONNEG_INT = ("warmup_steps",)
+_POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds")
+
+
+def _suggest(key: str, options) -> str:
+    close = difflib.get_close_matches(key, list(options), n=3)
+    return f"did you mean {', '.join(close)}?" if close else f"valid keys: {', '.join(sorted(options))}"
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Check/convert one value's type. Accepts ints for floats; rejects bools for numbers."""
+    f = _FIELDS[name]
+    t = f.type if isinstance(f.type, str) else str(f.type)
+    optional = "None" in t
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(f"config field {name!r} may not be null", f"give {name} a value")
+    def bad(kind):
+        return ConfigError(f"config field {name!r} must be {kind}, got {value!r} ({type(value).__name__})",
+                           f"set {name} to {kind}")
+    if t.startswith("int"):
+        if isinstance(value, bool):
+            raise bad("an integer")
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if not isinstance(value, int):
+            raise bad("an integer")
+        return value
+    if t.startswith("float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad("a number")
+        if not math.isfinite(float(value)):
+            raise bad("a finite number")
+        return float(value)
+    if t.startswith("bool"):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if t.startswith("str"):
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    if t.startswith("dict"):
+        if not isinstance(value, Mapping):
+            raise bad("a mapping")
+        if not all(isinstance(k, str) for k in value):
+            raise bad("a mapping with string keys")
+        return dict(value)
+    return value
+
+
+def validate_search_space(space: Mapping[str, HParamRange], k_max: int) -> None:
+    for key, r in space.items():
+        if r.min > r.max:
+            raise ConfigError(f"search range {key}: min {r.min} > max {r.max}", f"swap or fix {key}.min / {key}.max")
+        if not r.delta > 0:
+            raise ConfigError(f"search range {key}: delta {r.delta} must be > 0", f"set {key}.delta to a positive value")
+        if key in INTEGER_HPARAMS and r.min < 1:
+            raise ConfigError(f"search range {key}: min {r.min} must be >= 1", f"{key} counts something; use min >= 1")
+    if space["k"].max > k_max:
+        raise ConfigError(f"search range k: max {space['k'].max} exceeds k_max {k_max}",
+                          "raise k_max or lower search_space.k.max")
+
+
+def _validate_space_overrides(raw: Any) -> dict[str, dict[str, float]]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"search_space must be a mapping, got {raw!r}", "e.g. search_space: {c: {max: 20}}")
+    out: dict[str, dict[str, float]] = {}
+    for key, over in raw.items():
+        if key not in HPARAMS:
+            raise ConfigError(f"unknown search_space key {key!r}", _suggest(str(key), HPARAMS))
+        if not isinstance(over, Mapping):
+            raise ConfigError(f"search_space.{key} must be a mapping of min/max/delta, got {over!r}",
+                              f"e.g. search_space: {{{key}: {{min: 1, max: 5}}}}")
+        clean = {}
+        for sub, v in over.items():
+            if sub not in ("min", "max", "delta"):
+                raise ConfigError(f"unknown search_space.{key} key {sub!r}", _suggest(str(sub), ("min", "max", "delta")))
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ConfigError(f"search_space.{key}.{sub} must be a finite number, got {v!r}",
+                                  f"set search_space.{key}.{sub} to a number")
+            clean[sub] = float(v)
+        out[str(key)] = clean
+    return out
+
+
+def _validate_fixed(raw: Any, space: Mapping[str, HParamRange]) -> dict[str, float]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"fixed_hparams must be a mapping, got {raw!r}", "e.g. fixed_hparams: {k: 1}")
+    out = {}
+    for key, v in raw.items():
+        if key not in HPARAMS:
+            raise ConfigError(f"unknown fixed_hparams key {key!r}", _suggest(str(key), HPARAMS))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise ConfigError(f"fixed_hparams.{key} must be a finite number, got {v!r}", f"set {key} to a number")
+        if key in INTEGER_HPARAMS and not float(v).is_integer():
+            raise ConfigError(f"fixed_hparams.{key} must be an integer, got {v!r}", f"use a whole number for {key}")
+        if key in ("a", "c", "k") and v < 1:
+            raise ConfigError(f"fixed_hparams.{key} must be >= 1, got {v!r}", f"use {key} >= 1")
+        out[str(key)] = float(v)
+    return out
+
+
+def validate_mapping(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """Check keys and types of a (partial) config mapping; returns the coerced mapping."""
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"a config must be a mapping of keys to values, got {type(raw).__name__}",
+                          "write the YAML as `key: value` lines")
+    out: dict[str, Any] = {}
+    for key, value in raw.items():
+        if not isinstance(key, str) or key not in _FIELDS:
+            raise ConfigError(f"unknown config key {key!r}", _suggest(str(key), _FIELDS))
+        if key == "search_space":
+            out[key] = _validate_space_overrides(value)
+            continue
+        value = _coerce(key, value)
+        if key in _CHOICES and value is not None and value not in _CHOICES[key]:
+            raise ConfigError(f"config field {key!r} is {value!r}", f"choose one of {', '.join(_CHOICES[key])}")
+        if value is not None:
+            if key in _POSITIVE_INT and value < 1:
+                raise ConfigError(f"config field {key!r} must be >= 1, got {value}", f"set {key} to a positive integer")
+            if key in _NONNEG_INT and value < 0:
+                raise ConfigError(f"config field {key!r} must be >= 0, got {value}", f"set {key} to 0 or more")
+            if key in _POSITIVE_FLOAT and not value > 0:
+                raise ConfigError(f"config field {key!r} must be > 0, got {value}", f"set {key} to a positive number")
+        if key == "reward_scale" and value is not None and value == 0:
+            raise ConfigError("config field 'reward_scale' must be non-zero, got 0", "use e.g. 1.0")
+        if key == "elite_fraction" and not 0 < value <= 0.5:
+            raise ConfigError(f"config field 'elite_fraction' must be in (0, 0.5], got {value}", "the paper uses 0.2")
+        if key == "target_tau" and value is not None and not 0 < value <= 1:
+            raise ConfigError(f"config field 'target_tau' must be in (0, 1], got {value}", "the literature uses 0.005")
+        out[key] = value
+    return out
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {str(p)!r} does not exist", "check the path passed to --config")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"config file {str(p)!r} is not valid YAML{where}", "fix the YAML syntax") from exc
+    if data is None:
+        return {}
+    return validate_mapping(data)
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set``/``--env-kwargs`` value: YAML scalar syntax (1, 0.5, true, null, [1, 2], text)."""
+    try:
+        return yaml.safe_load(text) if text != "" else ""
+    except yaml.YAMLError:
+        return text
+
+
+def parse_assignments(items: list[str] | None, what: str) -> dict[str, Any]:
+    """Parse ``key=value`` pairs (also comma-separated within one item)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        for part in _split_top_level(item):
+            if "=" not in part:
+                raise ConfigError(f"{what} entry {part!r} is not key=value", f"write e.g. {what} setpoint=100")
+            key, _, value = part.partition("=")
+            key = key.strip()
+            if not key.isidentifier():
+                raise ConfigError(f"{what} key {key!r} is not a valid name", "keys are Python identifiers")
+            out[key] = parse_value(value.strip())
+    return out
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas not inside brackets, so ``a=[1, 2],b=3`` is two entries."""
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    if cur.strip():
+        parts.append(cur)
+    return [p.strip() for p in parts if p.strip()]
+
+
+def _set_dotted(mapping: dict[str, Any], key: str, value: Any) -> None:
+    """``search_space.c.max=20`` -> nested assignment."""
+    parts = key.split(".")
+    cur = mapping
+    for p in parts[:-1]:
+        cur = cur.setdefault(p, {})
+        if not isinstance(cur, dict):
+            raise ConfigError(f"--set {key}: {p!r} is not a mapping", "use dotted keys only into mappings")
+    cur[parts[-1]] = value
+
+
+def parse_set_flags(items: list[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"--set entry {item!r} is not key=value", "write e.g. --set population=8")
+        key, _, value = item.partition("=")
+        _set_dotted(out, key.strip(), parse_value(value.strip()))
+    return out
+
+
+def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) and k in ("search_space",):
+            merged = dict(out[k])
+            for kk, vv in v.items():
+                merged[kk] = {**merged.get(kk, {}), **vv} if isinstance(vv, Mapping) else vv
+            out[k] = merged
+        elif isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = {**out[k], **v}
+        else:
+            out[k] = v
+    return out
+
+
+def resolve_config(layers: list[Mapping[str, Any]], domain_defaults: Mapping[str, Any] | None = None,
+                   preset: Mapping[str, Any] | None = None) -> RunConfig:
+    """Merge built-in <- domain defaults <- algo preset <- layers (YAML, --set, flags); validate."""
+    merged: dict[str, Any] = {}
+    for layer in [domain_defaults or {}, preset or {}, *layers]:
+        merged = _deep_merge(merged, validate_mapping(layer))
+    cfg = RunConfig(**merged)
+    return finalize(cfg)
+
+
+def finalize(cfg: RunConfig) -> RunConfig:
+    """Cross-field checks once everything is merged."""
+    for name in ("population", "epoch_steps", "batch_size", "eval_episodes", "warmup_steps",
+                 "reward_scale", "k_max"):
+        if getattr(cfg, name) is None:
+            raise ConfigError(f"config field {name!r} has no value", f"set {name} (the domain gives no default)")
+    space = cfg.space()
+    validate_search_space(space, cfg.k_max)
+    fixed = _validate_fixed(cfg.fixed_hparams, space)
+    if "k" in fixed and fixed["k"] > cfg.k_max:
+        raise ConfigError(f"fixed_hparams.k = {fixed['k']:g} exceeds k_max {cfg.k_max}", "raise k_max")
+    min_pop = 1 if not cfg.evolve else 2
+    if cfg.population < min_pop:
+        raise ConfigError(f"population {cfg.population} is too small for evolution", "use population >= 2 or evolve: false")
+    if cfg.total_steps < cfg.population:
+        raise ConfigError(f"total_steps {cfg.total_steps} is fewer than one step per member ({cfg.population})",
+                          "raise --steps")
+    return cfg

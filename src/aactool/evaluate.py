@@ -1,0 +1,89 @@
+"""Batched evaluation: many policies x many seeded episodes, stepped in lockstep.
+
+A *policy group* ``g`` is evaluated on ``E`` episodes; the policy is called once per lockstep
+with observations ``[G, E, obs]`` and returns actions ``[G, E, act]`` in [-1, 1], so a whole
+population (or ensemble, or sweep over k) costs one network call per decision.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .envs import PersistenceWrapper
+from .errors import EnvFault
+
+Policy = Callable[[np.ndarray], np.ndarray]  # [G, E, obs] -> [G, E, act]
+
+
+@dataclass
+class EpisodeStats:
+    returns: np.ndarray  # [G, E], env units
+    raw_steps: np.ndarray  # [G, E]
+
+    def summary(self, g: int | None = None) -> dict[str, float]:
+        r = self.returns.reshape(-1) if g is None else self.returns[g]
+        return summarize(r)
+
+
+def summarize(r: np.ndarray) -> dict[str, float]:
+    r = np.sort(np.asarray(r, dtype=np.float64).reshape(-1))
+    n = len(r)
+    q = n // 4
+    iqm = float(r[q:n - q].mean()) if n - 2 * q > 0 else float(r.mean())
+    return {"mean": float(r.mean()), "std": float(r.std()), "min": float(r.min()), "max": float(r.max()),
+            "iqm": iqm, "episodes": n}
+
+
+class EnvGrid:
+    """``G x E`` persistence-wrapped envs, reused across evaluations."""
+
+    def __init__(self, make_env: Callable[[], PersistenceWrapper], groups: int, episodes: int):
+        self.G, self.E = groups, episodes
+        self.envs = [[make_env() for _ in range(episodes)] for _ in range(groups)]
+
+    def close(self) -> None:
+        for row in self.envs:
+            for env in row:
+                env.close()
+
+
+def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.ndarray,
+                 observed_ks: Sequence[int | None] | None = None, domain: str = "?") -> EpisodeStats:
+    """One episode per env of the grid; env (g, e) repeats actions ``ks[g]`` times and shows
+    ``observed_ks[g]`` (None: the true k) in its state. ``seeds`` is ``[G, E]``."""
+    G, E = grid.G, grid.E
+    obs = None
+    returns = np.zeros((G, E))
+    raw = np.zeros((G, E), dtype=np.int64)
+    alive = np.ones((G, E), dtype=bool)
+    first = None
+    for g in range(G):
+        for e in range(E):
+            env = grid.envs[g][e]
+            env.set_k(int(ks[g]))
+            env.set_observed_k(None if observed_ks is None else observed_ks[g])
+            o, _ = env.reset(seed=int(seeds[g, e]))
+            if obs is None:
+                first = o
+                obs = np.zeros((G, E, len(first)), dtype=np.float32)
+            obs[g, e] = o
+    while alive.any():
+        actions = np.asarray(policy(obs))  # [G, E, act]
+        for g in range(G):
+            for e in range(E):
+                if not alive[g, e]:
+                    continue
+                env = grid.envs[g][e]
+                try:
+                    o, _, term, trunc, info = env.step(actions[g, e])
+                except Exception as exc:
+                    raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
+                                   f"{type(exc).__name__}: {exc}", "fix the environment") from exc
+                returns[g, e] += info["raw_return"]
+                raw[g, e] += info["n_steps"]
+                obs[g, e] = o
+                if term or trunc:
+                    alive[g, e] = False
+    return EpisodeStats(returns, raw)

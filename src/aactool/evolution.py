@@ -1,0 +1,60 @@
+"""Population-based training pieces: sampling, perturbation and truncation selection.
+
+All functions are pure given a seeded ``numpy.random.Generator`` (DESIGN.md section 5).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from .config import INTEGER_HPARAMS, HParamRange
+
+
+def sample_hparams(space: Mapping[str, HParamRange], rng: np.random.Generator,
+                   fixed: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Uniform over the range: integers over the integers in [min, max], floats continuously."""
+    out = {}
+    for key, r in space.items():
+        if fixed and key in fixed:
+            out[key] = fixed[key]
+        elif key in INTEGER_HPARAMS:
+            out[key] = int(rng.integers(math.ceil(r.min), math.floor(r.max) + 1))
+        else:
+            out[key] = float(rng.uniform(r.min, r.max))
+    return out
+
+
+def perturb_hparams(hp: Mapping[str, float], space: Mapping[str, HParamRange], rng: np.random.Generator,
+                    fixed: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Add a uniform perturbation and clamp. Integers: uniform over the integers in the open
+    interval (-delta, delta) (Appendix C footnote); floats: uniform in [-delta, delta]."""
+    out = dict(hp)
+    for key, r in space.items():
+        if fixed and key in fixed:
+            continue
+        if key in INTEGER_HPARAMS:
+            d = math.ceil(r.delta) - 1  # largest integer strictly below delta
+            step = int(rng.integers(-d, d + 1)) if d > 0 else 0
+            out[key] = int(min(max(int(hp[key]) + step, math.ceil(r.min)), math.floor(r.max)))
+        else:
+            out[key] = float(min(max(hp[key] + rng.uniform(-r.delta, r.delta), r.min), r.max))
+    return out
+
+
+def truncation_pairs(fitness, fraction: float, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """Bottom ``fraction`` members each copy a randomly paired top-``fraction`` member.
+
+    Returns ``[(dst, src), ...]``. NaN fitness counts as -inf (a diverged member is replaced).
+    """
+    f = np.asarray(fitness, dtype=np.float64).copy()
+    f[~np.isfinite(f) & ~(f == np.inf)] = -np.inf
+    n = len(f)
+    m = max(1, int(round(n * fraction))) if n >= 2 else 0
+    if m == 0:
+        return []
+    order = np.argsort(-f, kind="stable")  # best first
+    elite, bad = order[:m], order[n - m:]
+    partners = rng.permutation(elite)
+    return [(int(d), int(s)) for d, s in zip(bad, partners) if d != s]

@@ -1,0 +1,307 @@
+"""The population learner: every member's SAC update as batched tensor work.
+
+Member ``i`` has an actor (tanh-squashed Gaussian), twin critics, ``log_alpha``, three Adam
+states, and per-member hyperparameters as tensors: discount ``gamma`` (= 1 - exp(g)), target
+entropy ``H`` (= h * -|A|), and update counts ``c`` (critic) and ``a`` (actor + alpha).
+
+Losses (paper Section 3 and Appendix B/C; DESIGN.md section 2):
+
+* TD target (Eq. 1 with reward arrays):
+  ``y = sum_{j<n} gamma^j r_j + gamma^n (1 - terminated) (min_l Q_l(s', a') - alpha log pi(a'|s'))``
+  with the ONLINE critics (no target networks) unless a target network is configured.
+* Self-regularized critic (Eq. 3, GRAC): ``+ (Q_anchor(s', a') - Q_l(s', a'))^2`` for each
+  critic, with the anchor a snapshot of the critics taken at the start of the training step
+  (``sr_anchor="step"``); ``"none"`` reproduces the published code, where the term is zero.
+* Actor (Eq. 2): ``alpha log pi(a~|s) - min_l Q_l(s, a~)``.
+* Temperature: ``-log_alpha (log pi + H)``, i.e. gradient ``-(mean log pi + H)``.
+
+Each loss is a per-member batch mean, summed over members, so gradients do not mix.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+
+from .population import BatchedAdam, MLPLayout, mlp_forward
+
+LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+_LOG2 = math.log(2.0)
+
+
+class Batch(NamedTuple):
+    """Replay batch for ``A`` members: leading axes ``[A, B]``."""
+
+    obs: torch.Tensor  # [A, B, obs_dim]
+    action: torch.Tensor  # [A, B, act_dim]
+    reward: torch.Tensor  # [A, B, K] raw (scaled) sub-step rewards
+    n_steps: torch.Tensor  # [A, B] sub-steps executed
+    terminated: torch.Tensor  # [A, B] 1.0 where the episode truly terminated
+    next_obs: torch.Tensor  # [A, B, obs_dim]
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    hidden: int = 256
+    """Width of the two hidden layers of actor and critics."""
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 1e-4
+    alpha_betas: tuple[float, float] = (0.5, 0.999)
+    init_alpha: float = 0.1
+    sr_anchor: str = "step"
+    """Self-regularization anchor: 'step' (snapshot at the start of each training step) or 'none'."""
+    target_tau: float | None = None
+    """Polyak rate of target critics; None = no target networks (AAC)."""
+    target_delay: int = 2
+    """Critic updates between target-network updates (when target_tau is set)."""
+    device: str = "cpu"
+    precision: str = "fp32"
+    """'fp32' or 'bf16' (autocast matmuls; fp32 master weights and optimizer state)."""
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def squashed_gaussian(out: torch.Tensor, eps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reparameterized tanh-Gaussian sample and its log-prob. out ``[G, B, 2*act]``."""
+    mu, log_std = out.float().chunk(2, dim=-1)  # [G, B, act] each
+    log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+    u = mu + log_std.exp() * eps  # [G, B, act]
+    # log N(u; mu, std) - log(1 - tanh(u)^2), the latter in its stable form
+    logp = (-0.5 * eps.pow(2) - log_std - _HALF_LOG_2PI).sum(-1)  # [G, B]
+    logp = logp - (2.0 * (_LOG2 - u - F.softplus(-2.0 * u))).sum(-1)
+    return torch.tanh(u), logp
+
+
+class PopulationLearner:
+    """All members' SAC updates as stacked, batched tensor work."""
+
+    def __init__(self, population: int, obs_dim: int, act_dim: int, cfg: LearnerConfig | None = None,
+                 seed: int = 0):
+        self.cfg = cfg = cfg or LearnerConfig()
+        if cfg.sr_anchor not in ("step", "none"):
+            raise ValueError(f"sr_anchor must be 'step' or 'none', got {cfg.sr_anchor!r}")
+        if cfg.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be 'fp32' or 'bf16', got {cfg.precision!r}")
+        self.P, self.obs_dim, self.act_dim = population, obs_dim, act_dim
+        self.device = resolve_device(cfg.device)
+        gen = torch.Generator().manual_seed(seed)
+        h = cfg.hidden
+        self.actor_layout = MLPLayout((obs_dim, h, h, 2 * act_dim))
+        self.critic_layout = MLPLayout((obs_dim + act_dim, h, h, 1), copies=2)
+        self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
+        self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
+        self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
+        self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
+        self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)
+        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=cfg.alpha_betas)
+        self.target = self.critic.clone() if cfg.target_tau is not None else None
+        self.critic_updates = torch.zeros(population, dtype=torch.long, device=self.device)
+        self.anchor: torch.Tensor | None = None
+        # per-member hyperparameters as tensors
+        self.gamma = torch.full((population,), 0.99, device=self.device)
+        self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
+        self.last_metrics: dict[str, torch.Tensor] = {}
+
+    # -- hyperparameters ---------------------------------------------------------------
+    def set_hparams(self, gamma, target_entropy) -> None:
+        self.gamma.copy_(torch.as_tensor(gamma, dtype=torch.float32))
+        self.target_entropy.copy_(torch.as_tensor(target_entropy, dtype=torch.float32))
+
+    def _autocast(self):
+        if self.cfg.precision == "bf16":
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    # -- forward passes ----------------------------------------------------------------
+    def actor_sample(self, actor, obs: torch.Tensor, eps: torch.Tensor):
+        """Sample a~ ~ pi(.|s) for rows of ``actor`` (flat ``[A, Na]`` or its layer list)."""
+        layers = self.actor_layout.layers(actor) if isinstance(actor, torch.Tensor) else actor
+        with self._autocast():
+            out = mlp_forward(obs, layers)  # [A, B, 2*act]
+        return squashed_gaussian(out, eps)
+
+    def actor_mean(self, actor_flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """Deterministic action tanh(mu) ``[A, B, act]``."""
+        with self._autocast():
+            out = mlp_forward(obs, self.actor_layout.layers(actor_flat))
+        return torch.tanh(out.float()[..., : self.act_dim])
+
+    def critic_q(self, critic, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Both critics' Q for rows of ``critic`` (flat ``[A, Nc]`` or its layer list): ``[A, 2, B]``."""
+        A, B = obs.shape[:2]
+        layers = self.critic_layout.layers(critic) if isinstance(critic, torch.Tensor) else critic
+        x = torch.cat([obs, action], dim=-1)  # [A, B, O+act]
+        x = x.unsqueeze(1).expand(A, 2, B, x.shape[-1]).reshape(A * 2, B, -1)  # [2A, B, O+act]
+        with self._autocast():
+            q = mlp_forward(x, layers)  # [2A, B, 1]
+        return q.float().view(A, 2, B)
+
+    # -- updates -----------------------------------------------------------------------
+    @staticmethod
+    def _rows(t: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
+        return t if idx is None else t[idx]
+
+    def td_target(self, idx, batch: Batch, q_next: torch.Tensor, logp_next: torch.Tensor) -> torch.Tensor:
+        """``y [A, B]`` from reward arrays with per-member gamma (Eq. 1; gamma^n bootstrap)."""
+        gamma = self._rows(self.gamma, idx)  # [A]
+        K = batch.reward.shape[-1]
+        powers = torch.arange(K, device=gamma.device, dtype=gamma.dtype)
+        disc = gamma[:, None] ** powers  # [A, K]
+        ret = (batch.reward * disc[:, None, :]).sum(-1)  # [A, B]
+        boot = gamma[:, None] ** batch.n_steps  # [A, B]
+        alpha = self._rows(self.log_alpha, idx).exp()  # [A, 1]
+        v_next = q_next.min(dim=1).values - alpha * logp_next  # [A, B]
+        return ret + boot * (1.0 - batch.terminated) * v_next
+
+    def critic_update(self, idx: torch.Tensor | None, batch: Batch, eps_next: torch.Tensor) -> torch.Tensor:
+        """One critic Adam step for members ``idx`` (None = all). Returns per-member loss [A]."""
+        use_sr = self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
+        with torch.no_grad():
+            a_next, logp_next = self.actor_sample(self._rows(self.actor, idx), batch.next_obs, eps_next)
+        w = self.critic_layout.leaves(self._rows(self.critic, idx))  # layer leaves of [A, Nc]
+        B = batch.obs.shape[1]
+        if use_sr:
+            # one pass over [(s, a); (s', a')]: Q(s', a') is needed with grad for Eq. 3
+            q_all = self.critic_q(w, torch.cat([batch.obs, batch.next_obs], 1),
+                                  torch.cat([batch.action, a_next], 1))  # [A, 2, 2B]
+            q_sa, q_next = q_all[..., :B], q_all[..., B:]
+            with torch.no_grad():
+                q_anchor = self.critic_q(self._rows(self.anchor, idx), batch.next_obs, a_next)  # [A, 2, B]
+            q_next_target = q_next.detach()
+        else:
+            q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
+            with torch.no_grad():
+                src = self.target if self.target is not None else self.critic
+                q_next_target = self.critic_q(self._rows(src, idx), batch.next_obs, a_next)
+        with torch.no_grad():
+            y = self.td_target(idx, batch, q_next_target, logp_next)  # [A, B]
+        loss = (q_sa - y[:, None, :]).pow(2).mean(-1).sum(-1)  # [A]
+        if use_sr:
+            sr = (q_anchor - q_next).pow(2).mean(-1).sum(-1)  # [A]
+            loss = loss + sr
+            self.last_metrics["sr_loss"] = sr.detach()
+        self.critic_opt.step(idx, self.critic_layout.flat_grad(w, loss.sum()))
+        if self.target is not None:
+            self._update_target(idx)
+        return loss.detach()
+
+    @torch.no_grad()
+    def _update_target(self, idx: torch.Tensor | None) -> None:
+        rows = idx if idx is not None else torch.arange(self.P, device=self.device)
+        self.critic_updates[rows] += 1
+        due = rows[self.critic_updates[rows] % self.cfg.target_delay == 0]
+        if len(due):
+            tau = self.cfg.target_tau
+            self.target[due] = self.target[due].lerp(self.critic[due], tau)
+
+    def actor_update(self, idx: torch.Tensor | None, obs: torch.Tensor, eps: torch.Tensor):
+        """One actor + alpha Adam step for members ``idx``. Returns (actor loss [A], logp mean [A])."""
+        w = self.actor_layout.leaves(self._rows(self.actor, idx))  # layer leaves of [A, Na]
+        a_new, logp = self.actor_sample(w, obs, eps)  # [A, B, act], [A, B]
+        q = self.critic_q(self._rows(self.critic, idx), obs, a_new)  # [A, 2, B]
+        alpha = self._rows(self.log_alpha, idx).exp().detach()  # [A, 1]
+        loss = (alpha * logp - q.min(dim=1).values).mean(-1)  # [A]
+        self.actor_opt.step(idx, self.actor_layout.flat_grad(w, loss.sum()))
+        logp_mean = logp.detach().mean(-1)  # [A]
+        # d/dlog_alpha of -log_alpha * (logp + H), batch mean
+        h = self._rows(self.target_entropy, idx)
+        self.alpha_opt.step(idx, -(logp_mean + h)[:, None])
+        return loss.detach(), logp_mean
+
+    # -- a full training step ----------------------------------------------------------
+    def snapshot_anchor(self) -> None:
+        if self.cfg.sr_anchor == "step" and self.target is None:
+            if self.anchor is None:
+                self.anchor = self.critic.clone()
+            else:
+                self.anchor.copy_(self.critic)
+
+    def train_step(self, sample, critic_counts, actor_counts, generator: torch.Generator | None = None):
+        """Member i does ``c_i`` critic updates then ``a_i`` actor+alpha updates, each on a fresh
+        batch from ``sample(idx) -> Batch`` (idx None = all members). Members whose counts are
+        exhausted are not touched; work is sum(c) + sum(a) member-updates."""
+        c = torch.as_tensor(critic_counts, device=self.device)
+        a = torch.as_tensor(actor_counts, device=self.device)
+        self.snapshot_anchor()
+        metrics: dict[str, torch.Tensor] = {}
+        critic_loss = torch.zeros(self.P, device=self.device)
+        for r in range(int(c.max().item()) if len(c) else 0):
+            idx = self._active(c, r)
+            batch = sample(idx)
+            eps = self._noise(idx, batch.obs.shape[1], generator)
+            loss = self.critic_update(idx, batch, eps)
+            critic_loss[self._all_rows(idx)] = loss
+        actor_loss = torch.zeros(self.P, device=self.device)
+        logp = torch.zeros(self.P, device=self.device)
+        for r in range(int(a.max().item()) if len(a) else 0):
+            idx = self._active(a, r)
+            batch = sample(idx)
+            eps = self._noise(idx, batch.obs.shape[1], generator)
+            al, lp = self.actor_update(idx, batch.obs, eps)
+            rows = self._all_rows(idx)
+            actor_loss[rows], logp[rows] = al, lp
+        metrics["critic_loss"], metrics["actor_loss"] = critic_loss, actor_loss
+        metrics["entropy"] = -logp
+        metrics["alpha"] = self.log_alpha.detach().exp().squeeze(-1)
+        self.last_metrics.update(metrics)
+        return metrics
+
+    def _active(self, counts: torch.Tensor, r: int) -> torch.Tensor | None:
+        mask = counts > r
+        if bool(mask.all()):
+            return None
+        return mask.nonzero().squeeze(-1)
+
+    def _all_rows(self, idx):
+        return slice(None) if idx is None else idx
+
+    def _noise(self, idx, B: int, generator) -> torch.Tensor:
+        A = self.P if idx is None else len(idx)
+        return torch.randn(A, B, self.act_dim, generator=generator, device="cpu").to(self.device)
+
+    # -- member state transfer ---------------------------------------------------------
+    @torch.no_grad()
+    def copy_member(self, dst, src) -> None:
+        """Copy members ``src`` onto ``dst`` (weights, Adam moments, log alpha, targets)."""
+        dst = torch.as_tensor(dst, device=self.device, dtype=torch.long)
+        src = torch.as_tensor(src, device=self.device, dtype=torch.long)
+        for t in (self.actor, self.critic, self.log_alpha, self.critic_updates):
+            t[dst] = t[src]
+        if self.target is not None:
+            self.target[dst] = self.target[src]
+        if self.anchor is not None:
+            self.anchor[dst] = self.anchor[src]
+        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+            opt.copy_member(dst, src)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,
+               "gamma": self.gamma, "target_entropy": self.target_entropy,
+               "critic_updates": self.critic_updates}
+        if self.target is not None:
+            out["target"] = self.target
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            for k, v in opt.state().items():
+                out[f"{name}.{k}"] = v
+        return {k: v.detach().cpu().clone() for k, v in out.items()}
+
+    @torch.no_grad()
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for k in ("actor", "critic", "log_alpha", "gamma", "target_entropy", "critic_updates"):
+            getattr(self, k).copy_(state[k])
+        if self.target is not None:
+            self.target.copy_(state["target"])
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            opt.load({k: state[f"{name}.{k}"] for k in ("exp_avg", "exp_avg_sq", "steps", "lr")})

@@ -1,0 +1,142 @@
+"""Stacked parameters for a population of MLPs, and an Adam that steps any subset of members.
+
+Every member's parameters of one network kind (actor, or both twin critics) live in ONE flat
+tensor ``[P, n_params]``; layer weights are views into it (``[P, in, out]``, ``x @ W + b``).
+That makes the optimizer a handful of tensor ops on ``[P, n]`` regardless of depth, lets an
+update on a subset of members gather one tensor, and makes member state extraction/insertion
+(evolution, checkpoints, a future multi-process split) plain tensor indexing.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class MLPLayout:
+    """Where each layer's weight ``[in, out]`` and bias ``[out]`` sit in a flat parameter row.
+
+    ``copies`` networks of the same shape are stored one after another in the row (2 for
+    twin critics), so ``[P, copies * per_copy]`` can be viewed as ``[P * copies, per_copy]``.
+    """
+
+    sizes: tuple[int, ...]  # (in, hidden, ..., out)
+    copies: int = 1
+
+    @property
+    def per_copy(self) -> int:
+        return sum(i * o + o for i, o in zip(self.sizes[:-1], self.sizes[1:]))
+
+    @property
+    def numel(self) -> int:
+        return self.copies * self.per_copy
+
+    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Views ``[(W [G, in, out], b [G, 1, out]), ...]`` with ``G = rows * copies``."""
+        rows = flat.shape[0]
+        per = flat.view(rows * self.copies, self.per_copy)  # [G, per_copy]
+        out, off = [], 0
+        for i, o in zip(self.sizes[:-1], self.sizes[1:]):
+            w = per[:, off:off + i * o].view(-1, i, o)  # [G, in, out]
+            off += i * o
+            b = per[:, off:off + o].view(-1, 1, o)  # [G, 1, out]
+            off += o
+            out.append((w, b))
+        return out
+
+    def leaves(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Layer views of ``flat`` as autograd leaves (sharing its storage).
+
+        Differentiating w.r.t. per-layer leaves rather than the flat tensor avoids autograd's
+        slice-backward, which zero-fills a full ``[A, n]`` gradient once per layer view.
+        """
+        return [(w.detach().requires_grad_(True), b.detach().requires_grad_(True))
+                for w, b in self.layers(flat)]
+
+    def flat_grad(self, layers, loss: torch.Tensor) -> torch.Tensor:
+        """Gradient of ``loss`` w.r.t. the leaves from :meth:`leaves`, as one ``[A, n]`` tensor."""
+        params = [t for wb in layers for t in wb]
+        grads = torch.autograd.grad(loss, params)
+        rows = params[0].shape[0] // self.copies
+        out = torch.empty(rows, self.numel, dtype=grads[0].dtype, device=grads[0].device)
+        for view, g in zip((t for wb in self.layers(out) for t in wb), grads):
+            view.copy_(g)
+        return out
+
+    def init(self, rows: int, generator: torch.Generator, device, dtype=torch.float32) -> torch.Tensor:
+        """``nn.Linear``'s default init per member: U(-1/sqrt(in), 1/sqrt(in)) for W and b."""
+        flat = torch.empty(rows, self.numel, dtype=dtype)
+        for w, b in self.layers(flat):
+            bound = 1.0 / math.sqrt(w.shape[1])
+            w.uniform_(-bound, bound, generator=generator)
+            b.uniform_(-bound, bound, generator=generator)
+        return flat.to(device)
+
+
+def mlp_forward(x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """ReLU MLP over a batch of independent networks: x ``[G, B, in]`` -> ``[G, B, out]``."""
+    last = len(layers) - 1
+    for j, (w, b) in enumerate(layers):
+        x = torch.baddbmm(b, x, w)  # [G, B, out_j]
+        if j < last:
+            x = torch.relu(x)
+    return x
+
+
+class BatchedAdam:
+    """Adam over a ``[P, n]`` parameter tensor with per-member lr and step counts.
+
+    ``step(idx, grad)`` updates only rows ``idx``; other rows' parameters and moments are not
+    touched (not even multiplied), so they stay bit-for-bit. Matches ``torch.optim.Adam``
+    (no weight decay, no amsgrad) row by row.
+    """
+
+    def __init__(self, param: torch.Tensor, lr: float | torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
+        self.param = param
+        P = param.shape[0]
+        self.exp_avg = torch.zeros_like(param)
+        self.exp_avg_sq = torch.zeros_like(param)
+        self.steps = torch.zeros(P, dtype=torch.float64, device=param.device)
+        lr_t = torch.as_tensor(lr, dtype=torch.float64, device=param.device)
+        self.lr = lr_t.expand(P).clone() if lr_t.dim() == 0 else lr_t.clone()
+        self.beta1, self.beta2 = betas
+        self.eps = eps
+
+    @torch.no_grad()
+    def step(self, idx: torch.Tensor | None, grad: torch.Tensor) -> None:
+        """Adam step on rows ``idx`` (None = all rows) with ``grad`` shaped ``[len(idx), n]``."""
+        b1, b2 = self.beta1, self.beta2
+        shape = (-1,) + (1,) * (self.param.dim() - 1)
+        if idx is None:
+            self.steps += 1
+            t = self.steps
+            m, v, p = self.exp_avg, self.exp_avg_sq, self.param
+        else:
+            t = self.steps[idx] + 1
+            self.steps[idx] = t
+            m, v, p = self.exp_avg[idx], self.exp_avg_sq[idx], self.param[idx]
+        m.lerp_(grad, 1 - b1)
+        v.mul_(b2).addcmul_(grad, grad, value=1 - b2)
+        lr = self.lr if idx is None else self.lr[idx]
+        step_size = (lr / (1 - b1 ** t)).to(p.dtype).view(shape)  # [A, 1]
+        bc2_sqrt = torch.sqrt(1 - b2 ** t).to(p.dtype).view(shape)  # [A, 1]
+        denom = (v.sqrt() / bc2_sqrt).add_(self.eps)
+        p.addcdiv_(m * step_size, denom, value=-1.0)
+        if idx is not None:
+            self.exp_avg[idx] = m
+            self.exp_avg_sq[idx] = v
+            self.param[idx] = p
+
+    def state(self) -> dict[str, torch.Tensor]:
+        return {"exp_avg": self.exp_avg, "exp_avg_sq": self.exp_avg_sq, "steps": self.steps, "lr": self.lr}
+
+    def load(self, state: dict[str, torch.Tensor]) -> None:
+        for k in ("exp_avg", "exp_avg_sq", "steps", "lr"):
+            getattr(self, k).copy_(state[k])
+
+    @torch.no_grad()
+    def copy_member(self, dst: torch.Tensor, src: torch.Tensor) -> None:
+        for t in (self.exp_avg, self.exp_avg_sq, self.steps, self.lr):
+            t[dst] = t[src]

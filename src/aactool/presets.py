@@ -1,0 +1,39 @@
+"""The paper's algorithms as presets of one trainer (Section 4, Appendix D).
+
+Each preset is a partial config layered between the domain defaults and the user's settings,
+so a user can still override any field (``--set batch_size=256``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from .errors import ConfigError
+
+SAC_GAMMA = 0.99
+SAC_G = math.log(1.0 - SAC_GAMMA)  # gamma = 1 - exp(g)
+
+# Literature SAC (Appendix D): one agent, 1 critic + 1 actor update per step, tau 0.005 target
+# critics updated every 2 critic steps, gamma 0.99, H = -|A|, k = 1 (still in the state).
+_SAC = {
+    "population": 1, "evolve": False, "target_tau": 0.005, "target_delay": 2, "warmup_steps": 1000,
+    "fixed_hparams": {"a": 1, "c": 1, "k": 1, "g": SAC_G, "h": 1.0},
+}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "aac": {},
+    "sac": _SAC,
+    # Rand-SAC: SAC with hparams drawn uniformly from AAC's space, fresh per seed.
+    "rand-sac": {**_SAC, "fixed_hparams": {}},
+}
+
+ALGOS = ("aac", "sac", "k-sac", "sr-sac", "rand-sac")
+
+
+def preset_for(algo: str, domain=None) -> dict[str, Any]:
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown algo {algo!r}", f"choose one of {', '.join(ALGOS)}")
+    if algo not in PRESETS:
+        raise ConfigError(f"algo {algo!r} is not available yet in this version",
+                          f"use one of {', '.join(PRESETS)}")
+    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in PRESETS[algo].items()}

@@ -1,0 +1,75 @@
+"""The shared replay buffer (Algorithm 1): one preallocated ring for the whole population."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .learner import Batch
+
+
+class ReplayBuffer:
+    """Transitions ``(obs, action, reward[K], n_steps, terminated, next_obs)``; oldest overwritten.
+
+    ``terminated`` is the env's true termination only: time-limit truncation is never stored as
+    an end (infinite bootstrapping, Appendix C).
+    """
+
+    FIELDS = ("obs", "action", "reward", "n_steps", "terminated", "next_obs")
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, reward_len: int, device="cpu"):
+        self.capacity, self.device = int(capacity), torch.device(device)
+        self.obs_dim, self.act_dim, self.reward_len = obs_dim, act_dim, reward_len
+        f32 = dict(dtype=torch.float32, device=self.device)
+        self.obs = torch.zeros(self.capacity, obs_dim, **f32)
+        self.action = torch.zeros(self.capacity, act_dim, **f32)
+        self.reward = torch.zeros(self.capacity, reward_len, **f32)
+        self.n_steps = torch.zeros(self.capacity, **f32)
+        self.terminated = torch.zeros(self.capacity, **f32)
+        self.next_obs = torch.zeros(self.capacity, obs_dim, **f32)
+        self.pos = 0
+        self.size = 0
+
+    @staticmethod
+    def nbytes(capacity: int, obs_dim: int, act_dim: int, reward_len: int) -> int:
+        return 4 * int(capacity) * (2 * obs_dim + act_dim + reward_len + 2)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs, action, reward, n_steps, terminated, next_obs) -> None:
+        """Add a batch of N transitions (arrays with a leading N axis)."""
+        n = len(obs)
+        idx = (self.pos + np.arange(n)) % self.capacity
+        idx_t = torch.as_tensor(idx, device=self.device)
+        for name, value in zip(self.FIELDS, (obs, action, reward, n_steps, terminated, next_obs)):
+            t = torch.as_tensor(np.asarray(value), dtype=torch.float32, device=self.device)
+            store = getattr(self, name)
+            if name == "reward" and t.shape[-1] != self.reward_len:
+                raise ValueError(f"reward arrays must have length {self.reward_len}, got {t.shape[-1]}")
+            store[idx_t] = t.reshape((n,) + store.shape[1:])
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = int(min(self.size + n, self.capacity))
+
+    def sample(self, members: int, batch_size: int, generator: torch.Generator) -> Batch:
+        """An independent batch per member in one call: tensors ``[members, batch_size, ...]``."""
+        if self.size == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer")
+        idx = torch.randint(0, self.size, (members * batch_size,), generator=generator).to(self.device)
+        shape = (members, batch_size)
+        return Batch(*(getattr(self, f)[idx].reshape(shape + getattr(self, f).shape[1:]) for f in self.FIELDS))
+
+    def state_dict(self) -> dict:
+        """Only the filled part, in insertion-independent storage order."""
+        n = self.size
+        out = {f: getattr(self, f)[:n].cpu().clone() for f in self.FIELDS}
+        out["pos"] = torch.tensor(self.pos)
+        out["size"] = torch.tensor(self.size)
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        n = int(state["size"])
+        if n > self.capacity:
+            raise ValueError(f"checkpoint buffer holds {n} transitions, more than capacity {self.capacity}")
+        for f in self.FIELDS:
+            getattr(self, f)[:n] = state[f].to(self.device)
+        self.size, self.pos = n, int(state["pos"]) % self.capacity

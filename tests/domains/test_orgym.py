@@ -1,0 +1,385 @@
+"""aac-orgym: our gymnasium Newsvendor-v0 / InvManagement-v1 against or-gym 0.5.0, step by step.
+
+Upstream draws from numpy's global RNG; ours from a RandomState seeded at ``reset(seed=s)``
+in the same order, so ``np.random.seed(s)`` on upstream replays the same episodes. The
+conformance tests need ``or-gym==0.5.0`` + ``gym==0.26.2`` (installed by ``make install``)
+and are skipped without them; the rest needs only the plugin.
+"""
+from __future__ import annotations
+
+import sys
+import warnings
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+try:
+    import aac_orgym
+except ImportError:  # plugin not pip-installed: use the source tree
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "domains" / "aac-orgym" / "src"))
+    import aac_orgym
+
+from aac_orgym import InvManagementEnv, NewsvendorEnv
+from aactool.domains import DomainDefaults
+from aactool.errors import DomainError
+
+EPISODES = 3
+pytestmark = pytest.mark.filterwarnings("ignore:.*Box bound precision lowered:UserWarning")
+
+
+# --------------------------------------------------------------------------------------------
+# upstream, with the numpy-2 shims applied only while a test uses it
+@pytest.fixture
+def upstream(monkeypatch):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pytest.importorskip("gym")
+        orgym = pytest.importorskip("or_gym")
+    version = metadata.version("or-gym")
+    if version != "0.5.0":
+        pytest.skip(f"or-gym {version} is installed; conformance is against 0.5.0")
+    from or_gym.envs.classic_or.newsvendor import NewsvendorEnv as UpNV
+    from or_gym.envs.supply_chain.inventory_management import InvManagementLostSalesEnv as UpInv
+
+    if not hasattr(np, "Inf"):
+        monkeypatch.setattr(np, "Inf", np.inf, raising=False)  # used by InvManagement.step
+    state = np.random.get_state()  # upstream reseeds the global RNG: put it back afterwards
+    yield UpNV, UpInv
+    np.random.set_state(state)
+
+
+def _assert_step(ours, theirs, where):
+    obs, reward, terminated, truncated, _ = ours
+    up_obs, up_reward, up_done, _ = theirs
+    np.testing.assert_array_equal(obs, np.asarray(up_obs, np.float64).astype(np.float32),
+                                  err_msg=where)
+    assert reward == pytest.approx(float(up_reward), rel=1e-9, abs=1e-9), where
+    assert terminated is False, where
+    assert truncated == bool(up_done), where
+
+
+def _nv_actions(rng, n, high):
+    a = rng.uniform(0, high, size=n)
+    a[rng.random(n) < 0.2] = 0.0        # shortages
+    a[rng.random(n) < 0.1] = high       # the cap
+    return a.astype(np.float32)
+
+
+def _run_newsvendor(UpNV, seed, kwargs, episodes=EPISODES):
+    up = UpNV(**{k: v for k, v in kwargs.items() if k != "purchase_cost"})
+    np.random.seed(seed)
+    ours = NewsvendorEnv(**kwargs)
+    rng = np.random.default_rng(1000 + seed)
+    for ep in range(episodes):
+        up_obs = up.reset()
+        obs, _ = ours.reset(seed=seed if ep == 0 else None)
+        np.testing.assert_array_equal(obs, up_obs.astype(np.float32))
+        actions = _nv_actions(rng, up.step_limit, ours.action_space.high[0])
+        for t, a in enumerate(actions):
+            where = f"seed {seed} episode {ep} step {t}"
+            theirs = up.step(float(a))  # numpy 2: upstream needs a scalar
+            _assert_step(ours.step(a), theirs, where)
+        assert theirs[2] and not ours._running
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7])
+def test_newsvendor_matches_upstream(upstream, seed):
+    _run_newsvendor(upstream[0], seed, {})
+
+
+def test_newsvendor_custom_kwargs_match_upstream(upstream):
+    kwargs = dict(lead_time=3, max_inventory=900, max_order_quantity=500, step_limit=17,
+                  p_max=60, h_max=2, k_max=4, mu_max=120, gamma=0.9)
+    _run_newsvendor(upstream[0], 3, kwargs)
+    env = NewsvendorEnv(**kwargs)
+    assert env.observation_space.shape == (8,)
+    assert env.action_space.high[0] == 500
+
+
+def _run_inventory(UpInv, seed, kwargs, episodes=EPISODES):
+    up = UpInv(**kwargs)  # seeds the global RNG with seed_int; reseed after construction
+    np.random.seed(seed)
+    ours = InvManagementEnv(**kwargs)
+    rng = np.random.default_rng(2000 + seed)
+    high = ours.action_space.high.astype(np.float64)
+    for ep in range(episodes):
+        up_obs = up.reset()
+        obs, _ = ours.reset(seed=seed if ep == 0 else None)
+        np.testing.assert_array_equal(obs, up_obs.astype(np.float32))
+        for t in range(ours.periods):
+            a = rng.uniform(0, high)
+            if rng.random() < 0.2:
+                a = np.floor(a)                      # integer requests
+            a[rng.random(a.shape) < 0.15] = 0.0      # stock-outs upstream the chain
+            a = np.where(rng.random(a.shape) < 0.1, high, a).astype(np.float32)
+            where = f"seed {seed} episode {ep} period {t}"
+            theirs = up.step(a.copy())
+            _assert_step(ours.step(a), theirs, where)
+        assert theirs[2] and not ours._running
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7])
+def test_inventory_matches_upstream(upstream, seed):
+    _run_inventory(upstream[1], seed, {})
+
+
+def test_inventory_custom_kwargs_match_upstream(upstream):
+    kwargs = dict(periods=12, I0=[50, 60], p=3.0, r=[1.0, 0.8, 0.4], k=[0.2, 0.1, 0.05],
+                  h=[0.2, 0.1], c=[40, 30], L=[2, 4], dist_param={"mu": 15}, alpha=0.9)
+    _run_inventory(upstream[1], 5, kwargs)
+    env = InvManagementEnv(**kwargs)
+    assert env.observation_space.shape == (2 * 5,)
+
+
+@pytest.mark.parametrize("dist, dist_param", [(2, {"n": 40, "p": 0.5}),
+                                              (3, {"low": 0, "high": 45})])
+def test_inventory_other_distributions_match_upstream(upstream, dist, dist_param):
+    _run_inventory(upstream[1], 11, dict(dist=dist, dist_param=dist_param), episodes=2)
+
+
+def test_inventory_user_demand_matches_upstream(upstream):
+    demand = np.random.default_rng(3).poisson(25, size=30).astype(float)
+    _run_inventory(upstream[1], 0, dict(dist=5, user_D=demand), episodes=2)
+    env = InvManagementEnv(dist=5, user_D=demand)
+    env.reset(seed=0)
+    for t in range(30):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert info["demand"] == demand[t]
+
+
+# --------------------------------------------------------------------------------------------
+# our own behaviour
+def test_default_spaces_and_episode_lengths():
+    nv, inv = NewsvendorEnv(), InvManagementEnv()
+    assert nv.observation_space.shape == (10,) and nv.observation_space.dtype == np.float32
+    assert nv.action_space.shape == (1,) and nv.action_space.dtype == np.float32
+    assert nv.action_space.low[0] == 0 and nv.action_space.high[0] == 2000
+    assert inv.observation_space.shape == (33,) and inv.observation_space.dtype == np.float32
+    np.testing.assert_array_equal(inv.action_space.high, [100, 90, 80])
+    for env, T in ((nv, 40), (inv, 30)):
+        obs, _ = env.reset(seed=4)
+        for t in range(T):
+            assert env.observation_space.contains(obs)
+            obs, r, terminated, truncated, _ = env.step(env.action_space.high)
+            assert np.isfinite(r) and terminated is False
+            assert truncated == (t == T - 1)
+        assert env.observation_space.contains(obs)
+
+
+def test_inventory_observation_layout():
+    env = InvManagementEnv()
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, [100, 100, 200] + [0] * 30)
+    orders = [[10.9, 20, 30], [1, 2, 3]]
+    for a in orders:
+        obs, *_ = env.step(np.array(a, np.float32))
+    # period-major, right-aligned, truncated to integers
+    np.testing.assert_array_equal(obs[-6:], [10, 20, 30, 1, 2, 3])
+    assert not obs[3:-6].any()
+    for _ in range(12):
+        obs, *_ = env.step(np.array([7, 8, 9], np.float32))
+    np.testing.assert_array_equal(obs[3:], [7, 8, 9] * 10)
+
+
+def test_reset_seed_is_deterministic_and_none_continues():
+    for cls in (NewsvendorEnv, InvManagementEnv):
+        a, b = cls(), cls()
+        a.reset(seed=5)
+        b.reset(seed=5)
+        for _ in range(5):
+            act = a.action_space.sample()
+            ra, rb = a.step(act), b.step(act)
+            np.testing.assert_array_equal(ra[0], rb[0])
+            assert ra[1] == rb[1]
+        o1, _ = a.reset(seed=6)
+        o2, _ = a.reset()          # continues the stream: a new episode
+        o3, _ = b.reset(seed=6)
+        np.testing.assert_array_equal(o1, o3)
+        if cls is NewsvendorEnv:
+            assert not np.array_equal(o1, o2)
+    big = NewsvendorEnv()
+    big.reset(seed=2**40)  # beyond RandomState's legacy range: still works, deterministically
+    big2 = NewsvendorEnv()
+    np.testing.assert_array_equal(big.reset(seed=2**40)[0], big2.reset(seed=2**40)[0])
+
+
+def test_inventory_seed_int_seeds_first_unseeded_reset():
+    a, b = InvManagementEnv(seed_int=3), InvManagementEnv()
+    a.reset()
+    b.reset(seed=3)
+    for _ in range(10):
+        assert a.step([20, 20, 20])[1] == b.step([20, 20, 20])[1]
+
+
+def test_newsvendor_purchase_cost_options():
+    kw = dict(lead_time=1, gamma=0.8)
+    orgym, textbook = NewsvendorEnv(**kw), NewsvendorEnv(purchase_cost="textbook", **kw)
+    obs, _ = orgym.reset(seed=2)
+    obs_t, _ = textbook.reset(seed=2)
+    np.testing.assert_array_equal(obs, obs_t)
+    price, cost, h, k, mu = orgym.price, orgym.cost, orgym.h, orgym.k, orgym.mu
+    on_hand, seen_excess = 0.0, False
+    for t in range(40):
+        a = np.array([mu * (0.5 + 1.5 * (t % 3 == 0))], np.float32)
+        _, r_o, *_, info = orgym.step(a)
+        _, r_t, *_, info_t = textbook.step(a)
+        assert info == info_t
+        d, q = info["demand"], info["order_quantity"]
+        excess, short = max(0.0, on_hand - d), max(0.0, d - on_hand)
+        base = min(on_hand, d) * price - excess * h - short * k
+        assert r_o == pytest.approx(base - excess * cost * q * 0.8, rel=1e-12, abs=1e-9)
+        assert r_t == pytest.approx(base - cost * q * 0.8, rel=1e-12, abs=1e-9)
+        seen_excess |= excess > 1 and q > 0
+        on_hand = q
+    assert seen_excess  # the two formulas were told apart at least once
+
+
+def test_newsvendor_zero_lead_time_sells_the_order_now():
+    env = NewsvendorEnv(lead_time=0)  # upstream crashes here (IndexError)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (5,)
+    _, r, *_, info = env.step([50.0])
+    d = info["demand"]
+    assert info["units_sold"] == min(50.0, d)
+
+
+def test_clipping_and_caps():
+    env = NewsvendorEnv()
+    env.reset(seed=0)
+    *_, info = env.step([5000.0])
+    assert info["order_quantity"] == 2000  # clipped to the action box
+    env.step([2000.0])
+    *_, info = env.step([2000.0])
+    assert info["order_quantity"] == 0     # pipeline holds max_inventory
+    *_, info = env.step([-3.0])
+    assert info["order_quantity"] == 0
+    inv = InvManagementEnv()
+    inv.reset(seed=0)
+    obs, *_ = inv.step([500.0, -1.0, 80.0])
+    np.testing.assert_array_equal(obs[-3:], [100, 0, 80])
+
+
+def test_step_after_end_and_before_reset_raise():
+    for cls, T in ((NewsvendorEnv, 40), (InvManagementEnv, 30)):
+        env = cls()
+        with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+            env.step(env.action_space.low)
+        env.reset(seed=0)
+        for _ in range(T):
+            env.step(env.action_space.low)
+        with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+            env.step(env.action_space.low)
+        env.reset()
+        env.step(env.action_space.low)
+
+
+def test_bad_actions():
+    env = NewsvendorEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step([np.nan])
+    inv = InvManagementEnv()
+    inv.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        inv.step([1.0, 2.0])
+
+
+@pytest.mark.parametrize("cls, kwargs, exc, match", [
+    (NewsvendorEnv, {"lead_tme": 3}, TypeError, r"'lead_tme'.*did you mean 'lead_time'.*valid kwargs: .*step_limit"),
+    (NewsvendorEnv, {"purchase_cost": "free"}, ValueError, "purchase_cost"),
+    (NewsvendorEnv, {"step_limit": 0}, ValueError, "step_limit"),
+    (NewsvendorEnv, {"lead_time": 2.5}, ValueError, "lead_time"),
+    (NewsvendorEnv, {"gamma": 1.5}, ValueError, "gamma"),
+    (NewsvendorEnv, {"p_max": "100"}, TypeError, "p_max"),
+    (NewsvendorEnv, {"env_config": {"bogus": 1}}, TypeError, r"'bogus'.*valid kwargs"),
+    (InvManagementEnv, {"seed": 3}, TypeError, r"'seed'.*valid kwargs: .*seed_int"),
+    (InvManagementEnv, {"r": [1, 2]}, ValueError, r"r must have 4 entries"),
+    (InvManagementEnv, {"L": [3, 5]}, ValueError, r"L must have 3 entries"),
+    (InvManagementEnv, {"I0": [100, -1, 200]}, ValueError, r"I0\[1\]"),
+    (InvManagementEnv, {"c": [100, 0, 80]}, ValueError, r"c\[1\]"),
+    (InvManagementEnv, {"alpha": 0}, ValueError, "alpha"),
+    (InvManagementEnv, {"dist": 7}, ValueError, "dist must be one of"),
+    (InvManagementEnv, {"dist": 2}, ValueError, r"dist_param"),
+    (InvManagementEnv, {"dist_param": {"lam": 3}}, TypeError, r"'lam'.*valid keys: mu, loc"),
+    (InvManagementEnv, {"dist": 5}, ValueError, "user_D"),
+    (InvManagementEnv, {"dist": 5, "user_D": [1, 2]}, ValueError, "user_D must have 30"),
+    (InvManagementEnv, {"user_D": [1] * 30}, ValueError, "only used with dist=5"),
+    (InvManagementEnv, {"backlog": True}, ValueError, "InvManagement-v0"),
+    (InvManagementEnv, {"periods": "30"}, TypeError, "periods"),
+])
+def test_bad_kwargs_name_the_problem(cls, kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        cls(**kwargs)
+
+
+def test_env_config_like_orgym():
+    env = InvManagementEnv(env_config={"periods": 10.0, "I0": [5, 5, 5], "dist_param": {"mu": 3}})
+    assert env.periods == 10 and env.dist_param["mu"] == 3
+    assert env.observation_space.contains(env.reset(seed=0)[0])
+    nv = NewsvendorEnv(step_limit=10, env_config={"step_limit": 12})
+    assert nv.step_limit == 12  # env_config wins, as in or-gym
+
+
+@pytest.mark.parametrize("cls", [NewsvendorEnv, InvManagementEnv])
+def test_gymnasium_check_env(cls):
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(cls(), skip_render_check=True)
+    # the only advice allowed: gymnasium's generic "normalize the action space" note
+    others = [str(w.message) for w in caught if "symmetric and normalized" not in str(w.message)]
+    assert not others
+
+
+# --------------------------------------------------------------------------------------------
+# the plugin as aactool sees it
+PAPER = dict(k_max=5, epoch_steps=500, batch_size=128, population=20, warmup_steps=10_000)
+
+
+def test_domain_objects_have_paper_defaults():
+    nv, inv = aac_orgym.newsvendor, aac_orgym.inventory
+    assert nv.defaults == DomainDefaults(**PAPER, eval_episodes=3, reward_scale=1e-4)
+    assert inv.defaults == DomainDefaults(**PAPER, eval_episodes=3, reward_scale=1.0)
+    assert isinstance(nv.make(), NewsvendorEnv)
+    env = inv.make(periods=5)
+    assert isinstance(env, InvManagementEnv) and env.periods == 5
+    with pytest.raises(DomainError, match="valid kwargs"):
+        nv.make(bogus=1)
+    with pytest.raises(DomainError, match="step_limit"):
+        nv.make(step_limit=-1)
+
+
+def test_entry_points_load_the_domains():
+    from aactool.domains import discover
+
+    try:
+        metadata.distribution("aac-orgym")
+    except metadata.PackageNotFoundError:
+        pytest.skip("aac-orgym is not pip-installed")
+    eps = [ep for ep in metadata.entry_points(group="aactool.domains")
+           if ep.value.startswith("aac_orgym:")]
+    assert sorted(ep.name for ep in eps) == ["inventory", "newsvendor"]
+    infos = {i.name: i for i in discover(eps)}
+    assert infos["newsvendor"].status == "ok" and infos["inventory"].status == "ok"
+    assert infos["newsvendor"].domain.make_env is NewsvendorEnv
+    assert infos["inventory"].distribution == "aac-orgym"
+
+
+def test_persistence_wrapper_runs_whole_episodes():
+    from aactool.envs import PersistenceWrapper, check_spaces
+
+    for domain, T in ((aac_orgym.newsvendor, 40), (aac_orgym.inventory, 30)):
+        env = domain.make()
+        check_spaces(env)
+        wrapped = PersistenceWrapper(env, k_max=5, k=3, reward_scale=domain.defaults.reward_scale)
+        wrapped.reset(seed=0)
+        steps, done = 0, False
+        while not done:
+            _, rewards, terminated, truncated, info = wrapped.step(wrapped.action_space.sample())
+            assert rewards.shape == (5,) and not terminated
+            steps += info["n_steps"]
+            done = truncated
+        assert steps == T

@@ -1,0 +1,247 @@
+"""The batched engine against a straightforward per-member nn.Module + torch.optim.Adam SAC."""
+from __future__ import annotations
+
+import copy
+import math
+
+import pytest
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from aactool.learner import Batch, LearnerConfig, PopulationLearner
+
+OBS, ACT, K, B, H = 5, 2, 4, 16, 32
+
+
+class RefActor(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(OBS, H), nn.ReLU(), nn.Linear(H, H), nn.ReLU(), nn.Linear(H, 2 * ACT))
+
+    def sample(self, obs, eps):
+        mu, log_std = self.net(obs).chunk(2, -1)
+        log_std = log_std.clamp(-10, 2)
+        std = log_std.exp()
+        u = mu + std * eps
+        dist = torch.distributions.Normal(mu, std)
+        logp = dist.log_prob(u).sum(-1) - torch.log(1 - torch.tanh(u) ** 2 + 1e-12).sum(-1) * 0
+        # exact tanh correction, stable form (identical maths to log(1 - tanh^2))
+        logp = logp - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)
+        return torch.tanh(u), logp
+
+
+def ref_critic():
+    return nn.Sequential(nn.Linear(OBS + ACT, H), nn.ReLU(), nn.Linear(H, H), nn.ReLU(), nn.Linear(H, 1))
+
+
+def load_linear_stack(seq: nn.Sequential, layers):
+    """Copy engine layer views (W [in, out], b [1, out]) for one network into nn.Linear modules."""
+    lin = [m for m in seq if isinstance(m, nn.Linear)]
+    with torch.no_grad():
+        for m, (w, b) in zip(lin, layers):
+            m.weight.copy_(w.T)
+            m.bias.copy_(b.reshape(-1))
+
+
+class RefMember:
+    def __init__(self, engine: PopulationLearner, i: int, sr: bool):
+        self.actor = RefActor()
+        load_linear_stack(self.actor.net, [(w[i], b[i]) for w, b in engine.actor_layout.layers(engine.actor)])
+        self.q = [ref_critic(), ref_critic()]
+        layers = engine.critic_layout.layers(engine.critic)  # [2P, ...]
+        for c in range(2):
+            load_linear_stack(self.q[c], [(w[2 * i + c], b[2 * i + c]) for w, b in layers])
+        self.log_alpha = torch.tensor([math.log(0.1)], requires_grad=True)
+        self.aopt = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
+        self.copt = torch.optim.Adam([p for q in self.q for p in q.parameters()], lr=3e-4)
+        self.alopt = torch.optim.Adam([self.log_alpha], lr=1e-4, betas=(0.5, 0.999))
+        self.gamma = float(engine.gamma[i])
+        self.H = float(engine.target_entropy[i])
+        self.sr = sr
+        self.anchor = None
+
+    def start_step(self):
+        if self.sr:
+            self.anchor = copy.deepcopy(self.q)
+
+    def Q(self, qs, obs, act):
+        x = torch.cat([obs, act], -1)
+        return [q(x).squeeze(-1) for q in qs]
+
+    def critic_update(self, b: Batch, eps):
+        with torch.no_grad():
+            a2, logp2 = self.actor.sample(b.next_obs, eps)
+        q_next = self.Q(self.q, b.next_obs, a2)
+        with torch.no_grad():
+            disc = torch.tensor([self.gamma ** j for j in range(K)])
+            y = (b.reward * disc).sum(-1) + self.gamma ** b.n_steps * (1 - b.terminated) * (
+                torch.min(q_next[0], q_next[1]).detach() - self.log_alpha.exp() * logp2)
+        q_sa = self.Q(self.q, b.obs, b.action)
+        loss = sum(F.mse_loss(q, y) for q in q_sa)
+        if self.sr:
+            with torch.no_grad():
+                qa = self.Q(self.anchor, b.next_obs, a2)
+            loss = loss + sum(F.mse_loss(qn, qan) for qn, qan in zip(q_next, qa))
+        self.copt.zero_grad()
+        loss.backward()
+        self.copt.step()
+
+    def actor_update(self, obs, eps):
+        a, logp = self.actor.sample(obs, eps)
+        q = self.Q(self.q, obs, a)
+        loss = (self.log_alpha.exp().detach() * logp - torch.min(q[0], q[1])).mean()
+        self.aopt.zero_grad()
+        loss.backward()
+        self.aopt.step()
+        aloss = -(self.log_alpha * (logp.detach() + self.H)).mean()
+        self.alopt.zero_grad()
+        aloss.backward()
+        self.alopt.step()
+
+
+def make_sampler(P, record, gen):
+    def sample(idx):
+        A = P if idx is None else len(idx)
+        n = torch.randint(1, K + 1, (A, B), generator=gen).float()
+        rew = torch.randn(A, B, K, generator=gen)
+        rew = rew * (torch.arange(K)[None, None, :] < n[..., None])  # zero past n
+        b = Batch(torch.randn(A, B, OBS, generator=gen), torch.rand(A, B, ACT, generator=gen) * 2 - 1,
+                  rew, n, (torch.rand(A, B, generator=gen) < 0.2).float(), torch.randn(A, B, OBS, generator=gen))
+        record.append((idx, b))
+        return b
+    return sample
+
+
+def run_engine_and_reference(sr_anchor: str, c, a, steps=2):
+    P = len(c)
+    eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H, sr_anchor=sr_anchor), seed=3)
+    gammas = [1 - math.exp(g) for g in (-2.0, -4.5, -1.0, -6.0)][:P]
+    eng.set_hparams(gammas, [-ACT * h for h in (0.5, 1.0, 1.75, 0.25)][:P])
+    refs = [RefMember(eng, i, sr=sr_anchor == "step") for i in range(P)]
+    record, noise = [], []
+    orig_noise = eng._noise
+
+    def rec_noise(idx, Bsz, gen):
+        e = orig_noise(idx, Bsz, gen)
+        noise.append(e)
+        return e
+
+    eng._noise = rec_noise
+    gen = torch.Generator().manual_seed(11)
+    sampler = make_sampler(P, record, gen)
+    for _ in range(steps):
+        record.clear(), noise.clear()
+        eng.train_step(sampler, c, a, generator=torch.Generator().manual_seed(5))
+        for r in refs:
+            r.start_step()
+        n_critic_rounds = max(c)
+        for j, ((idx, b), e) in enumerate(zip(record, noise)):
+            rows = list(range(P)) if idx is None else idx.tolist()
+            for pos, i in enumerate(rows):
+                bi = Batch(*(t[pos] for t in b))
+                if j < n_critic_rounds:
+                    refs[i].critic_update(bi, e[pos])
+                else:
+                    refs[i].actor_update(bi.obs, e[pos])
+    return eng, refs
+
+
+def assert_match(eng, refs, tol=2e-5):
+    P = eng.P
+    alayers = eng.actor_layout.layers(eng.actor)
+    clayers = eng.critic_layout.layers(eng.critic)
+    for i, r in enumerate(refs):
+        lin = [m for m in r.actor.net if isinstance(m, nn.Linear)]
+        for m, (w, b) in zip(lin, alayers):
+            torch.testing.assert_close(w[i], m.weight.T, atol=tol, rtol=tol)
+            torch.testing.assert_close(b[i].reshape(-1), m.bias, atol=tol, rtol=tol)
+        for c in range(2):
+            lin = [m for m in r.q[c] if isinstance(m, nn.Linear)]
+            for m, (w, b) in zip(lin, clayers):
+                torch.testing.assert_close(w[2 * i + c], m.weight.T, atol=tol, rtol=tol)
+        torch.testing.assert_close(eng.log_alpha[i], r.log_alpha.detach(), atol=1e-6, rtol=1e-6)
+
+
+@pytest.mark.parametrize("sr_anchor", ["step", "none"])
+def test_engine_matches_per_member_reference(sr_anchor):
+    c, a = [3, 1, 2, 3], [1, 2, 0, 2]
+    eng, refs = run_engine_and_reference(sr_anchor, c, a, steps=2)
+    assert_match(eng, refs)
+    # and the updates did move the parameters (a test that cannot pass by doing nothing)
+    fresh = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H), seed=3)
+    assert not torch.allclose(fresh.critic, eng.critic)
+    assert not torch.allclose(fresh.actor[1], eng.actor[1])
+    assert torch.equal(fresh.actor[2], eng.actor[2])  # a_2 = 0: actor untouched
+
+
+def test_member_isolation_bit_for_bit():
+    eng = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H), seed=1)
+    before = {k: v.clone() for k, v in eng.state_dict().items()}
+    gen = torch.Generator().manual_seed(0)
+    eng.train_step(make_sampler(4, [], gen), [2, 0, 1, 0], [1, 0, 0, 0])
+    after = eng.state_dict()
+    for key in before:
+        if key in ("gamma", "target_entropy"):
+            continue
+        for j in (1, 3):  # members with zero counts
+            assert torch.equal(before[key][j], after[key][j]), key
+    assert not torch.equal(before["critic"][2], after["critic"][2])
+    assert torch.equal(before["actor"][2], after["actor"][2])
+    assert torch.equal(after["critic_opt.steps"][[0, 2]], torch.tensor([2.0, 1.0], dtype=torch.float64))
+
+
+def test_sr_term_nonzero_after_first_update_and_zero_without_anchor():
+    gen = torch.Generator().manual_seed(0)
+    eng = PopulationLearner(2, OBS, ACT, LearnerConfig(hidden=H, sr_anchor="step"), seed=1)
+    eng.train_step(make_sampler(2, [], gen), [1, 1], [0, 0])
+    assert torch.all(eng.last_metrics["sr_loss"] == 0)  # first update: anchor == online critics
+    eng.train_step(make_sampler(2, [], gen), [2, 2], [0, 0])
+    assert torch.all(eng.last_metrics["sr_loss"] > 0)  # second update of the step: drifted
+    eng2 = PopulationLearner(2, OBS, ACT, LearnerConfig(hidden=H, sr_anchor="none"), seed=1)
+    eng2.train_step(make_sampler(2, [], gen), [2, 2], [0, 0])
+    assert "sr_loss" not in eng2.last_metrics
+
+
+def test_td_target_by_hand():
+    eng = PopulationLearner(2, OBS, ACT, LearnerConfig(hidden=H), seed=0)
+    eng.set_hparams([0.9, 0.5], [-1.0, -1.0])
+    with torch.no_grad():
+        eng.log_alpha.fill_(math.log(0.2))
+    reward = torch.tensor([[[1.0, 2.0, 3.0, 0.0], [5.0, 0.0, 0.0, 0.0]],
+                           [[1.0, 1.0, 1.0, 1.0], [2.0, 4.0, 0.0, 0.0]]])  # [2, 2, 4]
+    n = torch.tensor([[3.0, 1.0], [4.0, 2.0]])
+    term = torch.tensor([[0.0, 1.0], [0.0, 0.0]])
+    batch = Batch(torch.zeros(2, 2, OBS), torch.zeros(2, 2, ACT), reward, n, term, torch.zeros(2, 2, OBS))
+    q_next = torch.tensor([[[10.0, 4.0], [12.0, 6.0]], [[1.0, 2.0], [0.5, 3.0]]])  # [A, 2 critics, B]
+    logp = torch.tensor([[1.0, 1.0], [-1.0, 2.0]])
+    y = eng.td_target(None, batch, q_next, logp)
+    expected = torch.tensor([
+        [1 + 0.9 * 2 + 0.81 * 3 + 0.9 ** 3 * (10 - 0.2 * 1), 5.0],  # terminated: no bootstrap
+        [1 + 0.5 + 0.25 + 0.125 + 0.5 ** 4 * (0.5 + 0.2), 2 + 0.5 * 4 + 0.25 * (2 - 0.4)],
+    ])
+    torch.testing.assert_close(y, expected)
+
+
+def test_copy_member_transfers_everything():
+    eng = PopulationLearner(3, OBS, ACT, LearnerConfig(hidden=H), seed=0)
+    gen = torch.Generator().manual_seed(0)
+    eng.train_step(make_sampler(3, [], gen), [1, 2, 0], [1, 1, 0])
+    eng.copy_member([2], [1])
+    s = eng.state_dict()
+    for key, v in s.items():
+        if key in ("gamma", "target_entropy"):
+            continue
+        assert torch.equal(v[2], v[1]), key
+
+
+def test_target_network_option_polyak():
+    eng = PopulationLearner(2, OBS, ACT, LearnerConfig(hidden=H, target_tau=0.5, target_delay=2), seed=0)
+    start = eng.target.clone()
+    gen = torch.Generator().manual_seed(0)
+    eng.train_step(make_sampler(2, [], gen), [1, 1], [0, 0])
+    assert torch.equal(eng.target, start)  # delay 2: not yet
+    critic_now = eng.critic.clone()
+    eng.train_step(make_sampler(2, [], gen), [1, 1], [0, 0])
+    torch.testing.assert_close(eng.target, start.lerp(eng.critic, 0.5))
+    assert not torch.equal(critic_now, eng.critic)
