@@ -5,16 +5,18 @@ All user errors are one red line with a hint and exit code 2 (usage/config) or 1
 """
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 import traceback
 from pathlib import Path
 from typing import Any, List, Optional
 
-import click
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from .errors import AacError, UsageError
 
@@ -230,11 +232,15 @@ def domains_list(ctx: typer.Context):
     table = Table(title="aactool domains")
     for col in ("name", "distribution", "version"):
         table.add_column(col, no_wrap=True)
-    table.add_column("status")
-    table.add_column("description", no_wrap=True, overflow="ellipsis", max_width=60)
+    # status and description may shrink: with every column no_wrap, Rich squeezed the status
+    # and version columns to zero width and cut names at 80 columns (e.g. piped output).
+    # Plugin-supplied text is escaped / plain Text so a '[' in it is not taken as markup.
+    table.add_column("status", overflow="fold")
+    table.add_column("description", max_width=60)
     for i in infos:
-        status = "[green]ok[/]" if i.status == "ok" else f"[red]{i.status}[/]"
-        table.add_row(i.name, i.distribution, i.version, status, i.domain.description if i.domain else "")
+        status = "[green]ok[/]" if i.status == "ok" else f"[red]{escape(i.status)}[/]"
+        desc = Text(i.domain.description if i.domain else "", no_wrap=True, overflow="ellipsis")
+        table.add_row(i.name, i.distribution, i.version, status, desc)
     console.print(table)
     console.print("also: gym:<gymnasium-id>, <module>:<callable>")
 
@@ -251,7 +257,7 @@ def domains_check(
     results = check_domain(dom, _env_kwargs(env_kwargs))
     failed = False
     for ok, msg in results:
-        console.print(("[green]PASS[/] " if ok else "[red]FAIL[/] ") + msg)
+        console.print(("[green]PASS[/] " if ok else "[red]FAIL[/] ") + escape(msg))
         failed |= not ok
     if failed:
         raise typer.Exit(1)
@@ -259,32 +265,61 @@ def domains_check(
 
 
 # ----------------------------------------------------------------------------- entry
+def _click_classes(name: str) -> tuple[type[BaseException], ...]:
+    """``name`` from every click typer may raise: its vendored copy (typer >= 0.2x, which does not
+    raise ``click``'s classes) and the ``click`` package (older typer). Neither import is required."""
+    found: list[type[BaseException]] = []
+    for modname in ("typer._click.exceptions", "click.exceptions", "typer.exceptions"):
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError:
+            continue
+        cls = getattr(mod, name, None)
+        if isinstance(cls, type) and cls not in found:
+            found.append(cls)
+    return tuple(found)
+
+
+_CLICK_ERROR = _click_classes("ClickException")
+_CLICK_EXIT = _click_classes("Exit")
+_CLICK_ABORT = _click_classes("Abort")
+
+
 def main(argv: list[str] | None = None) -> None:
-    args = sys.argv[1:] if argv is None else argv
+    args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args
     try:
-        app(args=args, standalone_mode=False, prog_name="aac")
+        rc = app(args=args, standalone_mode=False, prog_name="aac")
     except AacError as exc:
         if debug:
             traceback.print_exc()
-        msg = exc.message + (f"\n  hint: {exc.hint}" if exc.hint and False else "")
-        err_console.print(f"[red]error:[/] {exc.message}" + (f" [dim](hint: {exc.hint})[/]" if exc.hint else ""),
-                          soft_wrap=True)
+        err_console.print(f"[red]error:[/] {escape(exc.message)}"
+                          + (f" [dim](hint: {escape(exc.hint)})[/]" if exc.hint else ""), soft_wrap=True)
         sys.exit(exc.exit_code)
-    except click.exceptions.Exit as exc:
+    except _CLICK_EXIT as exc:
         sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
+    except _CLICK_ABORT:
         err_console.print("[red]aborted[/]")
         sys.exit(130)
-    except click.ClickException as exc:
+    except _CLICK_ERROR as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `aac`: typer has printed the help
+            text = exc.format_message()
+            if text.strip():
+                console.print(text, markup=False, highlight=False)
+            sys.exit(exc.exit_code)
         if debug:
             traceback.print_exc()
-        err_console.print(f"[red]error:[/] {exc.format_message()} [dim](hint: see `aac {' '.join(a for a in args[:1])} --help`)[/]",
-                          soft_wrap=True)
+        ctx = getattr(exc, "ctx", None)
+        where = ctx.command_path if ctx is not None else "aac"
+        err_console.print(f"[red]error:[/] {escape(exc.format_message())} "
+                          f"[dim](hint: see `{escape(where)} --help`)[/]", soft_wrap=True)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         err_console.print("[red]interrupted[/]")
         sys.exit(130)
+    # with standalone_mode=False, typer returns (not raises) the code of a `raise typer.Exit(n)`
+    if isinstance(rc, int) and not isinstance(rc, bool) and rc != 0:
+        sys.exit(rc)
 
 
 if __name__ == "__main__":

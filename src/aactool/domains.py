@@ -77,6 +77,9 @@ class Domain:
         except ValueError as exc:
             raise DomainError(f"domain {self.name!r}: bad env kwargs {kwargs}: {exc}",
                               "fix the value named above") from exc
+        except (ImportError, gym.error.DependencyNotInstalled) as exc:
+            raise DomainError(f"domain {self.name!r} needs a package that is not installed: {exc}",
+                              "install the missing dependency named above") from exc
         if not isinstance(env, gym.Env):
             raise DomainError(
                 f"domain {self.name!r} returned {type(env).__name__}, not a gymnasium.Env",
@@ -201,10 +204,18 @@ def resolve(name: str, plugins: list[PluginInfo] | None = None) -> Domain:
                 raise DomainError(f"domain {name!r} from {info.distribution} is broken: {info.status}",
                                   f"reinstall or fix the plugin distribution {info.distribution}")
             return info.domain
-    if ":" in name:
-        return _callable_domain(name)
     names = [i.name for i in infos]
     close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
+    if ":" in name:
+        try:
+            return _callable_domain(name)
+        except DomainError as exc:
+            if not close:
+                raise
+            # plugin names may contain ':' (dmc:walker-run): a typo in one is not a module path
+            raise DomainError(f"unknown domain {name!r}",
+                              f"did you mean {', '.join(close)}? (as <module>:<callable>: {exc.message})"
+                              ) from exc
     hint = (f"did you mean {', '.join(close)}? " if close else "") + (
         f"installed domains: {', '.join(names)}" if names else "no domain plugins are installed")
     hint += "; or use gym:<id> or <module>:<callable>"

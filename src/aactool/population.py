@@ -85,12 +85,19 @@ def mlp_forward(x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]
     return x
 
 
+_HAS_FUSED_ADAM = hasattr(torch, "_fused_adam_")
+
+
 class BatchedAdam:
     """Adam over a ``[P, n]`` parameter tensor with per-member lr and step counts.
 
     ``step(idx, grad)`` updates only rows ``idx``; other rows' parameters and moments are not
     touched (not even multiplied), so they stay bit-for-bit. Matches ``torch.optim.Adam``
     (no weight decay, no amsgrad) row by row.
+
+    Each member row is handed to torch's fused Adam kernel as its own tensor (a view, so no
+    gather/scatter), with its own step count: one pass over memory instead of the ~10 passes
+    of an op-by-op Adam, which matters because the optimizer is memory-bound here.
     """
 
     def __init__(self, param: torch.Tensor, lr: float | torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
@@ -98,24 +105,53 @@ class BatchedAdam:
         P = param.shape[0]
         self.exp_avg = torch.zeros_like(param)
         self.exp_avg_sq = torch.zeros_like(param)
-        self.steps = torch.zeros(P, dtype=torch.float64, device=param.device)
+        self.steps = torch.zeros(P, dtype=torch.float32, device=param.device)
         lr_t = torch.as_tensor(lr, dtype=torch.float64, device=param.device)
         self.lr = lr_t.expand(P).clone() if lr_t.dim() == 0 else lr_t.clone()
         self.beta1, self.beta2 = betas
         self.eps = eps
+        self.fused = _HAS_FUSED_ADAM and param.dtype in (torch.float32, torch.float64)
+        self._rows = None
+
+    def _row_views(self):
+        # row views stay valid: every update is in place
+        if self._rows is None:
+            self._rows = (list(self.param.unbind(0)), list(self.exp_avg.unbind(0)),
+                          list(self.exp_avg_sq.unbind(0)), list(self.steps.unbind(0)))
+        return self._rows
 
     @torch.no_grad()
     def step(self, idx: torch.Tensor | None, grad: torch.Tensor) -> None:
         """Adam step on rows ``idx`` (None = all rows) with ``grad`` shaped ``[len(idx), n]``."""
+        if not self.fused:
+            return self._step_reference(idx, grad)
+        P = self.param.shape[0]
+        rows = list(range(P)) if idx is None else idx.tolist()
+        p_rows, m_rows, v_rows, s_rows = self._row_views()
+        g_rows = list(grad.unbind(0))
+        lrs = self.lr if idx is None else self.lr[idx]
+        groups = [(float(lrs[0]), list(range(len(rows))))] if bool((lrs == lrs[0]).all()) else [
+            (float(v), (lrs == v).nonzero().squeeze(-1).tolist()) for v in torch.unique(lrs)]
+        for lr, pos in groups:
+            sel = [rows[j] for j in pos]
+            steps = [s_rows[i] for i in sel]
+            torch._foreach_add_(steps, 1)
+            torch._fused_adam_([p_rows[i] for i in sel], [g_rows[j] for j in pos], [m_rows[i] for i in sel],
+                               [v_rows[i] for i in sel], [], steps, lr=lr, beta1=self.beta1, beta2=self.beta2,
+                               weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+
+    @torch.no_grad()
+    def _step_reference(self, idx: torch.Tensor | None, grad: torch.Tensor) -> None:
+        """Op-by-op Adam (used where the fused kernel is unavailable)."""
         b1, b2 = self.beta1, self.beta2
         shape = (-1,) + (1,) * (self.param.dim() - 1)
         if idx is None:
             self.steps += 1
-            t = self.steps
+            t = self.steps.double()
             m, v, p = self.exp_avg, self.exp_avg_sq, self.param
         else:
-            t = self.steps[idx] + 1
-            self.steps[idx] = t
+            self.steps[idx] += 1
+            t = self.steps[idx].double()
             m, v, p = self.exp_avg[idx], self.exp_avg_sq[idx], self.param[idx]
         m.lerp_(grad, 1 - b1)
         v.mul_(b2).addcmul_(grad, grad, value=1 - b2)

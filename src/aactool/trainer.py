@@ -358,7 +358,8 @@ class Trainer:
             "gamma": [gamma_of(h["g"]) for h in self._hparams_before_evolution],
         }
 
-    def run(self, resume: bool = False) -> dict[str, Any]:
+    def run(self, resume: bool = False, stop_after_epoch: int | None = None) -> dict[str, Any]:
+        """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs)."""
         cfg = self.cfg
         old_handlers = self._install_signal_handlers()
         self._last_ckpt_time = time.monotonic()
@@ -420,6 +421,11 @@ class Trainer:
                 if self.cb.on_epoch:
                     self.cb.on_epoch(record)
                 last_record = record
+                if stop_after_epoch is not None and self.state.epoch >= stop_after_epoch:
+                    if self.state.epoch < self.epochs:
+                        self.save_checkpoint()
+                        ckpt.write_run_json(self.run_dir, status="stopped")
+                        return last_record
             ckpt.write_run_json(self.run_dir, status="finished")
             return last_record
         finally:

@@ -188,7 +188,7 @@ def test_member_isolation_bit_for_bit():
             assert torch.equal(before[key][j], after[key][j]), key
     assert not torch.equal(before["critic"][2], after["critic"][2])
     assert torch.equal(before["actor"][2], after["actor"][2])
-    assert torch.equal(after["critic_opt.steps"][[0, 2]], torch.tensor([2.0, 1.0], dtype=torch.float64))
+    assert torch.equal(after["critic_opt.steps"][[0, 2]], torch.tensor([2.0, 1.0]))
 
 
 def test_sr_term_nonzero_after_first_update_and_zero_without_anchor():
@@ -245,3 +245,31 @@ def test_target_network_option_polyak():
     eng.train_step(make_sampler(2, [], gen), [1, 1], [0, 0])
     torch.testing.assert_close(eng.target, start.lerp(eng.critic, 0.5))
     assert not torch.equal(critic_now, eng.critic)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_batched_adam_matches_torch_adam_per_row_with_per_member_lr(fused):
+    from aactool.population import BatchedAdam
+    torch.manual_seed(0)
+    P, n = 4, 7
+    param = torch.randn(P, n)
+    lrs = torch.tensor([1e-3, 3e-4, 1e-3, 5e-2])
+    opt = BatchedAdam(param, lrs, betas=(0.5, 0.999))
+    opt.fused = opt.fused and fused
+    rows = [torch.nn.Parameter(param[i].clone()) for i in range(P)]
+    refs = [torch.optim.Adam([rows[i]], lr=float(lrs[i]), betas=(0.5, 0.999)) for i in range(P)]
+    for t in range(5):
+        idx = torch.tensor([0, 2, 3]) if t % 2 else None
+        active = [0, 2, 3] if t % 2 else [0, 1, 2, 3]
+        before = param[1].clone(), opt.exp_avg[1].clone(), opt.exp_avg_sq[1].clone()
+        grad = torch.randn(len(active), n)
+        opt.step(idx, grad)
+        for j, i in enumerate(active):
+            rows[i].grad = grad[j].clone()
+            refs[i].step()
+        if 1 not in active:  # member 1 sat this step out: bit for bit unchanged
+            assert torch.equal(param[1], before[0]) and torch.equal(opt.exp_avg[1], before[1])
+            assert torch.equal(opt.exp_avg_sq[1], before[2])
+    for i in range(P):
+        torch.testing.assert_close(param[i], rows[i].detach(), atol=1e-6, rtol=1e-6)
+    assert opt.steps.tolist() == [5, 3, 5, 5]

@@ -1,0 +1,26 @@
+"""aactool example plugin: registers the ``lot-sizing`` domain.
+
+The entry point ``lot-sizing = "aac_lotsizing:domain"`` (group ``aactool.domains``, see
+pyproject.toml) points at the :class:`aactool.domains.Domain` below. aactool loads it lazily
+and only when asked, so keep module import cheap and side-effect free.
+"""
+from __future__ import annotations
+
+from aactool.domains import Domain, DomainDefaults
+
+from .env import LotSizingEnv
+
+__version__ = "0.1.0"
+__all__ = ["LotSizingEnv", "domain"]
+
+domain = Domain(
+    name="lot-sizing",
+    description="Single-item stochastic lot sizing: seasonal Poisson demand, setup cost, "
+                "lost sales, 52 weekly periods (aactool example plugin)",
+    # any callable returning a gymnasium.Env; `--env-kwargs horizon=26` reaches it as kwargs
+    make_env=LotSizingEnv,
+    # training defaults for this domain; users override them with --set / --config
+    defaults=DomainDefaults(k_max=4, epoch_steps=520, batch_size=128, eval_episodes=3,
+                            reward_scale=0.01, population=8, warmup_steps=2_000),
+    env_kwargs={},  # defaults merged under the user's --env-kwargs
+)

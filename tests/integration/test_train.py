@@ -1,0 +1,122 @@
+"""End-to-end training with tiny settings: run directory, resume equivalence, kill during save."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+import aactool
+from aactool import checkpoint as ckpt
+from aactool.api import build_config
+from aactool.domains import resolve
+from aactool.errors import RunDirError
+from aactool.trainer import Trainer, write_config
+
+TINY = {
+    "domain": "gym:Pendulum-v1", "population": 3, "total_steps": 3 * 60, "epoch_steps": 20,
+    "warmup_steps": 90, "hidden": 32, "eval_episodes": 1, "batch_size": 32, "k_max": 3,
+    "search_space": {"c": {"max": 2}, "a": {"max": 2}}, "device": "cpu", "seed": 7,
+}
+
+VOLATILE = ("wall_time", "epoch_seconds")
+
+
+def _metrics(run_dir: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / ckpt.METRICS).read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+
+
+def _trainer(run_dir: Path, **over) -> Trainer:
+    cfg, domain = build_config([{**TINY, **over}])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(run_dir, cfg)
+    ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
+    return Trainer(cfg, domain, run_dir)
+
+
+def test_run_directory_has_everything(tmp_path):
+    run = aactool.train({**TINY, "runs_root": str(tmp_path / "runs")})
+    files = {p.name for p in run.path.iterdir()}
+    assert {"config.yaml", "metrics.jsonl", "checkpoint.pt", "final.pt", "run.json"} <= files
+    assert (tmp_path / "runs" / "latest").resolve() == run.path.resolve()
+    m = run.metrics()
+    assert [r["epoch"] for r in m] == [1, 2, 3]
+    assert m[-1]["steps"] == 180 and m[-1]["raw_steps"] >= 180
+    assert len(m[0]["fitness"]) == 3 and len(m[0]["hparams"]) == 3
+    final = run.final()
+    assert final["actor"].shape[0] == 3 and final["domain"] == "gym:Pendulum-v1"
+    # the resolved config is written and round-trips
+    assert run.config.population == 3 and run.config.epoch_steps == 20
+
+
+def test_resume_is_bit_for_bit(tmp_path):
+    full = _trainer(tmp_path / "full")
+    full.run()
+    staged = _trainer(tmp_path / "staged")
+    staged.run(stop_after_epoch=1)
+    assert len(_metrics(tmp_path / "staged")) == 1
+    resumed = _trainer(tmp_path / "staged")  # a fresh process' view: new objects, same dir
+    resumed.run(resume=True)
+    assert _metrics(tmp_path / "staged") == _metrics(tmp_path / "full")
+    a, b = full.learner.state_dict(), resumed.learner.state_dict()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert full.buffer.size == resumed.buffer.size
+    assert torch.equal(full.buffer.obs[: full.buffer.size], resumed.buffer.obs[: resumed.buffer.size])
+
+
+def test_resume_refuses_other_domain(tmp_path):
+    t = _trainer(tmp_path / "r")
+    t.run(stop_after_epoch=1)
+    other = _trainer(tmp_path / "r", domain="gym:MountainCarContinuous-v0")
+    with pytest.raises(RunDirError, match="domain"):
+        other.run(resume=True)
+
+
+def test_truncated_checkpoint_is_a_clear_error(tmp_path):
+    t = _trainer(tmp_path / "r")
+    t.run(stop_after_epoch=1)
+    path = tmp_path / "r" / ckpt.CHECKPOINT
+    path.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(RunDirError, match="truncated or corrupt"):
+        ckpt.load_state(path, "checkpoint")
+
+
+def test_kill_during_save_leaves_loadable_checkpoint(tmp_path):
+    """SIGKILL a process that saves checkpoints in a tight loop; the file always loads."""
+    target = tmp_path / "ck.pt"
+    code = textwrap.dedent(f"""
+        import torch
+        from aactool.checkpoint import atomic_torch_save, FORMAT_VERSION
+        i = 0
+        while True:
+            atomic_torch_save(__import__('pathlib').Path({str(target)!r}),
+                              {{"format_version": FORMAT_VERSION, "i": i, "x": torch.full((400_000,), float(i))}})
+            i += 1
+    """)
+    import random
+    rnd = random.Random(0)
+    for _ in range(4):
+        before = target.stat().st_mtime_ns if target.exists() else None
+        proc = subprocess.Popen([sys.executable, "-c", code])
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait until this writer has replaced the file once
+            if target.exists() and target.stat().st_mtime_ns != before:
+                break
+            time.sleep(0.01)
+        time.sleep(rnd.uniform(0.0, 0.3))  # then kill at a random point, mid-save or not
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        st = ckpt.load_state(target, "checkpoint")
+        assert torch.all(st["x"] == st["i"])
+    leftovers = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    # a killed writer may leave its temp file, but never a torn checkpoint
+    assert all(p.name.startswith(".ck.pt.") for p in leftovers)
