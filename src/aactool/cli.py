@@ -125,7 +125,8 @@ class _Display:
         self.task = None
         self._t0 = None
         self._s0 = None
-        self.callbacks = Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch)
+        self.callbacks = Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch,
+                                   on_message=self.on_message)
 
     def __enter__(self):
         if not self.quiet:
@@ -151,6 +152,9 @@ class _Display:
         el = now - self._t0
         rate = f"{(p.steps - self._s0) / el:.0f}" if el > 0 else "-"
         self.progress.update(self.task, completed=p.steps, epoch=p.epoch + 1, epochs=p.epochs, rate=rate)
+
+    def on_message(self, text: str) -> None:
+        (self.progress.console if self.progress is not None else console).print(f"[yellow]{text}[/]")
 
     def on_epoch(self, rec: dict) -> None:
         b = rec["best_member"]

@@ -114,6 +114,7 @@ class Trainer:
         self._eval_grid: EnvGrid | None = None
         self._obs = np.zeros((M, obs_dim), dtype=np.float32)
         self._stop_signal: int | None = None
+        self._diverged = np.zeros(M, dtype=bool)
         self.steps_per_epoch = cfg.epoch_steps
         self.total_train_steps = max(1, cfg.total_steps // M)
         self.epochs = max(1, math.ceil(self.total_train_steps / cfg.epoch_steps))
@@ -193,7 +194,20 @@ class Trainer:
         obs = torch.as_tensor(self._obs, device=self.learner.device).unsqueeze(1)  # [M, 1, O]
         eps = torch.randn(self.M, 1, self.act_dim, generator=self.torch_gen).to(self.learner.device)
         a, _ = self.learner.actor_sample(self.learner.actor, obs, eps)
-        return a.squeeze(1).cpu().numpy().astype(np.float64)
+        actions = a.squeeze(1).cpu().numpy().astype(np.float64)  # [M, act]
+        bad = ~np.isfinite(actions).all(axis=1)
+        if bad.any():
+            # a diverged member must not poison the shared buffer: it acts randomly until replaced
+            for i in np.flatnonzero(bad & ~self._diverged):
+                self._message(f"member {i} diverged (non-finite action) at step {self.state.steps}; "
+                              "it will be replaced by an elite copy at the end of the epoch")
+            self._diverged |= bad
+            actions[bad] = self.rng.uniform(-1, 1, size=(int(bad.sum()), self.act_dim))
+        return actions
+
+    def _message(self, text: str) -> None:
+        if self.cb.on_message:
+            self.cb.on_message(text)
 
     def warmup(self) -> None:
         """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max."""
@@ -231,7 +245,8 @@ class Trainer:
 
         def policy(obs: np.ndarray) -> np.ndarray:
             o = torch.as_tensor(obs, device=self.learner.device)
-            return self.learner.actor_mean(actor, o).cpu().numpy().astype(np.float64)
+            a = self.learner.actor_mean(actor, o).cpu().numpy().astype(np.float64)
+            return np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=-1.0)  # diverged members score -inf anyway
         return policy
 
     def evaluate(self) -> np.ndarray:
@@ -255,7 +270,7 @@ class Trainer:
         for key in ("critic_loss", "actor_loss"):
             if key in L.last_metrics:
                 bad |= ~torch.isfinite(L.last_metrics[key])
-        return bad.cpu().numpy()
+        return bad.cpu().numpy() | self._diverged
 
     def evolve(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         if not self.cfg.evolve:
@@ -274,6 +289,11 @@ class Trainer:
             for d, s in pairs:
                 self.state.hparams[d] = perturb_hparams(self.state.hparams[s], self.space, self.rng, self.fixed)
                 self.state.lineage[d] = self.state.lineage[s]
+                self._diverged[d] = False
+            # a replaced member's last losses belonged to its old weights
+            for key in ("critic_loss", "actor_loss"):
+                if key in self.learner.last_metrics:
+                    self.learner.last_metrics[key][torch.as_tensor(dst)] = 0.0
         return pairs
 
     # -- checkpoint / resume -----------------------------------------------------------
@@ -342,7 +362,7 @@ class Trainer:
 
     def _epoch_record(self, fitness, pairs, metrics, epoch_wall) -> dict[str, Any]:
         L = self.learner
-        lm = {k: v.detach().cpu().tolist() for k, v in metrics.items()}
+        lm = {k: [x if math.isfinite(x) else None for x in v.detach().cpu().tolist()] for k, v in metrics.items()}
         best = int(np.nanargmax(np.where(np.isfinite(fitness), fitness, -np.inf))) if len(fitness) else 0
         return {
             "epoch": self.state.epoch, "steps": self.state.steps, "raw_steps": self.state.raw_steps,
@@ -401,6 +421,9 @@ class Trainer:
                         f"{self.state.epoch} is intact",
                         f"resume with `aac train --resume {self.run_dir}`")
                 fitness = self.evaluate()
+                for i in np.flatnonzero(np.isneginf(fitness)):
+                    self._message(f"member {i} diverged (NaN/inf weights or losses) in epoch {self.state.epoch + 1}; "
+                                  "fitness -inf")
                 if not np.isfinite(fitness).any():
                     raise DivergenceError(
                         f"every member diverged (NaN/inf) in epoch {self.state.epoch}; the last good checkpoint "

@@ -1,0 +1,139 @@
+"""Faults: interrupts, NaN members, faulty envs, determinism, the memory guard."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from aactool import checkpoint as ckpt
+from aactool.api import build_config
+from aactool.errors import ConfigError, EnvFault
+from aactool.trainer import Callbacks, Trainer, write_config
+
+HERE = Path(__file__).parent
+BASE = {"population": 3, "total_steps": 3 * 40, "epoch_steps": 20, "warmup_steps": 60, "hidden": 16,
+        "eval_episodes": 1, "batch_size": 16, "k_max": 2, "device": "cpu", "seed": 1,
+        "search_space": {"c": {"max": 1}, "a": {"max": 1}}}
+
+
+def make(tmp_path, domain, cb=None, **over):
+    sys.path.insert(0, str(HERE))
+    cfg, dom = build_config([{**BASE, "domain": domain, **over}])
+    run_dir = tmp_path / "run"
+    run_dir.mkdir(exist_ok=True)
+    write_config(run_dir, cfg)
+    ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
+    return Trainer(cfg, dom, run_dir, cb)
+
+
+@pytest.mark.parametrize("factory, what", [
+    ("raises", "raised at step .*RuntimeError: simulator crashed"),
+    ("nan_obs", "non-finite observation at step"),
+    ("nan_reward", "non-finite reward at step"),
+    ("bad_shape", r"observation of shape \(6,\)"),
+])
+def test_faulty_env_names_domain_member_step(tmp_path, factory, what):
+    t = make(tmp_path, f"faulty_envs:{factory}", total_steps=3 * 200)
+    with pytest.raises(EnvFault, match=f"domain 'faulty_envs:{factory}': member \\d's env .*{what}"):
+        t.run()
+    # the epoch before the fault was checkpointed and is loadable
+    st = ckpt.load_state(tmp_path / "run" / ckpt.CHECKPOINT, "checkpoint")
+    assert st["epoch"] >= 1
+
+
+def test_nan_member_is_replaced_and_run_continues(tmp_path):
+    messages = []
+    holder = {}
+
+    def on_step(p):
+        if p.steps == 3 * 25:  # inside epoch 2
+            with torch.no_grad():
+                holder["t"].learner.actor[1].fill_(float("nan"))
+
+    t = make(tmp_path, "faulty_envs:ok", Callbacks(on_step=on_step, on_message=messages.append),
+             total_steps=3 * 60)
+    holder["t"] = t
+    t.run()
+    rows = [json.loads(x) for x in (tmp_path / "run" / ckpt.METRICS).read_text().splitlines()]
+    assert rows[1]["diverged"] == [1] and rows[1]["fitness"][1] is None
+    assert any(d["dst"] == 1 for d in rows[1]["lineage"])  # replaced by an elite copy
+    assert rows[2]["diverged"] == []
+    assert torch.isfinite(t.learner.actor).all()
+    assert any("member 1 diverged" in m for m in messages)
+    # the shared buffer was never poisoned
+    assert torch.isfinite(t.buffer.action[: t.buffer.size]).all()
+
+
+def test_all_members_diverged_is_a_clear_error(tmp_path):
+    from aactool.errors import DivergenceError
+    holder = {}
+
+    def on_step(p):
+        if p.steps == 3 * 25:
+            with torch.no_grad():
+                holder["t"].learner.actor.fill_(float("nan"))
+
+    t = make(tmp_path, "faulty_envs:ok", Callbacks(on_step=on_step), total_steps=3 * 60)
+    holder["t"] = t
+    with pytest.raises(DivergenceError, match="every member diverged"):
+        t.run()
+    assert ckpt.load_state(tmp_path / "run" / ckpt.CHECKPOINT, "checkpoint")["epoch"] == 1
+
+
+def test_same_seed_same_metrics(tmp_path):
+    def metrics(sub):
+        d = tmp_path / sub
+        d.mkdir()
+        t = make(d, "faulty_envs:ok")
+        t.run()
+        rows = [json.loads(x) for x in (d / "run" / ckpt.METRICS).read_text().splitlines()]
+        return [{k: v for k, v in r.items() if k not in ("wall_time", "epoch_seconds")} for r in rows]
+    assert metrics("a") == metrics("b")
+
+
+def test_buffer_memory_guard(tmp_path):
+    with pytest.raises(ConfigError, match="buffer_size .* GiB"):
+        make(tmp_path, "faulty_envs:ok", buffer_size=10**12)
+
+
+def test_sigint_checkpoints_and_resume_finishes(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:ok", "--quiet",
+           "--run-dir", str(run_dir), "--steps", str(3 * 2000), "--population", "3"]
+    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
+                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
+        cmd += ["--set", f"{k}={v}"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (run_dir / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (out, err)
+    assert "resume with `aac train --resume" in err and "Traceback" not in err
+    st = ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")
+    assert st["epoch"] >= 1
+    assert json.loads((run_dir / "run.json").read_text())["status"] == "interrupted"
+    # resume runs (we stop it again quickly: the point is that it loads and continues)
+    proc = subprocess.Popen([sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = st["epoch"]
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"] > first:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (out, err)
+    assert ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"] > first

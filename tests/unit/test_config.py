@@ -1,0 +1,109 @@
+"""Config validation: every bad field is rejected before any work, with a named message."""
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from aactool.api import build_config
+from aactool.config import (RunConfig, default_search_space, load_yaml, parse_assignments, parse_set_flags,
+                            resolve_config, validate_mapping)
+from aactool.errors import AacError, ConfigError
+
+DOMAIN = {"k_max": 5, "epoch_steps": 500, "batch_size": 128, "eval_episodes": 3, "reward_scale": 1.0,
+          "population": 20, "warmup_steps": 10000}
+
+
+def resolve(*layers):
+    return resolve_config([{"domain": "x"}, *layers], DOMAIN)
+
+
+def test_defaults_and_precedence():
+    cfg = resolve({"population": 8}, {"population": 6, "seed": 3})
+    assert cfg.population == 6 and cfg.seed == 3 and cfg.epoch_steps == 500 and cfg.k_max == 5
+    space = cfg.space()
+    assert (space["c"].min, space["c"].max, space["c"].delta) == (1, 40, 5)
+    assert space["k"].max == 5 and space["g"].min == -6.5 and space["h"].delta == 0.25
+
+
+def test_search_space_override_merges():
+    cfg = resolve({"search_space": {"c": {"max": 20}}}, {"search_space": {"c": {"delta": 2}}})
+    c = cfg.space()["c"]
+    assert (c.min, c.max, c.delta) == (1, 20, 2)
+
+
+@pytest.mark.parametrize("layer, match", [
+    ({"populaton": 4}, "unknown config key 'populaton'.*population"),
+    ({"population": 0}, "'population' must be >= 1, got 0"),
+    ({"population": "four"}, "'population' must be an integer, got 'four'"),
+    ({"population": True}, "must be an integer"),
+    ({"actor_lr": -1.0}, "'actor_lr' must be > 0"),
+    ({"algo": "ppo"}, "'algo' is 'ppo'"),
+    ({"precision": "fp16"}, "choose one of fp32, bf16"),
+    ({"search_space": {"c": {"min": 10, "max": 5}}}, "search range c: min 10.0 > max 5.0"),
+    ({"search_space": {"g": {"delta": 0}}}, "search range g: delta 0.0 must be > 0"),
+    ({"search_space": {"k": {"max": 9}}}, "k: max 9.0 exceeds k_max 5"),
+    ({"search_space": {"q": {"max": 9}}}, "unknown search_space key 'q'"),
+    ({"search_space": {"c": {"maxx": 9}}}, "unknown search_space.c key 'maxx'.*max"),
+    ({"k_max": 0}, "'k_max' must be >= 1, got 0"),
+    ({"fixed_hparams": {"k": 0}}, "fixed_hparams.k must be >= 1"),
+    ({"fixed_hparams": {"k": 2.5}}, "fixed_hparams.k must be an integer"),
+    ({"fixed_hparams": {"k": 9}}, "exceeds k_max"),
+    ({"elite_fraction": 0.9}, "elite_fraction"),
+    ({"total_steps": 5}, "fewer than one step per member"),
+    ({"env_kwargs": [1, 2]}, "'env_kwargs' must be a mapping"),
+    ({"target_tau": 2.0}, "target_tau"),
+])
+def test_bad_fields_are_named(layer, match):
+    with pytest.raises(ConfigError, match=match):
+        resolve(layer)
+
+
+def test_yaml_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("population: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML at line"):
+        load_yaml(bad)
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_yaml(tmp_path / "missing.yaml")
+    notmap = tmp_path / "list.yaml"
+    notmap.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="must be a mapping"):
+        load_yaml(notmap)
+    good = tmp_path / "good.yaml"
+    good.write_text("population: 6\nsearch_space:\n  c: {max: 10}\n")
+    assert load_yaml(good) == {"population": 6, "search_space": {"c": {"max": 10.0}}}
+
+
+def test_set_and_env_kwargs_parsing():
+    assert parse_set_flags(["population=4", "search_space.c.max=20", "sr_anchor=none"]) == {
+        "population": 4, "search_space": {"c": {"max": 20}}, "sr_anchor": "none"}
+    assert parse_assignments(["setpoint=100,reward_type=classic", "lead=[1, 2]"], "--env-kwargs") == {
+        "setpoint": 100, "reward_type": "classic", "lead": [1, 2]}
+    with pytest.raises(ConfigError, match="not key=value"):
+        parse_assignments(["setpoint"], "--env-kwargs")
+    with pytest.raises(ConfigError, match="not key=value"):
+        parse_set_flags(["population"])
+
+
+def test_preset_sac_resolves_to_literature_values():
+    cfg, _ = build_config([{"domain": "gym:Pendulum-v1", "algo": "sac"}])
+    assert cfg.population == 1 and not cfg.evolve and cfg.target_tau == 0.005 and cfg.target_delay == 2
+    assert cfg.warmup_steps == 1000 and cfg.fixed_hparams["k"] == 1 and cfg.fixed_hparams["c"] == 1
+    assert abs((1 - __import__("math").exp(cfg.fixed_hparams["g"])) - 0.99) < 1e-12
+
+
+mapping_values = st.one_of(st.none(), st.booleans(), st.integers(-5, 10**7), st.floats(allow_nan=True),
+                           st.text(max_size=8), st.lists(st.integers(), max_size=3),
+                           st.dictionaries(st.text(max_size=6), st.integers(), max_size=3))
+keys = st.one_of(st.sampled_from(sorted(RunConfig.__dataclass_fields__)), st.text(max_size=10))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(keys, mapping_values, max_size=6))
+def test_validator_accepts_or_raises_our_error(raw):
+    """Random mappings either validate or raise ConfigError — never anything else."""
+    try:
+        resolve_config([{"domain": "x"}, raw], DOMAIN)
+    except AacError as exc:
+        assert isinstance(exc, ConfigError)
+        assert exc.message and "\n" not in exc.message
