@@ -35,7 +35,7 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
         raise ConfigError("no domain given", "pass --domain NAME (see `aac domains`) or set domain: in the config")
     domain = resolve(name)
     algo = merged.get("algo", "aac")
-    cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain))
+    cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain, int(merged.get("seed", 0))))
     return cfg, domain
 
 

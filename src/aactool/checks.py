@@ -1,6 +1,7 @@
 """`aac domains check`: gymnasium's env checker plus the checks AAC itself needs."""
 from __future__ import annotations
 
+import re
 import warnings
 from typing import Any
 
@@ -31,7 +32,7 @@ def check_domain(domain: Domain, env_kwargs: dict[str, Any] | None = None, steps
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             check_env(env.unwrapped, skip_render_check=True)
-        notes = sorted({str(w.message).splitlines()[0][:120] for w in caught})
+        notes = sorted({re.sub(r"\x1b\[[0-9;]*m", "", str(w.message)).splitlines()[0][:120] for w in caught})
         results.append((True, "gymnasium check_env" + (f" (warnings: {'; '.join(notes)})" if notes else "")))
     except Exception as exc:
         results.append((False, f"gymnasium check_env: {type(exc).__name__}: {exc}"))

@@ -56,7 +56,9 @@ def train(
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML config file (overrides domain defaults)."),
     set_: Optional[List[str]] = typer.Option(None, "--set", help="key=value config override (repeatable; dotted keys like search_space.c.max=20)."),
     env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs (repeatable or comma-separated)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (first seed with --seeds)."),
+    seeds: int = typer.Option(1, "--seeds", help="Train this many independent seeds (seed, seed+1, ...) one after another."),
+    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help="k-SAC persistence schedule: incremental | sampled | delayed-sampled (Appendix B)."),
     device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda."),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 (autocast matmuls)."),
     run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
@@ -69,8 +71,8 @@ def train(
     from .config import load_yaml, parse_set_flags
     from . import checkpoint as ckpt
 
-    cb = _callbacks(quiet)
     if resume is not None:
+        cb = _callbacks(quiet)
         if any(v is not None for v in (domain, steps, population, algo, config, seed)) or set_ or env_kwargs:
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
@@ -84,7 +86,10 @@ def train(
         layers.append(load_yaml(config))
     layers.append(parse_set_flags(set_))
     flags: dict[str, Any] = {}
+    if seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
     for key, value in (("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
+                       ("k_schedule", k_schedule),
                        ("seed", seed), ("device", device), ("precision", precision),
                        ("run_dir", str(run_dir) if run_dir else None),
                        ("runs_root", str(runs_root) if runs_root else None)):
@@ -97,15 +102,33 @@ def train(
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from .envs import make_wrapped
     make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
+    if seeds > 1:
+        group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
+        group.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for i in range(seeds):
+            seed_cfg, _ = api.build_config(layers[:-1] + [{**flags, "seed": cfg.seed + i,
+                                                          "run_dir": str(group / f"seed-{cfg.seed + i}")}])
+            console.print(f"[bold]seed {seed_cfg.seed}[/] ({i + 1}/{seeds})")
+            paths.append(_train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet).path)
+        ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
+                            runs=[p.name for p in paths], status="finished")
+        ckpt.point_latest(group)
+        console.print(f"[green]seed group[/]: {group} ({seeds} runs)")
+        return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
+    _print_done(_train_one(api, ckpt, cfg, run_path, quiet))
+
+
+def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
     run_path.mkdir(parents=True, exist_ok=True)
     cfg.run_dir = str(run_path)
     if not quiet:
         console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{cfg.domain}[/]: {cfg.total_steps} steps, "
                       f"population {cfg.population}, epochs of {cfg.epoch_steps} steps -> {run_path}")
+    cb = _callbacks(quiet)
     with cb:
-        run = api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
-    _print_done(run)
+        return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
 
 
 def _print_done(run) -> None:
@@ -154,7 +177,7 @@ class _Display:
         self.progress.update(self.task, completed=p.steps, epoch=p.epoch + 1, epochs=p.epochs, rate=rate)
 
     def on_message(self, text: str) -> None:
-        (self.progress.console if self.progress is not None else console).print(f"[yellow]{text}[/]")
+        (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
 
     def on_epoch(self, rec: dict) -> None:
         b = rec["best_member"]

@@ -90,6 +90,15 @@ class RunConfig:
     """Run truncation selection at the end of each epoch."""
     k_schedule: str = "evolved"
     """evolved | fixed | incremental | sampled | delayed-sampled (k-SAC schedules, Appendix B)."""
+    critic_schedule: str = "fixed"
+    """fixed: c critic updates per step; loss-ratio: SR-SAC's GRAC rule (repeat on one batch
+    until the loss falls below beta x its initial value, beta from loss_ratio_start to _end)."""
+    loss_ratio_start: float = 0.7
+    loss_ratio_end: float = 0.9
+    max_critic_updates: int = 20
+    """Cap on critic updates per step under the loss-ratio rule."""
+    eval_all_k: bool = False
+    """Evaluate every member at every k = 1..k_max and take the best as fitness (k-SAC)."""
     device: str = "auto"
     precision: str = "fp32"
     seed: int = 0
@@ -118,9 +127,10 @@ _CHOICES = {
     "sr_anchor": ("step", "none"),
     "precision": ("fp32", "bf16"),
     "k_schedule": ("evolved", "fixed", "incremental", "sampled", "delayed-sampled"),
+    "critic_schedule": ("fixed", "loss-ratio"),
 }
 _POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
-                 "buffer_size", "hidden", "target_delay", "checkpoint_every")
+                 "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates")
 _NONNEG_INT = ("warmup_steps",)
 _POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds")
 
@@ -251,6 +261,8 @@ def validate_mapping(raw: Mapping[str, Any]) -> dict[str, Any]:
             raise ConfigError("config field 'reward_scale' must be non-zero, got 0", "use e.g. 1.0")
         if key == "elite_fraction" and not 0 < value <= 0.5:
             raise ConfigError(f"config field 'elite_fraction' must be in (0, 0.5], got {value}", "the paper uses 0.2")
+        if key in ("loss_ratio_start", "loss_ratio_end") and not 0 < value < 1:
+            raise ConfigError(f"config field {key!r} must be in (0, 1), got {value}", "GRAC uses 0.7 -> 0.9")
         if key == "target_tau" and value is not None and not 0 < value <= 1:
             raise ConfigError(f"config field 'target_tau' must be in (0, 1], got {value}", "the literature uses 0.005")
         out[key] = value
@@ -370,6 +382,12 @@ def finalize(cfg: RunConfig) -> RunConfig:
     fixed = _validate_fixed(cfg.fixed_hparams, space)
     if "k" in fixed and fixed["k"] > cfg.k_max:
         raise ConfigError(f"fixed_hparams.k = {fixed['k']:g} exceeds k_max {cfg.k_max}", "raise k_max")
+    if cfg.k_schedule not in ("evolved", "fixed") and "k" in fixed:
+        raise ConfigError(f"k_schedule {cfg.k_schedule!r} varies k, but fixed_hparams fixes k = {fixed['k']:g}",
+                          "remove k from fixed_hparams or use k_schedule: fixed")
+    if cfg.k_schedule not in ("evolved", "fixed") and cfg.evolve:
+        raise ConfigError(f"k_schedule {cfg.k_schedule!r} is a k-SAC schedule and needs evolve: false",
+                          "use --algo k-sac, or k_schedule: evolved for AAC")
     min_pop = 1 if not cfg.evolve else 2
     if cfg.population < min_pop:
         raise ConfigError(f"population {cfg.population} is too small for evolution", "use population >= 2 or evolve: false")

@@ -241,6 +241,43 @@ class PopulationLearner:
             eps = self._noise(idx, batch.obs.shape[1], generator)
             loss = self.critic_update(idx, batch, eps)
             critic_loss[self._all_rows(idx)] = loss
+        metrics.update(self._actor_rounds(sample, a, generator))
+        metrics["critic_loss"] = critic_loss
+        self.last_metrics.update(metrics)
+        return metrics
+
+    def train_step_loss_ratio(self, sample, beta: float, max_critic_updates: int, actor_counts,
+                              generator: torch.Generator | None = None):
+        """SR-SAC's critic schedule (GRAC, Shao et al. 2020): each member repeats critic updates on
+        ONE batch until its loss falls below ``beta`` times its initial value (at most
+        ``max_critic_updates``), then does its actor updates on fresh batches."""
+        self.snapshot_anchor()
+        batch = sample(None)
+        B = batch.obs.shape[1]
+        first: torch.Tensor | None = None
+        going = torch.ones(self.P, dtype=torch.bool, device=self.device)
+        done_updates = torch.zeros(self.P, dtype=torch.long, device=self.device)
+        critic_loss = torch.zeros(self.P, device=self.device)
+        for _ in range(max_critic_updates):
+            active = None if bool(going.all()) else going.nonzero().squeeze(-1)
+            sub = batch if active is None else Batch(*(t[active] for t in batch))
+            loss = self.critic_update(active, sub, self._noise(active, B, generator))  # loss before the step
+            rows = self._all_rows(active)
+            done_updates[rows] += 1
+            critic_loss[rows] = loss
+            if first is None:
+                first = loss.clone()
+            # as in GRAC: update, then stop once the (pre-update) loss is below beta * initial
+            going &= critic_loss >= beta * first
+            if not bool(going.any()):
+                break
+        metrics = self._actor_rounds(sample, torch.as_tensor(actor_counts, device=self.device), generator)
+        metrics["critic_loss"] = critic_loss
+        metrics["critic_updates"] = done_updates.float()
+        self.last_metrics.update(metrics)
+        return metrics
+
+    def _actor_rounds(self, sample, a: torch.Tensor, generator) -> dict[str, torch.Tensor]:
         actor_loss = torch.zeros(self.P, device=self.device)
         logp = torch.zeros(self.P, device=self.device)
         for r in range(int(a.max().item()) if len(a) else 0):
@@ -250,11 +287,8 @@ class PopulationLearner:
             al, lp = self.actor_update(idx, batch.obs, eps)
             rows = self._all_rows(idx)
             actor_loss[rows], logp[rows] = al, lp
-        metrics["critic_loss"], metrics["actor_loss"] = critic_loss, actor_loss
-        metrics["entropy"] = -logp
-        metrics["alpha"] = self.log_alpha.detach().exp().squeeze(-1)
-        self.last_metrics.update(metrics)
-        return metrics
+        return {"actor_loss": actor_loss, "entropy": -logp,
+                "alpha": self.log_alpha.detach().exp().squeeze(-1)}
 
     def _active(self, counts: torch.Tensor, r: int) -> torch.Tensor | None:
         mask = counts > r

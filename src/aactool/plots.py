@@ -104,7 +104,7 @@ def fitness_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "")
 def best_hparams_plot(metrics: Sequence[dict[str, Any]], path: Path, act_dim: int | None,
                       title: str = "") -> Path:
     """(b) the best member's hyperparameters per epoch, SAC defaults as dashed lines."""
-    fig = _figure(figsize=(11, 6))
+    fig = _figure(figsize=(11, 6), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
     steps = [r["steps"] for r in metrics]
     best = [int(r["best_member"]) for r in metrics]
@@ -134,7 +134,7 @@ def population_hparams_plot(metrics: Sequence[dict[str, Any]], path: Path, act_d
                             title: str = "") -> Path:
     """(c) the population's distribution of each hyperparameter per epoch (jittered scatter)."""
     import numpy as np
-    fig = _figure(figsize=(11, 6))
+    fig = _figure(figsize=(11, 6), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
     epochs = [int(r["epoch"]) for r in metrics]
     best = [int(r["best_member"]) for r in metrics]
@@ -157,6 +157,8 @@ def population_hparams_plot(metrics: Sequence[dict[str, Any]], path: Path, act_d
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=8)
         ax.xaxis.get_major_locator().set_params(integer=True)
+        if name in ("a", "c", "k"):
+            ax.yaxis.get_major_locator().set_params(integer=True)
     handles, labels = axes[0].get_legend_handles_labels()
     axes[5].axis("off")
     axes[5].legend(handles, labels, loc="center", fontsize=10, title="population per epoch")
@@ -209,8 +211,8 @@ def sweep_plot(sweep: dict[str, Any], path: Path) -> Path:
                             color=c, alpha=0.15 if not misleading else 0.07, zorder=2)
     if sweep.get("best_k") is not None:
         ax.axvline(sweep["best_k"], color="tab:red", linestyle=":", linewidth=1, zorder=1)
-        ax.text(sweep["best_k"], 1.0, f" best member's k={sweep['best_k']}", color="tab:red", fontsize=8,
-                transform=ax.get_xaxis_transform(), va="bottom")
+        ax.text(sweep["best_k"], 0.98, f" best member's k={sweep['best_k']}", color="tab:red", fontsize=8,
+                transform=ax.get_xaxis_transform(), va="top")
     k_max = sweep.get("k_max")
     ks_all = sweep["k_range"]
     if k_max is not None and max(ks_all) > k_max:

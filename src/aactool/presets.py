@@ -23,17 +23,26 @@ _SAC = {
 PRESETS: dict[str, dict[str, Any]] = {
     "aac": {},
     "sac": _SAC,
-    # Rand-SAC: SAC with hparams drawn uniformly from AAC's space, fresh per seed.
+    # k-SAC: SAC trained with varying persistence, evaluated at every k, best reported.
+    "k-sac": {**_SAC, "fixed_hparams": {"a": 1, "c": 1, "g": SAC_G, "h": 1.0}, "k_schedule": "incremental",
+              "eval_all_k": True},
+    # SR-SAC: no target networks, self-regularized critic, GRAC's loss-ratio critic schedule.
+    "sr-sac": {**_SAC, "target_tau": None, "sr_anchor": "step", "critic_schedule": "loss-ratio"},
+    # Rand-SAC: SAC with hparams drawn uniformly from AAC's space (and tau around 0.005), per seed.
     "rand-sac": {**_SAC, "fixed_hparams": {}},
 }
+TAU_RANGE = (0.0025, 0.01)  # Rand-SAC draws tau log-uniformly around the literature 0.005
 
 ALGOS = ("aac", "sac", "k-sac", "sr-sac", "rand-sac")
 
 
-def preset_for(algo: str, domain=None) -> dict[str, Any]:
+def preset_for(algo: str, domain=None, seed: int = 0) -> dict[str, Any]:
     if algo not in ALGOS:
         raise ConfigError(f"unknown algo {algo!r}", f"choose one of {', '.join(ALGOS)}")
-    if algo not in PRESETS:
-        raise ConfigError(f"algo {algo!r} is not available yet in this version",
-                          f"use one of {', '.join(PRESETS)}")
-    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in PRESETS[algo].items()}
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in PRESETS[algo].items()}
+    if algo == "rand-sac":
+        import numpy as np
+        rng = np.random.default_rng([seed, 0x7A4])  # a stream of its own: the draw depends on the seed only
+        lo, hi = np.log(TAU_RANGE[0]), np.log(TAU_RANGE[1])
+        out["target_tau"] = float(np.exp(rng.uniform(lo, hi)))
+    return out

@@ -68,6 +68,7 @@ class TrainerState:
     hparams: list[dict[str, float]] = field(default_factory=list)
     fitness: list[float] = field(default_factory=list)
     lineage: list[int] = field(default_factory=list)
+    k_stats: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 def available_memory_bytes() -> int | None:
@@ -130,6 +131,27 @@ class Trainer:
         self.learner.set_hparams([gamma_of(h["g"]) for h in hp], [h["h"] * -act for h in hp])
         for env, h in zip(self.envs, hp):
             env.set_k(int(h["k"]))
+
+    def _schedule_k(self) -> None:
+        """k-SAC persistence schedules (Appendix B) set every member's k for the coming epoch."""
+        sched, k_max, e = self.cfg.k_schedule, self.cfg.k_max, self.state.epoch
+        if sched in ("evolved", "fixed"):
+            return
+        ks = list(range(int(self.space["k"].min), int(self.space["k"].max) + 1))
+        if sched == "incremental" or (sched == "delayed-sampled" and e < len(ks)):
+            k = ks[e % len(ks)]
+        else:  # Thompson sampling over the last evaluation's returns at each k
+            stats = self.state.k_stats
+            draws = []
+            for k in ks:
+                st = stats.get(str(k))
+                if st is None:
+                    draws.append(np.inf)  # never evaluated: try it
+                else:
+                    draws.append(self.rng.normal(st["mean"], st["std"] / math.sqrt(max(1, st["n"])) + 1e-12))
+            k = ks[int(np.argmax(draws))]
+        for h in self.state.hparams:
+            h["k"] = int(k)
 
     def counts(self) -> tuple[list[int], list[int]]:
         return [int(h["c"]) for h in self.state.hparams], [int(h["a"]) for h in self.state.hparams]
@@ -250,15 +272,29 @@ class Trainer:
         return policy
 
     def evaluate(self) -> np.ndarray:
-        """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k."""
+        """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k; with
+        ``eval_all_k`` (k-SAC) at every k, the best k's mean counting."""
         E = self.cfg.eval_episodes
+        if self.cfg.eval_all_k:
+            ks_all = list(range(1, self.cfg.k_max + 1))
+            members = np.repeat(np.arange(self.M), len(ks_all))  # group g -> member
+            ks = ks_all * self.M
+        else:
+            members = None
+            ks = [int(h["k"]) for h in self.state.hparams]
+        G = len(ks)
         if self._eval_grid is None:
-            self._eval_grid = EnvGrid(self._make_env, self.M, E)
-        seeds = self.rng.integers(0, 2**31 - 1, size=(self.M, E))
-        ks = [int(h["k"]) for h in self.state.hparams]
-        stats = run_episodes(self._eval_grid, self.deterministic_policy(), ks, seeds, domain=self.domain.name)
-        self.state.raw_steps_eval = int(stats.raw_steps.sum())
-        fitness = stats.returns.mean(axis=1)
+            self._eval_grid = EnvGrid(self._make_env, G, E)
+        seeds = self.rng.integers(0, 2**31 - 1, size=(G, E))
+        stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name)
+        if self.cfg.eval_all_k:
+            by_k = stats.returns.reshape(self.M, len(ks_all), E)  # [M, K, E]
+            means = by_k.mean(-1)  # [M, K]
+            self.state.k_stats = {str(k): {"mean": float(means[:, j].max()), "std": float(by_k[:, j].std()),
+                                           "n": E} for j, k in enumerate(ks_all)}
+            fitness = means.max(axis=1)
+        else:
+            fitness = stats.returns.mean(axis=1)
         diverged = self.diverged_members()
         fitness[diverged] = -np.inf
         return fitness
@@ -306,7 +342,7 @@ class Trainer:
             "population": self.M,
             "epoch": s.epoch, "steps": s.steps, "raw_steps": s.raw_steps, "wall_time": s.wall_time,
             "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
-            "lineage": list(s.lineage),
+            "lineage": list(s.lineage), "k_stats": dict(s.k_stats),
             "learner": self.learner.state_dict(),
             "buffer": self.buffer.state_dict(),
             "rng": self.rng.bit_generator.state,
@@ -325,6 +361,7 @@ class Trainer:
         s.hparams = [dict(h) for h in st["hparams"]]
         s.fitness = list(st["fitness"])
         s.lineage = list(st["lineage"])
+        s.k_stats = dict(st.get("k_stats", {}))
         self.learner.load_state_dict(st["learner"])
         self.buffer.load_state_dict(st["buffer"])
         self.rng.bit_generator.state = st["rng"]
@@ -376,6 +413,8 @@ class Trainer:
             "losses/critic": lm.get("critic_loss"), "losses/actor": lm.get("actor_loss"),
             "alpha": lm.get("alpha"), "entropy": lm.get("entropy"),
             "gamma": [gamma_of(h["g"]) for h in self._hparams_before_evolution],
+            **({"returns_by_k": self.state.k_stats} if self.cfg.eval_all_k else {}),
+            **({"critic_updates": lm["critic_updates"]} if "critic_updates" in lm else {}),
         }
 
     def run(self, resume: bool = False, stop_after_epoch: int | None = None) -> dict[str, Any]:
@@ -391,6 +430,7 @@ class Trainer:
             last_record: dict[str, Any] = {}
             while self.state.epoch < self.epochs:
                 start = time.monotonic()
+                self._schedule_k()
                 self._apply_hparams()
                 for i in range(self.M):
                     self._reset_env(i)
@@ -400,10 +440,15 @@ class Trainer:
                 n_steps = min(self.steps_per_epoch, self.total_train_steps - done_steps)
                 for _ in range(n_steps):
                     self._collect(self._policy_actions())
-                    metrics = self.learner.train_step(
-                        lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size,
-                                                       self.torch_gen),
-                        c, a, generator=self.torch_gen)
+                    sample = lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size,
+                                                            self.torch_gen)
+                    if cfg.critic_schedule == "loss-ratio":
+                        frac = self.state.steps / max(1, cfg.total_steps)
+                        beta = cfg.loss_ratio_start + (cfg.loss_ratio_end - cfg.loss_ratio_start) * frac
+                        metrics = self.learner.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, a,
+                                                                     generator=self.torch_gen)
+                    else:
+                        metrics = self.learner.train_step(sample, c, a, generator=self.torch_gen)
                     self.state.steps += self.M
                     if self.cb.on_step:
                         el = time.monotonic() - start

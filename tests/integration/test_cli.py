@@ -1,9 +1,11 @@
 """The `aac` command line: help, one-line errors with exit codes, `aac domains`, `domains check`.
 
-Most checks run ``python -m aactool.cli`` in a subprocess (real exit codes, real stdout/stderr,
-installed plugins visible); ``--help`` pages run in-process through :func:`aactool.cli.main`.
-A fake plugin distribution written to ``tmp_path`` and put on PYTHONPATH makes the plugin
-listing and close-match hints independent of which domain packages this machine has.
+Most checks run ``python -m aactool.cli`` in a subprocess: real exit codes, real stdout and
+stderr, installed plugins visible. ``aac train`` imports torch (about a second), so error
+paths it shares with ``aac domains check`` mostly go through the latter. ``--help`` pages run
+in-process through :func:`aactool.cli.main`. Fake plugin distributions written to a temporary
+directory on PYTHONPATH make the listing and close-match hints independent of which domain
+packages this machine has.
 """
 from __future__ import annotations
 
@@ -140,7 +142,7 @@ def test_gym_id_typo_suggests_registered_id():
 
 
 def test_broken_plugin_selected_is_one_line_error(plugin_path):
-    line = assert_one_line_error(aac("train", "--domain", "cli-broken", pythonpath=plugin_path), 2)
+    line = assert_one_line_error(aac("domains", "check", "cli-broken", pythonpath=plugin_path), 2)
     assert "aac-clibroken" in line and "ImportError" in line
     assert "[/]" in line  # plugin text is printed literally, not parsed as Rich markup
 
@@ -160,7 +162,7 @@ def test_unknown_option_is_a_usage_error():
 
 
 def test_brackets_in_user_input_are_not_markup():
-    line = assert_one_line_error(aac("train", "--domain", "x[/]y"), 2)
+    line = assert_one_line_error(aac("domains", "check", "x[/]y"), 2)
     assert "unknown domain 'x[/]y'" in line
 
 
@@ -178,8 +180,7 @@ def test_domains_lists_plugins_with_distribution_and_status(plugin_path):
 
 @pytest.mark.skipif(importlib.util.find_spec("aac_orgym") is None, reason="aac-orgym not installed")
 def test_domains_lists_installed_plugins_at_80_columns():
-    env_cols = aac("domains")  # COLUMNS=200 in aac(); check the real default width too
-    assert "newsvendor" in env_cols.stdout
+    # no COLUMNS: piped output is 80 columns wide; names, versions and status must survive it
     r = subprocess.run([sys.executable, "-m", "aactool.cli", "domains"], capture_output=True, text=True,
                        env={k: v for k, v in os.environ.items()
                             if k not in ("AACTOOL_DISABLE_PLUGIN_AUTOLOAD", "COLUMNS")}, timeout=60)

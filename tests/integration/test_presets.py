@@ -1,0 +1,83 @@
+"""The paper's baselines as presets of one engine (Section 4, Appendix D)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import aactool
+from aactool.api import build_config
+from aactool.config import default_search_space
+
+ALGOS = ["aac", "sac", "k-sac", "sr-sac", "rand-sac"]
+G99 = math.log(0.01)  # gamma 0.99
+
+
+def cfg_for(algo, domain="gym:Pendulum-v1", **over):
+    cfg, _ = build_config([{"domain": domain, "algo": algo, **over}])
+    return cfg
+
+
+def test_sac_preset_matches_appendix_d():
+    c = cfg_for("sac")
+    assert (c.population, c.evolve, c.target_tau, c.target_delay, c.warmup_steps) == (1, False, 0.005, 2, 1000)
+    assert (c.actor_lr, c.critic_lr, c.alpha_lr, c.hidden) == (3e-4, 3e-4, 1e-4, 256)
+    assert c.fixed_hparams == {"a": 1, "c": 1, "k": 1, "g": G99, "h": 1.0}
+    assert c.critic_schedule == "fixed" and not c.eval_all_k
+
+
+def test_sac_batch_comes_from_domain():
+    pytest.importorskip("aac_dmc")
+    assert cfg_for("sac", "dmc:cheetah-run").batch_size == 512
+    pytest.importorskip("aac_orgym")
+    assert cfg_for("sac", "newsvendor").batch_size == 128
+
+
+def test_k_sac_preset_varies_k_and_evaluates_all():
+    c = cfg_for("k-sac")
+    assert "k" not in c.fixed_hparams and c.fixed_hparams["c"] == 1 and c.fixed_hparams["a"] == 1
+    assert c.k_schedule == "incremental" and c.eval_all_k and c.target_tau == 0.005
+    assert cfg_for("k-sac", k_schedule="sampled").k_schedule == "sampled"
+
+
+def test_sr_sac_preset_has_no_target_and_loss_ratio_rule():
+    c = cfg_for("sr-sac")
+    assert c.target_tau is None and c.sr_anchor == "step" and c.critic_schedule == "loss-ratio"
+    assert (c.loss_ratio_start, c.loss_ratio_end) == (0.7, 0.9)
+
+
+def test_rand_sac_draws_tau_per_seed_and_hparams_from_space():
+    taus = {cfg_for("rand-sac", seed=s).target_tau for s in range(5)}
+    assert len(taus) == 5 and all(0.0025 <= t <= 0.01 for t in taus)
+    assert cfg_for("rand-sac", seed=3).target_tau == cfg_for("rand-sac", seed=3).target_tau
+    assert cfg_for("rand-sac").fixed_hparams == {}
+
+
+def test_aac_preset_is_the_paper_search():
+    c = cfg_for("aac")
+    assert c.population == 4 and c.evolve and c.target_tau is None  # gym: domain default population 4
+    assert c.space() == default_search_space(c.k_max)
+
+
+TINY = {"total_steps": 240, "epoch_steps": 40, "warmup_steps": 80, "hidden": 32, "eval_episodes": 1,
+        "batch_size": 32, "k_max": 3, "device": "cpu", "search_space": {"c": {"max": 2}, "a": {"max": 2}},
+        "max_critic_updates": 3}
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("domain", ["gym:Pendulum-v1", "newsvendor"])
+def test_each_algo_trains(tmp_path, algo, domain):
+    if domain == "newsvendor":
+        pytest.importorskip("aac_orgym")
+    over = {"population": 2, "total_steps": 480} if algo == "aac" else {}
+    run = aactool.train({"domain": domain, "algo": algo, "runs_root": str(tmp_path), **TINY, **over})
+    m = run.metrics()
+    assert m and m[-1]["steps"] == (480 if algo == "aac" else 240)
+    assert all(f is not None for f in m[-1]["fitness"])
+    if algo == "k-sac":
+        assert set(m[-1]["returns_by_k"]) == {"1", "2", "3"}
+        assert [r["hparams"][0]["k"] for r in m] == [1, 2, 3, 1, 2, 3]  # incremental schedule
+    if algo == "sr-sac":
+        assert 1 <= m[-1]["critic_updates"][0] <= 3
+    if algo == "sac":
+        assert run.final()["hparams"][0]["k"] == 1
