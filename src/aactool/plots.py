@@ -211,8 +211,10 @@ def sweep_plot(sweep: dict[str, Any], path: Path) -> Path:
                             color=c, alpha=0.15 if not misleading else 0.07, zorder=2)
     if sweep.get("best_k") is not None:
         ax.axvline(sweep["best_k"], color="tab:red", linestyle=":", linewidth=1, zorder=1)
-        ax.text(sweep["best_k"], 0.98, f" best member's k={sweep['best_k']}", color="tab:red", fontsize=8,
-                transform=ax.get_xaxis_transform(), va="top")
+        right = sweep["best_k"] >= max(sweep["k_range"])
+        ax.text(sweep["best_k"], 0.98, f"best member's k={sweep['best_k']} " if right
+                else f" best member's k={sweep['best_k']}", color="tab:red", fontsize=8,
+                transform=ax.get_xaxis_transform(), va="top", ha="right" if right else "left")
     k_max = sweep.get("k_max")
     ks_all = sweep["k_range"]
     if k_max is not None and max(ks_all) > k_max:

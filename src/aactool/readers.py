@@ -273,7 +273,18 @@ def _num(x: float) -> float | None:
 def _fmt(x: float | None) -> str:
     if x is None or not math.isfinite(x):
         return "-"
-    return f"{x:.5g}" if abs(x) < 1e5 else f"{x:.4g}"
+    if abs(x) < 1e5:
+        return f"{x:.5g}"
+    return _compact(f"{x:.3g}")
+
+
+def _fmt_std(x: float) -> str:
+    return _compact(f"{x:.3g}") if math.isfinite(x) else "-"
+
+
+def _compact(text: str) -> str:
+    """'-8.03e+07' -> '-8.03e7' (narrower table cells)."""
+    return re.sub(r"e([+-])0*(\d)", lambda m: "e" + ("-" if m.group(1) == "-" else "") + m.group(2), text)
 
 
 def _check_int(value: int | None, flag: str) -> None:
@@ -283,6 +294,11 @@ def _check_int(value: int | None, flag: str) -> None:
         raise UsageError(f"{flag} must be an integer >= 1, got {value!r}", f"e.g. {flag} 3")
     if value < 1:
         raise UsageError(f"{flag} must be >= 1, got {value}", f"e.g. {flag} 3")
+
+
+def _check_seed(seed: int) -> None:
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**63 - 2**32:
+        raise UsageError(f"--seed must be a non-negative integer, got {seed!r}", "e.g. --seed 12345")
 
 
 def _warn(text: str) -> None:
@@ -340,6 +356,7 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     _check_int(episodes, "--episodes")
     _check_int(k, "--k")
     _check_int(misleading_k, "--misleading-k")
+    _check_seed(seed)
     pop = pop or load_population(run)
     sel = select(pop, member, ensemble, top)
     k_eval = int(k) if k is not None else int(pop.hparams[sel.k_member]["k"])
@@ -365,6 +382,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     _check_int(episodes, "--episodes")
     _check_int(k, "--k")
     _check_int(misleading_k, "--misleading-k")
+    _check_seed(seed)
     if plots:
         from .plots import require_matplotlib
         require_matplotlib()
@@ -415,6 +433,7 @@ def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None =
             pop: Population | None = None) -> dict[str, Any]:
     """Best member and ensemble (and every member) at each k, true and misleading (state shows 1)."""
     _check_int(episodes, "--episodes")
+    _check_seed(seed)
     pop = pop or load_population(run)
     ks = parse_k_range(k_range, pop.k_max) if k_range is None or isinstance(k_range, str) else \
         sorted({int(k) for k in k_range})
@@ -454,6 +473,7 @@ def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None =
 
 def cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console) -> None:
     _check_int(episodes, "--episodes")
+    _check_seed(seed)
     pop = load_population(run)
     ks = parse_k_range(k_range, pop.k_max)
     _check_top(top, pop.size)
@@ -486,18 +506,18 @@ def _print_sweep(console, pop: Population, res: dict[str, Any]) -> None:
     from rich.table import Table
     main = [p for p in res["policies"] if p["kind"] != "member"]
     table = Table(title=f"aac sweep-k: {pop.domain_name}, mean ± std return over {res['episodes']} episodes",
-                  title_justify="left")
+                  title_justify="left", show_edge=False)
     table.add_column("k", justify="right", no_wrap=True)
     for p in main:
         short = f"best (m{p['members'][0]})" if p["kind"] == "best" else f"ens. of {len(p['members'])}"
-        table.add_column(short, justify="right")
-        table.add_column(f"{short.split(' ')[0]} shown 1", justify="right", style="dim")
+        table.add_column(short, justify="right", no_wrap=True)
+        table.add_column(f"{short.split(' ')[0]} shown 1", justify="right", style="dim", no_wrap=True)
     for k in res["k_range"]:
         row = [str(k) + (" [yellow]*[/]" if k > pop.k_max else "")]
         for p in main:
             for misleading in (False, True):
                 r = next(r for r in p["results"] if r["k"] == k and r["misleading"] == misleading)
-                row.append(f"{_fmt(r['mean'])} ± {r['std']:.3g}")
+                row.append(f"{_fmt(r['mean'])} ± {_fmt_std(r['std'])}")
         table.add_row(*row)
     console.print(table)
     if any(k > pop.k_max for k in res["k_range"]):
@@ -595,7 +615,7 @@ def cmd_ensemble(run, out, top, member, console) -> None:
     what = (f"member {card['members'][0]}" if card["policy"] == "member"
             else f"{card['label']} (members {', '.join(map(str, card['members']))})")
     console.print(f"wrote {res['policy_file']} (TorchScript, {what}, {res['bytes'] / 1e6:.2f} MB) "
-                  f"and its model card {res['model_card']}")
+                  f"and its model card {res['model_card']}", soft_wrap=True)
     console.print(f"use: policy = torch.jit.load({res['policy_file']!r}); action = policy(obs, k={card['k_tuned']})"
                   f"  # raw obs [{card['observation']['dim']}] or [B, {card['observation']['dim']}] -> action in "
                   f"env units [{card['action']['dim']}]; repeat it k times (tuned k={card['k_tuned']})",

@@ -137,3 +137,46 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (out, err)
     assert ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"] > first
+
+
+def test_full_disk_is_clear_and_keeps_old_file(tmp_path, monkeypatch):
+    import errno
+    from aactool.checkpoint import DiskError, atomic_torch_save
+    target = tmp_path / "checkpoint.pt"
+    atomic_torch_save(target, {"format_version": 1, "v": 1})
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(DiskError, match="the disk is full; earlier files in the run are intact"):
+        atomic_torch_save(target, {"format_version": 1, "v": 2})
+    monkeypatch.undo()
+    assert ckpt.load_state(target, "checkpoint")["v"] == 1
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]  # temp file cleaned up
+
+
+def test_run_dir_errors(tmp_path):
+    from aactool.errors import RunDirError
+    with pytest.raises(RunDirError, match="no runs yet"):
+        ckpt.resolve_run(None, tmp_path / "runs")
+    with pytest.raises(RunDirError, match="does not exist"):
+        ckpt.resolve_run(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RunDirError, match="not a run directory"):
+        ckpt.read_run_json(tmp_path / "empty")
+    (tmp_path / "future").mkdir()
+    (tmp_path / "future" / "run.json").write_text(json.dumps({"format_version": 99}))
+    with pytest.raises(RunDirError, match="format version 99, newer"):
+        ckpt.read_run_json(tmp_path / "future")
+    with pytest.raises(RunDirError, match="incomplete: no checkpoint.pt"):
+        ckpt.load_state(tmp_path / "future" / ckpt.CHECKPOINT, "checkpoint")
+    torch.save({"format_version": 99}, tmp_path / "future" / ckpt.CHECKPOINT)
+    with pytest.raises(RunDirError, match="newer"):
+        ckpt.load_state(tmp_path / "future" / ckpt.CHECKPOINT, "checkpoint")
+
+
+def test_resume_cli_errors_are_one_line(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "aactool.cli", "train", "--resume", str(tmp_path / "missing")],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "does not exist" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
