@@ -60,7 +60,8 @@ def mlp(i, o):
 class LoopMember:
     """The straightforward implementation: one set of nn.Modules and Adams per member."""
 
-    def __init__(self, obs, act):
+    def __init__(self, obs, act, sr=True):
+        self.sr = sr
         self.actor = mlp(obs, 2 * act)
         self.q = nn.ModuleList([mlp(obs + act, 1), mlp(obs + act, 1)])
         self.anchor = copy.deepcopy(self.q)
@@ -83,16 +84,18 @@ class LoopMember:
         with torch.no_grad():
             a2, logp2 = self.sample(b.next_obs)
         x2 = torch.cat([b.next_obs, a2], -1)
-        qn = [q(x2).squeeze(-1) for q in self.q]
+        with torch.set_grad_enabled(self.sr):
+            qn = [q(x2).squeeze(-1) for q in self.q]
         with torch.no_grad():
             K = b.reward.shape[-1]
             disc = self.gamma ** torch.arange(K, dtype=torch.float32)
             y = (b.reward * disc).sum(-1) + self.gamma ** b.n_steps * (1 - b.terminated) * (
-                torch.min(qn[0], qn[1]) - self.log_alpha.exp() * logp2)
-            qa = [q(x2).squeeze(-1) for q in self.anchor]
+                torch.min(qn[0], qn[1]).detach() - self.log_alpha.exp() * logp2)
+            qa = [q(x2).squeeze(-1) for q in self.anchor] if self.sr else None
         x = torch.cat([b.obs, b.action], -1)
         loss = sum(F.mse_loss(q(x).squeeze(-1), y) for q in self.q)
-        loss = loss + sum(F.mse_loss(n, a) for n, a in zip(qn, qa))
+        if self.sr:
+            loss = loss + sum(F.mse_loss(n, a) for n, a in zip(qn, qa))
         self.copt.zero_grad()
         loss.backward()
         self.copt.step()
@@ -120,10 +123,10 @@ def timed(fn, seconds: float) -> tuple[int, float]:
     return n, time.perf_counter() - start
 
 
-def bench_loop(shape, seconds, precision):
+def bench_loop(shape, seconds, precision, sr):
     P = shape["P"]
     pool = BatchPool(P, shape["B"], shape["obs"], shape["act"], shape["K"])
-    members = [LoopMember(shape["obs"], shape["act"]) for _ in range(P)]
+    members = [LoopMember(shape["obs"], shape["act"], sr=sr == "step") for _ in range(P)]
     ctx = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if precision == "bf16" else None
 
     def run(kind):
@@ -143,24 +146,28 @@ def bench_loop(shape, seconds, precision):
     return nc * P / tc, na * P / ta
 
 
-def bench_engine(shape, seconds, precision, rounds=5):
+def bench_engine(shape, seconds, precision, sr, rounds=5):
     P = shape["P"]
     pool = BatchPool(P, shape["B"], shape["obs"], shape["act"], shape["K"])
-    eng = PopulationLearner(P, shape["obs"], shape["act"], LearnerConfig(hidden=HIDDEN, precision=precision))
+    eng = PopulationLearner(P, shape["obs"], shape["act"],
+                            LearnerConfig(hidden=HIDDEN, precision=precision, sr_anchor=sr, device="cpu"))
     zeros, full = [0] * P, [rounds] * P
     nc, tc = timed(lambda: eng.train_step(pool.sample, full, zeros), seconds)
     na, ta = timed(lambda: eng.train_step(pool.sample, zeros, full), seconds)
     return nc * P * rounds / tc, na * P * rounds / ta
 
 
-def critic_update_flops(shape):
-    """Matmul FLOPs of one member's critic update (SR variant): forward+backward of the twin
-    critics on 2B rows, anchor forward on B rows, actor forward on B rows."""
+def critic_update_flops(shape, sr):
+    """Matmul FLOPs of one member's critic update. SR: forward+backward of the twin critics on
+    2B rows [(s,a); (s',a')], anchor forward on B rows, actor forward on B rows. none: forward+
+    backward on B rows, no-grad forward on B rows, actor forward on B rows."""
     B, o, a, h = shape["B"], shape["obs"], shape["act"], HIDDEN
     critic = (o + a) * h + h * h + h
     actor = o * h + h * h + h * 2 * a
-    fwd = 2 * B * critic * 2  # twin, 2 flops per MAC
-    return 3 * fwd * 2 + fwd + 2 * B * actor  # 2B rows fwd+bwd (x3), anchor fwd, actor fwd
+    fwd = 2 * B * critic * 2  # twin critics, 2 flops per MAC, B rows
+    if sr == "step":
+        return 3 * fwd * 2 + fwd + 2 * B * actor
+    return 3 * fwd + fwd + 2 * B * actor
 
 
 def gemm_gflops(dtype, seconds=1.0, n=1024):
@@ -175,29 +182,35 @@ def main():
     ap.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     ap.add_argument("--shapes", default="newsvendor,dmc")
     ap.add_argument("--precisions", default="fp32,bf16")
+    ap.add_argument("--sr", default="step,none", help="self-regularizer variants: step (AAC default), none")
     args = ap.parse_args()
     peak = {"fp32": gemm_gflops(torch.float32), "bf16": gemm_gflops(torch.bfloat16)}
     print(json.dumps({"gemm_gflops": {k: round(v, 1) for k, v in peak.items()},
                       "threads": torch.get_num_threads()}))
     for name in args.shapes.split(","):
-        shape = SHAPES[name]
-        base = {}
-        for prec in args.precisions.split(","):
-            for impl, fn in (("loop", bench_loop), ("engine", bench_engine)):
-                c, a = fn(shape, args.seconds, prec)
-                row = {"shape": name, **shape, "impl": impl, "precision": prec,
-                       "critic_updates_per_s": round(c, 1), "actor_updates_per_s": round(a, 1)}
-                if impl == "engine":
-                    row["critic_speedup_vs_loop"] = round(c / base[prec][0], 2)
-                    row["actor_speedup_vs_loop"] = round(a / base[prec][1], 2)
-                    row["critic_fraction_of_gemm_peak"] = round(
-                        c * critic_update_flops(shape) / 1e9 / peak[prec], 3)
-                    if prec != "fp32" and "fp32" in base:
-                        row["critic_speedup_vs_engine_fp32"] = round(c / base["fp32_engine"], 2)
-                    base[f"{prec}_engine"] = c
-                else:
-                    base[prec] = (c, a)
-                print(json.dumps(row), flush=True)
+        for sr in args.sr.split(","):
+            bench_configuration(name, sr, args.precisions.split(","), args.seconds, peak)
+
+
+def bench_configuration(name, sr, precisions, seconds, peak):
+    """Loop and engine side by side for one shape and SR variant, each precision."""
+    shape = SHAPES[name]
+    base = {}
+    for prec in precisions:
+        for impl, fn in (("loop", bench_loop), ("engine", bench_engine)):
+            c, a = fn(shape, seconds, prec, sr)
+            row = {"shape": name, **shape, "sr_anchor": sr, "impl": impl, "precision": prec,
+                   "critic_updates_per_s": round(c, 1), "actor_updates_per_s": round(a, 1)}
+            if impl == "engine":
+                row["critic_speedup_vs_loop"] = round(c / base[prec][0], 2)
+                row["actor_speedup_vs_loop"] = round(a / base[prec][1], 2)
+                row["critic_fraction_of_gemm_peak"] = round(c * critic_update_flops(shape, sr) / 1e9 / peak[prec], 3)
+                if prec != "fp32" and "fp32_engine" in base:
+                    row["critic_speedup_vs_engine_fp32"] = round(c / base["fp32_engine"], 2)
+                base[f"{prec}_engine"] = c
+            else:
+                base[prec] = (c, a)
+            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":

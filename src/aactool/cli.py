@@ -65,18 +65,26 @@ def train(
     runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
+    tensorboard: bool = typer.Option(False, "--tensorboard", help="Also log the epoch metrics to RUN/tensorboard (needs the tensorboard package)."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from . import api
     from .config import load_yaml, parse_set_flags
     from . import checkpoint as ckpt
 
+    _state["tensorboard"] = tensorboard
+    if tensorboard:
+        try:
+            import tensorboard as _tb  # noqa: F401
+        except ImportError:
+            raise UsageError("--tensorboard needs the tensorboard package", "python -m pip install tensorboard") from None
     if resume is not None:
         cb = _callbacks(quiet)
         if any(v is not None for v in (domain, steps, population, algo, config, seed)) or set_ or env_kwargs:
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
         run_path = ckpt.resolve_run(resume)
+        _state["run_dir"] = str(run_path)
         with cb:
             run = api.resume(run_path, callbacks=cb.callbacks)
         _print_done(run)
@@ -123,6 +131,7 @@ def train(
 def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
     run_path.mkdir(parents=True, exist_ok=True)
     cfg.run_dir = str(run_path)
+    _state["run_dir"] = str(run_path)
     if not quiet:
         console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{cfg.domain}[/]: {cfg.total_steps} steps, "
                       f"population {cfg.population}, epochs of {cfg.epoch_steps} steps -> {run_path}")
@@ -180,6 +189,8 @@ class _Display:
         (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
 
     def on_epoch(self, rec: dict) -> None:
+        if _state.get("tensorboard"):
+            _tensorboard_log(rec)
         b = rec["best_member"]
         hp = rec["hparams"][b]
         gamma = rec["gamma"][b]
@@ -193,6 +204,30 @@ class _Display:
             self.progress.console.print(line)
         else:
             console.print(line)
+
+
+_writers: dict[str, Any] = {}
+
+
+def _tensorboard_log(rec: dict) -> None:
+    """Same metrics as metrics.jsonl, as TensorBoard scalars keyed by steps."""
+    from torch.utils.tensorboard import SummaryWriter
+    run_dir = _state["run_dir"]
+    w = _writers.get(run_dir) or _writers.setdefault(run_dir, SummaryWriter(str(Path(run_dir) / "tensorboard")))
+    step = rec["steps"]
+    for key in ("best_fitness", "median_fitness"):
+        if rec.get(key) is not None:
+            w.add_scalar(f"fitness/{key}", rec[key], step)
+    b = rec["best_member"]
+    for hp, v in rec["hparams"][b].items():
+        w.add_scalar(f"best_hparams/{hp}", v, step)
+    w.add_scalar("best_hparams/gamma", rec["gamma"][b], step)
+    for key in ("losses/critic", "losses/actor", "alpha", "entropy"):
+        vals = [v for v in (rec.get(key) or []) if v is not None]
+        if vals:
+            w.add_scalar(f"{key}_mean", sum(vals) / len(vals), step)
+    w.add_scalar("charts/raw_steps", rec["raw_steps"], step)
+    w.flush()
 
 
 def _callbacks(quiet: bool) -> _Display:

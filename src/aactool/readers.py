@@ -58,6 +58,7 @@ class Population:
     epoch: int = 0
     steps: int = 0
     status: str = "?"
+    eval_k: list[int] | None = None  # the k each member's fitness was measured at, when the run saved it
     _domain: Any = field(default=None, repr=False)
 
     @property
@@ -77,6 +78,12 @@ class Population:
     def best(self) -> int:
         return self.ranked()[0]
 
+    def own_k(self, i: int) -> int:
+        """Member i's persistence: the k its fitness was measured at (k-SAC: its best k), else its hparam k."""
+        if self.eval_k is not None and self.eval_k[i] is not None:
+            return int(self.eval_k[i])
+        return int(self.hparams[i]["k"])
+
     def healthy(self, i: int) -> bool:
         return bool(torch.isfinite(self.actor[i]).all())
 
@@ -88,7 +95,7 @@ class Population:
 
     def member_card(self, i: int) -> dict[str, Any]:
         h = self.hparams[i]
-        return {"member": i, "a": int(h["a"]), "c": int(h["c"]), "k": int(h["k"]), "g": float(h["g"]),
+        return {"member": i, "a": int(h["a"]), "c": int(h["c"]), "k": self.own_k(i), "g": float(h["g"]),
                 "h": float(h["h"]), "gamma": self.gamma(i), "target_entropy": self.target_entropy(i),
                 "fitness": _num(self.fitness[i])}
 
@@ -125,7 +132,9 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
         hidden=int(st["hidden"]), reward_scale=float(st.get("reward_scale", 1.0)), actor=actor,
         hparams=[dict(h) for h in st["hparams"]],
         fitness=np.asarray([float(f) for f in st["fitness"]], dtype=np.float64),
-        epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")))
+        epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")),
+        eval_k=list(st["eval_k"]) if isinstance(st.get("eval_k"), (list, tuple))
+        and len(st["eval_k"]) == actor.shape[0] else None)
 
 
 # ----------------------------------------------------------------------------- selection
@@ -359,7 +368,7 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     _check_seed(seed)
     pop = pop or load_population(run)
     sel = select(pop, member, ensemble, top)
-    k_eval = int(k) if k is not None else int(pop.hparams[sel.k_member]["k"])
+    k_eval = int(k) if k is not None else pop.own_k(sel.k_member)
     t0 = time.monotonic()
     returns = evaluate_groups(pop, [Group(tuple(sel.members), k_eval, misleading_k)], episodes, seed)[0]
     res = {
@@ -388,7 +397,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         require_matplotlib()
     pop = load_population(run)
     sel = select(pop, member, ensemble, top)  # validate before any env is built
-    k_eval = int(k) if k is not None else int(pop.hparams[sel.k_member]["k"])
+    k_eval = int(k) if k is not None else pop.own_k(sel.k_member)
     _extrapolation_warning(pop, [k_eval, misleading_k])
     if sel.dropped:
         _warn(f"left members {', '.join(map(str, sel.dropped))} out of the ensemble (non-finite weights)")
@@ -466,7 +475,7 @@ def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None =
                 p["results"].append({"k": k, "observed_k": shown, "misleading": misleading, **s})
     return {"run": str(pop.path), "domain": pop.domain_name, "k_range": ks, "k_max": pop.k_max,
             "episodes": int(episodes), "seeds": [int(seed), int(seed) + int(episodes) - 1],
-            "best_member": best.members[0], "best_k": int(pop.hparams[best.members[0]]["k"]),
+            "best_member": best.members[0], "best_k": pop.own_k(best.members[0]),
             "groups": len(groups), "seconds": round(seconds, 3), "policies": policies,
             "misleading": "the env repeats each action k times while the state shows k=1"}
 
@@ -532,7 +541,7 @@ def _print_sweep(console, pop: Population, res: dict[str, Any]) -> None:
         for p in mem:
             i = p["members"][0]
             cells = [_fmt(r["mean"]) for r in p["results"] if not r["misleading"]]
-            mt.add_row(str(i) + (" (best)" if i == res["best_member"] else ""), str(int(pop.hparams[i]["k"])), *cells)
+            mt.add_row(str(i) + (" (best)" if i == res["best_member"] else ""), str(pop.own_k(i)), *cells)
         console.print(mt)
 
 
@@ -549,7 +558,7 @@ def build_policy(pop: Population, sel: Selection):
         obs_high = np.asarray(inner_obs.high, np.float64).reshape(-1)
     finally:
         env.close()
-    k_tuned = int(pop.hparams[sel.k_member]["k"])
+    k_tuned = pop.own_k(sel.k_member)
     idx = torch.as_tensor(sel.members, dtype=torch.long)
     policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max)
     policy.eval()

@@ -69,6 +69,8 @@ class TrainerState:
     fitness: list[float] = field(default_factory=list)
     lineage: list[int] = field(default_factory=list)
     k_stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    eval_k: list[int] = field(default_factory=list)
+    """k-SAC: each member's best k at the last evaluation."""
 
 
 def available_memory_bytes() -> int | None:
@@ -293,6 +295,7 @@ class Trainer:
             self.state.k_stats = {str(k): {"mean": float(means[:, j].max()), "std": float(by_k[:, j].std()),
                                            "n": E} for j, k in enumerate(ks_all)}
             fitness = means.max(axis=1)
+            self.state.eval_k = [int(ks_all[j]) for j in means.argmax(axis=1)]
         else:
             fitness = stats.returns.mean(axis=1)
         diverged = self.diverged_members()
@@ -342,7 +345,7 @@ class Trainer:
             "population": self.M,
             "epoch": s.epoch, "steps": s.steps, "raw_steps": s.raw_steps, "wall_time": s.wall_time,
             "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
-            "lineage": list(s.lineage), "k_stats": dict(s.k_stats),
+            "lineage": list(s.lineage), "k_stats": dict(s.k_stats), "eval_k": list(s.eval_k),
             "learner": self.learner.state_dict(),
             "buffer": self.buffer.state_dict(),
             "rng": self.rng.bit_generator.state,
@@ -362,6 +365,7 @@ class Trainer:
         s.fitness = list(st["fitness"])
         s.lineage = list(st["lineage"])
         s.k_stats = dict(st.get("k_stats", {}))
+        s.eval_k = list(st.get("eval_k", []))
         self.learner.load_state_dict(st["learner"])
         self.buffer.load_state_dict(st["buffer"])
         self.rng.bit_generator.state = st["rng"]
@@ -382,6 +386,7 @@ class Trainer:
             "hparams": [dict(h) for h in self.state.hparams],
             "fitness": [float(f) for f in self.state.fitness],
             "epoch": self.state.epoch, "steps": self.state.steps,
+            **({"eval_k": list(self.state.eval_k)} if self.state.eval_k else {}),
         }
         ckpt.atomic_torch_save(self.run_dir / ckpt.FINAL, final)
 
@@ -474,7 +479,9 @@ class Trainer:
                         f"every member diverged (NaN/inf) in epoch {self.state.epoch}; the last good checkpoint "
                         "is kept", "lower learning rates or reward_scale, then resume")
                 self._hparams_before_evolution = [dict(h) for h in self.state.hparams]
-                pairs = self.evolve(fitness)
+                # no selection after the last evaluation: the final population keeps the fitness it was
+                # measured with (a fresh copy would carry an untested, perturbed configuration)
+                pairs = self.evolve(fitness) if self.state.epoch + 1 < self.epochs else []
                 self.state.fitness = [float(f) for f in fitness]
                 self.state.epoch += 1
                 epoch_wall = time.monotonic() - start

@@ -41,7 +41,12 @@ PNG = b"\x89PNG\r\n\x1a\n"
 def root(tmp_path_factory) -> Path:
     """A directory whose runs/latest is a finished tiny run."""
     root = tmp_path_factory.mktemp("readers")
-    aactool.train({**TINY, "domain": _domain(), "runs_root": str(root / "runs")})
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # hidden-32 matmuls: extra intra-op threads only cost sync (40x on a busy box)
+    try:
+        aactool.train({**TINY, "domain": _domain(), "runs_root": str(root / "runs")})
+    finally:
+        torch.set_num_threads(threads)
     assert (root / "runs" / "latest" / "final.pt").exists()
     return root
 
