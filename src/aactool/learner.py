@@ -60,6 +60,11 @@ class LearnerConfig:
     """Polyak rate of target critics; None = no target networks (AAC)."""
     target_delay: int = 2
     """Critic updates between target-network updates (when target_tau is set)."""
+    member_chunk: int | None = None
+    """Members per batched block; None = sized from chunk_bytes (see PopulationLearner._chunks)."""
+    chunk_bytes: float = 4 * 2**20
+    """Target size of one block's hidden activation when member_chunk is None (inf = no blocks).
+    ~4 MiB measured best on a 2-core AVX-512 CPU at both the newsvendor and the DMC shape."""
     device: str = "cpu"
     precision: str = "fp32"
     """'fp32' or 'bf16' (autocast matmuls; fp32 master weights and optimizer state)."""
@@ -163,8 +168,32 @@ class PopulationLearner:
         v_next = q_next.min(dim=1).values - alpha * logp_next  # [A, B]
         return ret + boot * (1.0 - batch.terminated) * v_next
 
+    def _chunks(self, idx: torch.Tensor | None, B: int, rows_per_member: int):
+        """Split the active members into blocks small enough for their activations to stay in
+        cache: the elementwise work (ReLU and its backward, bias adds) is memory-bound, and one
+        [2P, 2B, hidden] activation streamed through DRAM costs more than the extra op launches."""
+        A = self.P if idx is None else len(idx)
+        if self.cfg.member_chunk:
+            size = self.cfg.member_chunk
+        elif math.isinf(self.cfg.chunk_bytes):
+            size = A
+        else:
+            elem = 2 if self.cfg.precision == "bf16" else 4
+            size = max(1, int(self.cfg.chunk_bytes // (elem * rows_per_member * B * self.cfg.hidden)))
+        if size >= A:
+            return [(idx, slice(None))]
+        rows = torch.arange(self.P, device=self.device) if idx is None else idx
+        return [(rows[i:i + size], slice(i, i + size)) for i in range(0, A, size)]
+
     def critic_update(self, idx: torch.Tensor | None, batch: Batch, eps_next: torch.Tensor) -> torch.Tensor:
         """One critic Adam step for members ``idx`` (None = all). Returns per-member loss [A]."""
+        blocks = self._chunks(idx, batch.obs.shape[1], rows_per_member=4)  # 2 critics x [(s,a); (s',a')]
+        if len(blocks) == 1:
+            return self._critic_update_block(idx, batch, eps_next)
+        return torch.cat([self._critic_update_block(rows, Batch(*(t[sl] for t in batch)), eps_next[sl])
+                          for rows, sl in blocks])
+
+    def _critic_update_block(self, idx: torch.Tensor | None, batch: Batch, eps_next: torch.Tensor) -> torch.Tensor:
         use_sr = self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
         with torch.no_grad():
             a_next, logp_next = self.actor_sample(self._rows(self.actor, idx), batch.next_obs, eps_next)
@@ -206,6 +235,13 @@ class PopulationLearner:
 
     def actor_update(self, idx: torch.Tensor | None, obs: torch.Tensor, eps: torch.Tensor):
         """One actor + alpha Adam step for members ``idx``. Returns (actor loss [A], logp mean [A])."""
+        blocks = self._chunks(idx, obs.shape[1], rows_per_member=1)  # measured: actor blocks can be larger
+        if len(blocks) == 1:
+            return self._actor_update_block(idx, obs, eps)
+        outs = [self._actor_update_block(rows, obs[sl], eps[sl]) for rows, sl in blocks]
+        return torch.cat([o[0] for o in outs]), torch.cat([o[1] for o in outs])
+
+    def _actor_update_block(self, idx: torch.Tensor | None, obs: torch.Tensor, eps: torch.Tensor):
         w = self.actor_layout.leaves(self._rows(self.actor, idx))  # layer leaves of [A, Na]
         a_new, logp = self.actor_sample(w, obs, eps)  # [A, B, act], [A, B]
         q = self.critic_q(self._rows(self.critic, idx), obs, a_new)  # [A, 2, B]

@@ -113,9 +113,10 @@ def make_sampler(P, record, gen):
     return sample
 
 
-def run_engine_and_reference(sr_anchor: str, c, a, steps=2):
+def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None):
     P = len(c)
-    eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H, sr_anchor=sr_anchor), seed=3)
+    eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H, sr_anchor=sr_anchor, member_chunk=member_chunk),
+                            seed=3)
     gammas = [1 - math.exp(g) for g in (-2.0, -4.5, -1.0, -6.0)][:P]
     eng.set_hparams(gammas, [-ACT * h for h in (0.5, 1.0, 1.75, 0.25)][:P])
     refs = [RefMember(eng, i, sr=sr_anchor == "step") for i in range(P)]
@@ -163,10 +164,10 @@ def assert_match(eng, refs, tol=2e-5):
         torch.testing.assert_close(eng.log_alpha[i], r.log_alpha.detach(), atol=1e-6, rtol=1e-6)
 
 
-@pytest.mark.parametrize("sr_anchor", ["step", "none"])
-def test_engine_matches_per_member_reference(sr_anchor):
+@pytest.mark.parametrize("sr_anchor, member_chunk", [("step", None), ("none", None), ("step", 1), ("step", 3)])
+def test_engine_matches_per_member_reference(sr_anchor, member_chunk):
     c, a = [3, 1, 2, 3], [1, 2, 0, 2]
-    eng, refs = run_engine_and_reference(sr_anchor, c, a, steps=2)
+    eng, refs = run_engine_and_reference(sr_anchor, c, a, steps=2, member_chunk=member_chunk)
     assert_match(eng, refs)
     # and the updates did move the parameters (a test that cannot pass by doing nothing)
     fresh = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H), seed=3)
