@@ -387,11 +387,49 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     return res
 
 
+def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:
+    """The seed runs of a ``--seeds N`` group directory, or None for an ordinary run."""
+    path = ckpt.resolve_run(run, runs_root)
+    info = ckpt.read_run_json(path)
+    if info.get("kind") != "seed-group":
+        return None
+    runs = [path / name for name in info.get("runs", [])]
+    if not runs:
+        raise RunDirError(f"seed group {path} lists no runs", "train it again with --seeds N")
+    return runs
+
+
+def evaluate_seed_group(runs: Sequence[Path], **kwargs) -> dict[str, Any]:
+    """``evaluate`` on every seed's run; the mean +- std across seeds of each seed's mean return
+    (the paper's tables)."""
+    per_seed = [evaluate(run=r, **kwargs) for r in runs]
+    means = np.array([r["mean"] for r in per_seed])
+    return {"seed_group": True, "seeds": len(runs), "mean": float(means.mean()), "std": float(means.std()),
+            "per_seed": per_seed}
+
+
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console) -> None:
     _check_int(episodes, "--episodes")
     _check_int(k, "--k")
     _check_int(misleading_k, "--misleading-k")
     _check_seed(seed)
+    group = seed_group_runs(run)
+    if group is not None:
+        res = evaluate_seed_group(group, member=member, ensemble=ensemble, top=top, k=k,
+                                  misleading_k=misleading_k, episodes=episodes, seed=seed)
+        if json_out:
+            _print_json(console, res)
+            return
+        from rich.table import Table
+        table = Table(title=f"aac eval: {res['per_seed'][0]['label']} over {res['seeds']} seeds", title_justify="left")
+        for col in ("run", "k", "mean", "std", "IQM"):
+            table.add_column(col, justify="right", no_wrap=True)
+        for r in res["per_seed"]:
+            table.add_row(Path(r["run"]).name, str(r["k"]), _fmt(r["mean"]), _fmt(r["std"]), _fmt(r["iqm"]))
+        console.print(table)
+        console.print(f"across seeds: {_fmt(res['mean'])} ± {_fmt(res['std'])} (mean ± std of the per-seed means, "
+                      "env units)")
+        return
     if plots:
         from .plots import require_matplotlib
         require_matplotlib()

@@ -81,3 +81,24 @@ def test_each_algo_trains(tmp_path, algo, domain):
         assert 1 <= m[-1]["critic_updates"][0] <= 3
     if algo == "sac":
         assert run.final()["hparams"][0]["k"] == 1
+
+
+def test_seeds_group_and_eval_aggregates(tmp_path, monkeypatch, capsys):
+    import json
+    from aactool.cli import main
+    monkeypatch.chdir(tmp_path)
+    args = ["train", "--domain", "gym:Pendulum-v1", "--algo", "sac", "--seeds", "2", "--steps", "80", "--quiet"]
+    for k, v in (("epoch_steps", 40), ("warmup_steps", 40), ("hidden", 16), ("eval_episodes", 1),
+                 ("batch_size", 16), ("k_max", 2)):
+        args += ["--set", f"{k}={v}"]
+    main(args)
+    group = (tmp_path / "runs" / "latest").resolve()
+    info = json.loads((group / "run.json").read_text())
+    assert info["kind"] == "seed-group" and info["runs"] == ["seed-0", "seed-1"]
+    capsys.readouterr()
+    main(["eval", "--episodes", "2", "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["seeds"] == 2 and len(res["per_seed"]) == 2
+    means = [r["mean"] for r in res["per_seed"]]
+    assert abs(res["mean"] - sum(means) / 2) < 1e-9
+    assert res["std"] == pytest.approx(abs(means[0] - means[1]) / 2)
