@@ -1,0 +1,38 @@
+"""The same engine on CUDA (skipped without a GPU; CI has none)."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from aactool.learner import Batch, LearnerConfig, PopulationLearner
+
+pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")]
+
+
+def _batches(P, n, gen):
+    out = []
+    for _ in range(n):
+        out.append(Batch(torch.randn(P, 32, 6, generator=gen), torch.rand(P, 32, 2, generator=gen) * 2 - 1,
+                         torch.randn(P, 32, 3, generator=gen), torch.full((P, 32), 3.0),
+                         torch.zeros(P, 32), torch.randn(P, 32, 6, generator=gen)))
+    return out
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_cuda_matches_cpu(precision):
+    P = 4
+    gen = torch.Generator().manual_seed(0)
+    batches = _batches(P, 12, gen)
+    results = {}
+    for device in ("cpu", "cuda"):
+        eng = PopulationLearner(P, 6, 2, LearnerConfig(hidden=64, device=device, precision=precision), seed=1)
+        it = iter(batches)
+
+        def sample(idx):
+            b = next(it)
+            return Batch(*(t.to(device) if idx is None else t[idx.cpu()].to(device) for t in b))
+        eng.train_step(sample, [3, 1, 2, 3], [1, 2, 0, 1], generator=torch.Generator().manual_seed(2))
+        results[device] = eng.state_dict()
+    tol = 1e-4 if precision == "fp32" else 3e-2
+    for key in ("actor", "critic", "log_alpha"):
+        torch.testing.assert_close(results["cuda"][key], results["cpu"][key], atol=tol, rtol=tol)
