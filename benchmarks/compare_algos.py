@@ -34,34 +34,19 @@ def random_policy_score(domain, env_kwargs, episodes, seed):
     grid = EnvGrid(lambda: make_wrapped(dom, env_kwargs, k_max=1), 1, episodes)
     rng = np.random.default_rng(seed)
     act_dim = grid.envs[0][0].action_space.shape[0]
-    stats = run_episodes(grid, lambda obs: rng.uniform(-1, 1, size=obs.shape[:2] + (act_dim,)), [1],
-                         np.arange(episodes)[None] + seed)
+    try:
+        stats = run_episodes(grid, lambda obs: rng.uniform(-1, 1, size=obs.shape[:2] + (act_dim,)), [1],
+                             np.arange(episodes)[None] + seed)
+    finally:
+        grid.close()
     return float(stats.returns.mean())
 
 
 def final_score(run, episodes, seed):
-    """Best final member (by training fitness), re-evaluated on fresh seeded episodes."""
-    import torch
-    from aactool.learner import LearnerConfig, PopulationLearner
-    final = run.final()
-    best = int(np.argmax(final["fitness"]))
-    k = int(final["hparams"][best]["k"])
-    m = run.metrics()[-1]
-    if "returns_by_k" in m:  # k-SAC: its best k
-        k = int(max(m["returns_by_k"], key=lambda kk: m["returns_by_k"][kk]["mean"]))
-    cfg = run.config
-    dom = resolve(cfg.domain)
-    learner = PopulationLearner(1, final["obs_dim"], final["act_dim"], LearnerConfig(hidden=final["hidden"],
-                                                                                     device="cpu"))
-    actor = final["actor"][best: best + 1]
-    grid = EnvGrid(lambda: make_wrapped(dom, cfg.env_kwargs, cfg.k_max), 1, episodes)
-
-    def policy(obs):
-        with torch.no_grad():
-            return learner.actor_mean(actor, torch.as_tensor(obs)).numpy().astype(np.float64)
-
-    stats = run_episodes(grid, policy, [k], np.arange(episodes)[None] + seed)
-    return float(stats.returns.mean())
+    """Best final member (by training fitness) re-evaluated on fresh seeded episodes at its own k
+    (k-SAC: the k it scored best at)."""
+    from aactool.readers import evaluate
+    return float(evaluate(run=run.path, member="best", episodes=episodes, seed=seed)["mean"])
 
 
 def main():

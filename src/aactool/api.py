@@ -49,7 +49,12 @@ class Run:
 
     @property
     def config(self) -> RunConfig:
-        return RunConfig(**self.config_dict)
+        from .config import ConfigError, validate_mapping
+        try:
+            return RunConfig(**validate_mapping(self.config_dict))
+        except ConfigError as exc:
+            raise RunDirError(f"{self.path / ckpt.CONFIG} is invalid: {exc.message}",
+                              "restore the run's config.yaml as training wrote it") from exc
 
     def metrics(self) -> list[dict[str, Any]]:
         import json
@@ -74,6 +79,9 @@ def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) ->
     from .trainer import Trainer, write_config
     domain = resolve(cfg.domain)
     if not resume:
+        if (Path(run_dir) / ckpt.RUN_JSON).exists():
+            raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
+                              f"{run_dir}`, or choose another --run-dir")
         write_config(run_dir, cfg)
         ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
         ckpt.point_latest(run_dir)
@@ -91,9 +99,10 @@ def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) ->
 def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
     """Train from a config mapping (same keys as the YAML file) and return the :class:`Run`."""
     if isinstance(config, RunConfig):
-        cfg, _ = build_config([config.to_dict()])
-    else:
-        cfg, _ = build_config([dict(config)])
+        # only what the caller changed: RunConfig's own defaults must not mask domain defaults/presets
+        defaults = RunConfig().to_dict()
+        config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
+    cfg, _ = build_config([dict(config)])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     run_dir.mkdir(parents=True, exist_ok=True)
     return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks)

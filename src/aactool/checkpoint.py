@@ -44,14 +44,19 @@ class DiskError(AacError):
     """Writing the run directory failed (full disk, permissions)."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: Path, data) -> None:
+    """Write ``data`` (bytes, or a callable writing into a binary file) to a temp file in the same
+    directory, fsync, rename over ``path``."""
     path = Path(path)
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
             os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give run files normal permissions
             with os.fdopen(fd, "wb") as f:
-                f.write(data)
+                if callable(data):
+                    data(f)
+                else:
+                    f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, path)
@@ -74,9 +79,8 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def atomic_torch_save(path: Path, obj: Any) -> None:
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    # straight into the temp file: no in-memory copy of a (possibly multi-GB) replay buffer
+    atomic_write_bytes(path, lambda f: torch.save(obj, f))
 
 
 def append_line(path: Path, line: str) -> None:

@@ -80,7 +80,8 @@ def train(
             raise UsageError("--tensorboard needs the tensorboard package", "python -m pip install tensorboard") from None
     if resume is not None:
         cb = _callbacks(quiet)
-        if any(v is not None for v in (domain, steps, population, algo, config, seed)) or set_ or env_kwargs:
+        if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
+                                        k_schedule, run_dir, runs_root)) or set_ or env_kwargs or seeds != 1):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
         run_path = ckpt.resolve_run(resume)

@@ -22,6 +22,16 @@ HPARAMS = ("a", "c", "k", "g", "h")
 INTEGER_HPARAMS = ("a", "c", "k")
 
 
+def gamma_of(g: float) -> float:
+    """The paper's discount parameterization: gamma = 1 - exp(g)."""
+    return 1.0 - math.exp(g)
+
+
+def target_entropy_of(h: float, act_dim: int) -> float:
+    """Target entropy H = h * (-|A|)."""
+    return h * -float(act_dim)
+
+
 @dataclass(frozen=True)
 class HParamRange:
     """One searched hyperparameter: sampled in [min, max], perturbed by up to delta."""
@@ -191,6 +201,11 @@ def validate_search_space(space: Mapping[str, HParamRange], k_max: int) -> None:
             raise ConfigError(f"search range {key}: delta {r.delta} must be > 0", f"set {key}.delta to a positive value")
         if key in INTEGER_HPARAMS and r.min < 1:
             raise ConfigError(f"search range {key}: min {r.min} must be >= 1", f"{key} counts something; use min >= 1")
+        if key in INTEGER_HPARAMS and math.ceil(r.min) > math.floor(r.max):
+            raise ConfigError(f"search range {key}: [{r.min}, {r.max}] holds no integer", f"widen {key}'s range")
+    if space["g"].max >= 0:
+        raise ConfigError(f"search range g: max {space['g'].max} must be < 0 (gamma = 1 - exp(g) > 0)",
+                          "use g in e.g. [-6.5, -1]")
     if space["k"].max > k_max:
         raise ConfigError(f"search range k: max {space['k'].max} exceeds k_max {k_max}",
                           "raise k_max or lower search_space.k.max")
@@ -231,6 +246,8 @@ def _validate_fixed(raw: Any, space: Mapping[str, HParamRange]) -> dict[str, flo
             raise ConfigError(f"fixed_hparams.{key} must be an integer, got {v!r}", f"use a whole number for {key}")
         if key in ("a", "c", "k") and v < 1:
             raise ConfigError(f"fixed_hparams.{key} must be >= 1, got {v!r}", f"use {key} >= 1")
+        if key == "g" and v >= 0:
+            raise ConfigError(f"fixed_hparams.g must be < 0 (gamma = 1 - exp(g)), got {v!r}", "gamma 0.99 is g = -4.605")
         out[str(key)] = float(v)
     return out
 

@@ -80,6 +80,10 @@ class Domain:
         except (ImportError, gym.error.DependencyNotInstalled) as exc:
             raise DomainError(f"domain {self.name!r} needs a package that is not installed: {exc}",
                               "install the missing dependency named above") from exc
+        except Exception as exc:  # a plugin's own failure is reported, never a traceback
+            from .errors import EnvFault
+            raise EnvFault(f"domain {self.name!r}: make_env raised {type(exc).__name__}: {exc}",
+                           f"fix the domain's environment (from {self.distribution or 'its module'})") from exc
         if not isinstance(env, gym.Env):
             raise DomainError(
                 f"domain {self.name!r} returned {type(env).__name__}, not a gymnasium.Env",

@@ -50,7 +50,8 @@ class EnvGrid:
 
 
 def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.ndarray,
-                 observed_ks: Sequence[int | None] | None = None, domain: str = "?") -> EpisodeStats:
+                 observed_ks: Sequence[int | None] | None = None, domain: str = "?",
+                 max_decisions: int = 1_000_000) -> EpisodeStats:
     """One episode per env of the grid; env (g, e) repeats actions ``ks[g]`` times and shows
     ``observed_ks[g]`` (None: the true k) in its state. ``seeds`` is ``[G, E]``."""
     G, E = grid.G, grid.E
@@ -64,12 +65,21 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
             env = grid.envs[g][e]
             env.set_k(int(ks[g]))
             env.set_observed_k(None if observed_ks is None else observed_ks[g])
-            o, _ = env.reset(seed=int(seeds[g, e]))
+            try:
+                o, _ = env.reset(seed=int(seeds[g, e]))
+            except Exception as exc:
+                raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised on reset: "
+                               f"{type(exc).__name__}: {exc}", "fix the environment") from exc
             if obs is None:
                 first = o
                 obs = np.zeros((G, E, len(first)), dtype=np.float32)
             obs[g, e] = o
+    decisions = 0
     while alive.any():
+        decisions += 1
+        if decisions > max_decisions:
+            raise EnvFault(f"domain {domain!r}: an evaluation episode did not end after {max_decisions} decisions",
+                           "give the env a time limit (gymnasium.wrappers.TimeLimit) so episodes end")
         actions = np.asarray(policy(obs))  # [G, E, act]
         for g in range(G):
             for e in range(E):

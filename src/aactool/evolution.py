@@ -48,13 +48,15 @@ def truncation_pairs(fitness, fraction: float, rng: np.random.Generator) -> list
 
     Returns ``[(dst, src), ...]``. NaN fitness counts as -inf (a diverged member is replaced).
     """
-    f = np.asarray(fitness, dtype=np.float64).copy()
-    f[~np.isfinite(f) & ~(f == np.inf)] = -np.inf
+    f = np.nan_to_num(np.asarray(fitness, dtype=np.float64), nan=-np.inf, neginf=-np.inf)
     n = len(f)
     m = max(1, int(round(n * fraction))) if n >= 2 else 0
-    if m == 0:
+    finite = np.isfinite(f)
+    if m == 0 or not finite.any():
         return []
     order = np.argsort(-f, kind="stable")  # best first
-    elite, bad = order[:m], order[n - m:]
-    partners = rng.permutation(elite)
-    return [(int(d), int(s)) for d, s in zip(bad, partners) if d != s]
+    elite = [i for i in order[:m] if finite[i]]  # a diverged member is never copied
+    bad = [i for i in order[n - m:] if i not in elite]
+    partners = [elite[j % len(elite)] for j in rng.permutation(len(bad))] if len(elite) < len(bad) \
+        else list(rng.permutation(elite))
+    return [(int(d), int(s)) for d, s in zip(bad, partners)]

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
+from .config import gamma_of
 from .errors import UsageError
 
 PLOTS_DIR = "plots"
@@ -45,7 +46,7 @@ def _save(fig, path: Path) -> Path:
 
 
 def _gamma(h: dict[str, float]) -> float:
-    return 1.0 - math.exp(float(h["g"]))
+    return gamma_of(float(h["g"]))
 
 
 def _hparam_series(metrics: Sequence[dict[str, Any]], act_dim: int | None):

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from . import checkpoint as ckpt
+from .config import gamma_of, target_entropy_of
 from .errors import RunDirError, UsageError
 from .evaluate import EnvGrid, run_episodes, summarize
 from .population import MLPLayout, mlp_forward
@@ -88,10 +89,10 @@ class Population:
         return bool(torch.isfinite(self.actor[i]).all())
 
     def gamma(self, i: int) -> float:
-        return 1.0 - math.exp(float(self.hparams[i]["g"]))
+        return gamma_of(float(self.hparams[i]["g"]))
 
     def target_entropy(self, i: int) -> float:
-        return float(self.hparams[i]["h"]) * -float(self.act_dim)
+        return target_entropy_of(float(self.hparams[i]["h"]), self.act_dim)
 
     def member_card(self, i: int) -> dict[str, Any]:
         h = self.hparams[i]

@@ -22,7 +22,7 @@ import torch
 import yaml
 
 from . import checkpoint as ckpt
-from .config import RunConfig
+from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import AacError, ConfigError, DivergenceError, EnvFault
@@ -30,10 +30,6 @@ from .evaluate import EnvGrid, run_episodes
 from .evolution import perturb_hparams, sample_hparams, truncation_pairs
 from .learner import LearnerConfig, PopulationLearner
 from .replay import ReplayBuffer
-
-
-def gamma_of(g: float) -> float:
-    return 1.0 - math.exp(g)
 
 
 @dataclass
@@ -73,6 +69,10 @@ class TrainerState:
     """k-SAC: each member's best k at the last evaluation."""
 
 
+def lcfg_device_is_cpu(device: str) -> bool:
+    return device == "cpu" or (device == "auto" and not torch.cuda.is_available())
+
+
 def available_memory_bytes() -> int | None:
     try:
         with open("/proc/meminfo") as f:
@@ -92,16 +92,20 @@ class Trainer:
         self.M = M
         self.space = cfg.space()
         self.fixed = {k: v for k, v in cfg.fixed_hparams.items()}
-        self.rng = np.random.default_rng(cfg.seed)
-        self.torch_gen = torch.Generator().manual_seed(cfg.seed)
-        torch.manual_seed(cfg.seed)
+        # independent streams from one seed: hparams/evolution/env seeds, replay/noise, network init
+        ss_np, ss_torch, ss_init = np.random.SeedSequence(cfg.seed).spawn(3)
+        self.rng = np.random.default_rng(ss_np)
+        self.torch_gen = torch.Generator().manual_seed(int(ss_torch.generate_state(1, np.uint64)[0] >> 1))
+        init_seed = int(ss_init.generate_state(1, np.uint64)[0] >> 1)
         self.envs = [self._make_env() for _ in range(M)]
         obs_dim = self.envs[0].observation_space.shape[0]
         act_dim = self.envs[0].action_space.shape[0]
         self.obs_dim, self.act_dim = obs_dim, act_dim
         need = ReplayBuffer.nbytes(cfg.buffer_size, obs_dim, act_dim, cfg.k_max)
-        avail = available_memory_bytes()
+        avail = available_memory_bytes() if lcfg_device_is_cpu(cfg.device) else None
         if avail is not None and need > 0.8 * avail:
+            for env in self.envs:
+                env.close()
             raise ConfigError(
                 f"replay buffer_size {cfg.buffer_size} needs {need / 2**30:.1f} GiB, more than the "
                 f"{avail / 2**30:.1f} GiB of memory available", "lower buffer_size (e.g. --set buffer_size=500000)")
@@ -109,7 +113,7 @@ class Trainer:
                              alpha_lr=cfg.alpha_lr, init_alpha=cfg.init_alpha, sr_anchor=cfg.sr_anchor,
                              target_tau=cfg.target_tau, target_delay=cfg.target_delay,
                              device=cfg.device, precision=cfg.precision)
-        self.learner = PopulationLearner(M, obs_dim, act_dim, lcfg, seed=cfg.seed)
+        self.learner = PopulationLearner(M, obs_dim, act_dim, lcfg, seed=init_seed)
         self.buffer = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim, cfg.k_max, device=self.learner.device)
         self.state = TrainerState()
         self.state.hparams = [sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)]
@@ -129,8 +133,7 @@ class Trainer:
 
     def _apply_hparams(self) -> None:
         hp = self.state.hparams
-        act = float(self.act_dim)
-        self.learner.set_hparams([gamma_of(h["g"]) for h in hp], [h["h"] * -act for h in hp])
+        self.learner.set_hparams([gamma_of(h["g"]) for h in hp], [target_entropy_of(h["h"], self.act_dim) for h in hp])
         for env, h in zip(self.envs, hp):
             env.set_k(int(h["k"]))
 
@@ -139,7 +142,7 @@ class Trainer:
         sched, k_max, e = self.cfg.k_schedule, self.cfg.k_max, self.state.epoch
         if sched in ("evolved", "fixed"):
             return
-        ks = list(range(int(self.space["k"].min), int(self.space["k"].max) + 1))
+        ks = list(range(math.ceil(self.space["k"].min), math.floor(self.space["k"].max) + 1))
         if sched == "incremental" or (sched == "delayed-sampled" and e < len(ks)):
             k = ks[e % len(ks)]
         else:  # Thompson sampling over the last evaluation's returns at each k
@@ -194,10 +197,11 @@ class Trainer:
                            "fix the environment; the last checkpoint is kept")
         return obs, rew, term, trunc, info
 
-    def _collect(self, actions: np.ndarray) -> None:
-        """Every member steps its own env once with its own k; transitions go to the shared buffer."""
-        M = self.M
-        next_obs = np.zeros_like(self._obs)
+    def _collect(self, actions: np.ndarray, members: int | None = None) -> None:
+        """Members ``0..members-1`` (default all) step their own env once with their own k; the
+        transitions go to the shared buffer."""
+        M = self.M if members is None else members
+        next_obs = self._obs[:M].copy()
         rewards = np.zeros((M, self.cfg.k_max))
         n = np.zeros(M)
         term = np.zeros(M)
@@ -208,8 +212,8 @@ class Trainer:
             self.state.raw_steps += int(info["n_steps"])
             if te or tr:
                 done.append(i)
-        self.buffer.add(self._obs, actions, rewards, n, term, next_obs)
-        self._obs = next_obs
+        self.buffer.add(self._obs[:M], actions[:M], rewards, n, term, next_obs)
+        self._obs[:M] = next_obs
         for i in done:
             self._reset_env(i)
 
@@ -247,19 +251,10 @@ class Trainer:
         for j, count in enumerate(per_k):
             for env in self.envs:
                 env.set_k(j + 1)
+            self._obs[:, 0] = j + 1  # the state's k feature follows the new persistence at once
             while count > 0:
                 m = min(count, self.M)
-                actions = self.rng.uniform(-1, 1, size=(self.M, self.act_dim))
-                # step only the first m members' envs this round
-                full_obs = self._obs
-                M_saved, self.M = self.M, m
-                self._obs = full_obs[:m]
-                try:
-                    self._collect(actions[:m])
-                finally:
-                    full_obs[:m] = self._obs
-                    self._obs = full_obs
-                    self.M = M_saved
+                self._collect(self.rng.uniform(-1, 1, size=(self.M, self.act_dim)), members=m)
                 count -= m
 
     # -- evaluation and evolution ------------------------------------------------------
@@ -292,7 +287,8 @@ class Trainer:
         if self.cfg.eval_all_k:
             by_k = stats.returns.reshape(self.M, len(ks_all), E)  # [M, K, E]
             means = by_k.mean(-1)  # [M, K]
-            self.state.k_stats = {str(k): {"mean": float(means[:, j].max()), "std": float(by_k[:, j].std()),
+            best = means.argmax(axis=0)  # [K]: the member with the best mean at each k
+            self.state.k_stats = {str(k): {"mean": float(means[best[j], j]), "std": float(by_k[best[j], j].std()),
                                            "n": E} for j, k in enumerate(ks_all)}
             fitness = means.max(axis=1)
             self.state.eval_k = [int(ks_all[j]) for j in means.argmax(axis=1)]
@@ -315,11 +311,11 @@ class Trainer:
         if not self.cfg.evolve:
             return []
         pairs = truncation_pairs(fitness, self.cfg.elite_fraction, self.rng)
-        # diverged members outside the bottom fraction are replaced too
+        # diverged members outside the bottom fraction are replaced too, from finite elites only
         replaced = {d for d, _ in pairs}
-        elite = [s for _, s in pairs] or [int(np.argmax(fitness))]
+        elite = sorted({s for _, s in pairs}) or [int(np.argmax(np.nan_to_num(fitness, nan=-np.inf)))]
         for i in np.flatnonzero(~np.isfinite(fitness)):
-            if int(i) not in replaced and np.isfinite(fitness).any():
+            if int(i) not in replaced and int(i) not in elite:
                 pairs.append((int(i), int(elite[int(self.rng.integers(len(elite)))])))
         if pairs:
             dst = [d for d, _ in pairs]
@@ -346,6 +342,7 @@ class Trainer:
             "epoch": s.epoch, "steps": s.steps, "raw_steps": s.raw_steps, "wall_time": s.wall_time,
             "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
             "lineage": list(s.lineage), "k_stats": dict(s.k_stats), "eval_k": list(s.eval_k),
+            "diverged": [bool(d) for d in self._diverged],
             "learner": self.learner.state_dict(),
             "buffer": self.buffer.state_dict(),
             "rng": self.rng.bit_generator.state,
@@ -366,6 +363,7 @@ class Trainer:
         s.lineage = list(st["lineage"])
         s.k_stats = dict(st.get("k_stats", {}))
         s.eval_k = list(st.get("eval_k", []))
+        self._diverged = np.array(st.get("diverged", [False] * self.M), dtype=bool)
         self.learner.load_state_dict(st["learner"])
         self.buffer.load_state_dict(st["buffer"])
         self.rng.bit_generator.state = st["rng"]
@@ -375,7 +373,26 @@ class Trainer:
         ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, self.state_dict())
         self._last_ckpt_time = time.monotonic()
 
-    def save_final(self) -> None:
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+        if self._eval_grid is not None:
+            self._eval_grid.close()
+            self._eval_grid = None
+
+    def _trim_metrics(self) -> None:
+        """Drop metric lines written after the checkpoint (a crash between the two writes, or
+        checkpoint_every > 1), so a resumed run never records an epoch twice."""
+        path = self.run_dir / ckpt.METRICS
+        if not path.exists():
+            return
+        import json
+        lines = [l for l in path.read_text().splitlines() if l.strip()]
+        keep = [l for l in lines if json.loads(l)["epoch"] <= self.state.epoch]
+        if len(keep) != len(lines):
+            ckpt.atomic_write_text(path, "".join(l + "\n" for l in keep))
+
+    def save_final(self, epoch: int | None = None) -> None:
         L = self.learner
         final = {
             "format_version": ckpt.FORMAT_VERSION, "domain": self.domain.name,
@@ -385,7 +402,7 @@ class Trainer:
             "log_alpha": L.log_alpha.detach().cpu().clone(),
             "hparams": [dict(h) for h in self.state.hparams],
             "fitness": [float(f) for f in self.state.fitness],
-            "epoch": self.state.epoch, "steps": self.state.steps,
+            "epoch": self.state.epoch if epoch is None else epoch, "steps": self.state.steps,
             **({"eval_k": list(self.state.eval_k)} if self.state.eval_k else {}),
         }
         ckpt.atomic_torch_save(self.run_dir / ckpt.FINAL, final)
@@ -430,8 +447,10 @@ class Trainer:
         try:
             if resume:
                 self.load_state_dict(ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
+                self._trim_metrics()
             else:
                 self.warmup()
+                self.save_checkpoint()  # epoch-0 boundary: an interrupt in epoch 1 resumes exactly
             last_record: dict[str, Any] = {}
             while self.state.epoch < self.epochs:
                 start = time.monotonic()
@@ -440,13 +459,14 @@ class Trainer:
                 for i in range(self.M):
                     self._reset_env(i)
                 c, a = self.counts()
+                epoch_start_steps = self.state.steps
                 metrics: dict[str, torch.Tensor] = {}
                 done_steps = self.state.epoch * self.steps_per_epoch
                 n_steps = min(self.steps_per_epoch, self.total_train_steps - done_steps)
+                sample = lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size,
+                                                        self.torch_gen)
                 for _ in range(n_steps):
                     self._collect(self._policy_actions())
-                    sample = lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size,
-                                                            self.torch_gen)
                     if cfg.critic_schedule == "loss-ratio":
                         frac = self.state.steps / max(1, cfg.total_steps)
                         beta = cfg.loss_ratio_start + (cfg.loss_ratio_end - cfg.loss_ratio_start) * frac
@@ -457,14 +477,13 @@ class Trainer:
                     self.state.steps += self.M
                     if self.cb.on_step:
                         el = time.monotonic() - start
+                        rate = (self.state.steps - epoch_start_steps) / el if el > 0 else 0.0
                         self.cb.on_step(Progress(self.state.steps, cfg.total_steps, self.state.raw_steps,
-                                                 self.state.epoch, self.epochs, 0.0 if el == 0 else 0.0))
+                                                 self.state.epoch, self.epochs, rate))
                     if self._stop_signal is not None:
                         break
                 if self._stop_signal is not None:
                     name = signal.Signals(self._stop_signal).name
-                    if not (self.run_dir / ckpt.CHECKPOINT).exists():
-                        self.save_checkpoint()  # before the first epoch: save warm-up state
                     ckpt.write_run_json(self.run_dir, status="interrupted")
                     raise Interrupted(
                         f"{name} received at step {self.state.steps}; the checkpoint at epoch "
@@ -479,35 +498,35 @@ class Trainer:
                         f"every member diverged (NaN/inf) in epoch {self.state.epoch}; the last good checkpoint "
                         "is kept", "lower learning rates or reward_scale, then resume")
                 self._hparams_before_evolution = [dict(h) for h in self.state.hparams]
+                self.state.fitness = [float(f) for f in fitness]
+                last = self.state.epoch + 1 >= self.epochs
+                due = (last or (self.state.epoch + 1) % cfg.checkpoint_every == 0
+                       or time.monotonic() - self._last_ckpt_time > cfg.checkpoint_seconds
+                       or (stop_after_epoch is not None and self.state.epoch + 1 >= stop_after_epoch))
+                if due:
+                    self.save_final(epoch=self.state.epoch + 1)  # the population as evaluated
                 # no selection after the last evaluation: the final population keeps the fitness it was
                 # measured with (a fresh copy would carry an untested, perturbed configuration)
-                pairs = self.evolve(fitness) if self.state.epoch + 1 < self.epochs else []
-                self.state.fitness = [float(f) for f in fitness]
+                pairs = self.evolve(fitness) if not last else []
                 self.state.epoch += 1
                 epoch_wall = time.monotonic() - start
                 self.state.wall_time += epoch_wall
                 record = self._epoch_record(fitness, pairs, metrics, epoch_wall)
                 ckpt.append_line(self.run_dir / ckpt.METRICS, _json(record))
-                last = self.state.epoch >= self.epochs
-                if (last or self.state.epoch % cfg.checkpoint_every == 0
-                        or time.monotonic() - self._last_ckpt_time > cfg.checkpoint_seconds):
+                if due:
                     self.save_checkpoint()
-                    self.save_final()
                 if self.cb.on_epoch:
                     self.cb.on_epoch(record)
                 last_record = record
-                if stop_after_epoch is not None and self.state.epoch >= stop_after_epoch:
-                    if self.state.epoch < self.epochs:
-                        self.save_checkpoint()
-                        ckpt.write_run_json(self.run_dir, status="stopped")
-                        return last_record
+                if stop_after_epoch is not None and self.state.epoch >= stop_after_epoch and not last:
+                    ckpt.write_run_json(self.run_dir, status="stopped")
+                    return last_record
             ckpt.write_run_json(self.run_dir, status="finished")
             return last_record
         finally:
             for sig, h in old_handlers.items():
                 signal.signal(sig, h)
-            if self._eval_grid is not None:
-                self._eval_grid.close()
+            self.close()
 
 
 def _json(obj) -> str:

@@ -180,3 +180,38 @@ def test_resume_cli_errors_are_one_line(tmp_path):
                          capture_output=True, text=True)
     assert out.returncode == 2 and "does not exist" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_sigkill_loop_then_resume_to_the_end(tmp_path):
+    """SIGKILL `aac train` at random moments (mid-step, mid-evaluation, mid-save), resume each
+    time from what is on disk, and finish: the checkpoint is always loadable."""
+    import random
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:ok", "--quiet",
+           "--run-dir", str(run_dir), "--steps", str(3 * 20 * 6), "--population", "3"]
+    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
+                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
+        cmd += ["--set", f"{k}={v}"]
+    rnd = random.Random(3)
+    epochs_seen = []
+    for attempt in range(4):
+        has_ckpt = (run_dir / ckpt.CHECKPOINT).exists()
+        args = [sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"] if has_ckpt else cmd
+        if not has_ckpt and run_dir.exists():
+            import shutil
+            shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to resume
+        proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(rnd.uniform(1.5, 4.0))
+        proc.kill()
+        proc.wait()
+        if (run_dir / ckpt.CHECKPOINT).exists():
+            epochs_seen.append(ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"])
+    assert epochs_seen, "no checkpoint was ever written"
+    assert epochs_seen == sorted(epochs_seen)  # progress is never lost
+    out = subprocess.run([sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rows = [json.loads(x) for x in (run_dir / ckpt.METRICS).read_text().splitlines()]
+    assert rows[-1]["epoch"] == 6 and rows[-1]["steps"] == 360
+    assert [r["epoch"] for r in rows] == sorted({r["epoch"] for r in rows})  # no epoch recorded twice

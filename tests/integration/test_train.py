@@ -120,3 +120,17 @@ def test_kill_during_save_leaves_loadable_checkpoint(tmp_path):
     leftovers = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     # a killed writer may leave its temp file, but never a torn checkpoint
     assert all(p.name.startswith(".ck.pt.") for p in leftovers)
+
+
+def test_existing_run_dir_is_refused(tmp_path):
+    run = aactool.train({**TINY, "total_steps": 60, "run_dir": str(tmp_path / "r")})
+    with pytest.raises(RunDirError, match="already holds a run"):
+        aactool.train({**TINY, "total_steps": 60, "run_dir": str(run.path)})
+
+
+def test_train_accepts_runconfig_without_masking_presets(tmp_path):
+    from aactool.config import RunConfig
+    cfg = RunConfig(domain="gym:Pendulum-v1", algo="sac", total_steps=40, epoch_steps=20, warmup_steps=20,
+                    hidden=16, eval_episodes=1, batch_size=8, k_max=2, runs_root=str(tmp_path))
+    run = aactool.train(cfg)
+    assert run.config.population == 1 and run.config.target_tau == 0.005  # from the sac preset

@@ -107,3 +107,25 @@ def test_validator_accepts_or_raises_our_error(raw):
     except AacError as exc:
         assert isinstance(exc, ConfigError)
         assert exc.message and "\n" not in exc.message
+
+
+def test_truncation_selection_never_copies_a_diverged_member():
+    import numpy as np
+    from aactool.evolution import truncation_pairs
+    rng = np.random.default_rng(0)
+    fit = [float("nan"), -np.inf, 5.0, float("nan"), -np.inf, 1.0, 2.0, 3.0, 4.0, 0.0]
+    pairs = truncation_pairs(fit, 0.2, rng)
+    assert {s for _, s in pairs} <= {2, 8}
+    assert {d for d, _ in pairs} <= {0, 1, 3, 4}
+    all_bad = truncation_pairs([float("nan"), float("nan")], 0.5, rng)
+    assert all_bad == []
+    # fewer finite members than the elite size: the finite ones are shared out
+    pairs = truncation_pairs([1.0, float("nan"), float("nan"), float("nan"), float("nan")], 0.4, rng)
+    assert pairs and all(s == 0 for _, s in pairs)
+
+
+def test_integer_range_without_integers_and_nonnegative_g():
+    with pytest.raises(ConfigError, match="holds no integer"):
+        resolve({"search_space": {"a": {"min": 1.2, "max": 1.8}}})
+    with pytest.raises(ConfigError, match="g: max 0.5 must be < 0"):
+        resolve({"search_space": {"g": {"max": 0.5}}})

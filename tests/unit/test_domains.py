@@ -342,7 +342,7 @@ def test_make_reports_missing_dependencies():
         _domain(needs_module).make()
 
 
-def test_make_passes_domain_errors_and_runtime_errors_through():
+def test_make_passes_domain_errors_through_and_reports_runtime_errors():
     def raises_domain_error():
         raise DomainError("custom", "do this")
 
@@ -351,5 +351,6 @@ def test_make_passes_domain_errors_and_runtime_errors_through():
 
     with pytest.raises(DomainError, match="^custom"):
         _domain(raises_domain_error).make()
-    with pytest.raises(RuntimeError, match="env bug"):
+    from aactool.errors import EnvFault
+    with pytest.raises(EnvFault, match="make_env raised RuntimeError: env bug"):
         _domain(raises_runtime).make()
