@@ -169,7 +169,7 @@ def _gym_domain(env_id: str) -> Domain:
         return gym.make(env_id, **kw)
 
     return Domain(name=f"gym:{env_id}", description=f"gymnasium environment {env_id}", make_env=make,
-                  defaults=DomainDefaults(k_max=5, epoch_steps=1000, batch_size=256,
+                  defaults=DomainDefaults(k_max=5, epoch_steps=1000, batch_size=128,
                                           eval_episodes=3, population=4, warmup_steps=1000),
                   distribution="gymnasium", version=metadata.version("gymnasium"))
 

@@ -213,3 +213,14 @@ def test_task_needing_opengl_fails_clearly_without_rendering():
         pytest.skip("a rendering backend is configured (MUJOCO_GL set)")
     with pytest.raises(ValueError, match="needs an OpenGL context.*MUJOCO_GL=egl"):
         make_dmc_env("quadruped", "escape")
+
+
+def test_short_aac_train_on_a_dmc_task(tmp_path):
+    import aactool
+    run = aactool.train({"domain": "dmc:cheetah-run", "population": 2, "total_steps": 2 * 60, "epoch_steps": 30,
+                         "warmup_steps": 60, "hidden": 16, "eval_episodes": 1, "batch_size": 16, "k_max": 4,
+                         "search_space": {"c": {"max": 1}, "a": {"max": 1}}, "device": "cpu",
+                         "runs_root": str(tmp_path)})
+    m = run.metrics()
+    assert [r["epoch"] for r in m] == [1, 2] and m[-1]["steps"] == 120
+    assert run.final()["obs_dim"] == 1 + 17 and run.final()["act_dim"] == 6
