@@ -99,7 +99,8 @@ class RunConfig:
     evolve: bool = True
     """Run truncation selection at the end of each epoch."""
     k_schedule: str = "evolved"
-    """evolved | fixed | incremental | sampled | delayed-sampled (k-SAC schedules, Appendix B)."""
+    """evolved | fixed | incremental | sampled | delayed-sampled | learned (k-SAC schedules,
+    Appendix B; learned: k is an extra action dimension the policy outputs)."""
     critic_schedule: str = "fixed"
     """fixed: c critic updates per step; loss-ratio: SR-SAC's GRAC rule (repeat on one batch
     until the loss falls below beta x its initial value, beta from loss_ratio_start to _end)."""
@@ -136,7 +137,7 @@ _CHOICES = {
     "algo": ("aac", "sac", "k-sac", "sr-sac", "rand-sac"),
     "sr_anchor": ("step", "none"),
     "precision": ("fp32", "bf16"),
-    "k_schedule": ("evolved", "fixed", "incremental", "sampled", "delayed-sampled"),
+    "k_schedule": ("evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"),
     "critic_schedule": ("fixed", "loss-ratio"),
 }
 _POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",

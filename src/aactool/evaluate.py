@@ -36,6 +36,17 @@ def summarize(r: np.ndarray) -> dict[str, float]:
             "iqm": iqm, "episodes": n}
 
 
+def k_of_action(a: float, k_max: int) -> int:
+    """Learned persistence: map an action coordinate in [-1, 1] to k in 1..k_max."""
+    a = min(max(float(a), -1.0), 1.0)
+    return 1 + int(round((a + 1.0) / 2.0 * (k_max - 1)))
+
+
+def action_of_k(k: int, k_max: int) -> float:
+    """Inverse of :func:`k_of_action` (the coordinate that selects ``k``)."""
+    return -1.0 if k_max == 1 else 2.0 * (k - 1) / (k_max - 1) - 1.0
+
+
 class EnvGrid:
     """``G x E`` persistence-wrapped envs, reused across evaluations."""
 
@@ -51,9 +62,11 @@ class EnvGrid:
 
 def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.ndarray,
                  observed_ks: Sequence[int | None] | None = None, domain: str = "?",
-                 max_decisions: int = 1_000_000) -> EpisodeStats:
+                 max_decisions: int = 1_000_000, k_from_action: int | None = None) -> EpisodeStats:
     """One episode per env of the grid; env (g, e) repeats actions ``ks[g]`` times and shows
-    ``observed_ks[g]`` (None: the true k) in its state. ``seeds`` is ``[G, E]``."""
+    ``observed_ks[g]`` (None: the true k) in its state. ``seeds`` is ``[G, E]``.
+    ``k_from_action=k_max``: the policy's last action dimension chooses k at every decision
+    (learned persistence, Appendix B) and only the others reach the env."""
     G, E = grid.G, grid.E
     obs = None
     returns = np.zeros((G, E))
@@ -86,8 +99,12 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                 if not alive[g, e]:
                     continue
                 env = grid.envs[g][e]
+                act = actions[g, e]
+                if k_from_action is not None:
+                    env.set_k(k_of_action(act[-1], k_from_action))
+                    act = act[:-1]
                 try:
-                    o, _, term, trunc, info = env.step(actions[g, e])
+                    o, _, term, trunc, info = env.step(act)
                 except Exception as exc:
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc

@@ -120,6 +120,10 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     missing = [k for k in need if k not in st]
     if missing:
         raise RunDirError(f"{path / ckpt.FINAL} lacks {', '.join(missing)}", "train the run again with this aactool")
+    if st.get("learned_k"):
+        raise UsageError(f"run {path} learned its persistence as an action (k_schedule: learned); eval, sweep-k "
+                         "and ensemble do not support such policies yet",
+                         "read its fitness from metrics.jsonl, or train with another k schedule")
     actor = st["actor"].detach().to(torch.float32).cpu()
     layout = MLPLayout((int(st["obs_dim"]), int(st["hidden"]), int(st["hidden"]), 2 * int(st["act_dim"])))
     if actor.dim() != 2 or actor.shape[1] != layout.numel or len(st["hparams"]) != actor.shape[0] \

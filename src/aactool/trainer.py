@@ -26,7 +26,7 @@ from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import AacError, ConfigError, DivergenceError, EnvFault
-from .evaluate import EnvGrid, run_episodes
+from .evaluate import EnvGrid, action_of_k, k_of_action, run_episodes
 from .evolution import perturb_hparams, sample_hparams, truncation_pairs
 from .learner import LearnerConfig, PopulationLearner
 from .replay import ReplayBuffer
@@ -99,7 +99,9 @@ class Trainer:
         init_seed = int(ss_init.generate_state(1, np.uint64)[0] >> 1)
         self.envs = [self._make_env() for _ in range(M)]
         obs_dim = self.envs[0].observation_space.shape[0]
-        act_dim = self.envs[0].action_space.shape[0]
+        self.learned_k = cfg.k_schedule == "learned"
+        # learned persistence: the policy has one more action dimension, which chooses k
+        act_dim = self.envs[0].action_space.shape[0] + int(self.learned_k)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         need = ReplayBuffer.nbytes(cfg.buffer_size, obs_dim, act_dim, cfg.k_max)
         avail = available_memory_bytes() if lcfg_device_is_cpu(cfg.device) else None
@@ -122,6 +124,8 @@ class Trainer:
         self._obs = np.zeros((M, obs_dim), dtype=np.float32)
         self._stop_signal: int | None = None
         self._diverged = np.zeros(M, dtype=bool)
+        self._k_chosen = np.zeros(M)  # learned persistence: sum of chosen k this epoch, per member
+        self._k_decisions = np.zeros(M)
         self.steps_per_epoch = cfg.epoch_steps
         self.total_train_steps = max(1, cfg.total_steps // M)
         self.epochs = max(1, math.ceil(self.total_train_steps / cfg.epoch_steps))
@@ -140,7 +144,7 @@ class Trainer:
     def _schedule_k(self) -> None:
         """k-SAC persistence schedules (Appendix B) set every member's k for the coming epoch."""
         sched, k_max, e = self.cfg.k_schedule, self.cfg.k_max, self.state.epoch
-        if sched in ("evolved", "fixed"):
+        if sched in ("evolved", "fixed", "learned"):
             return
         ks = list(range(math.ceil(self.space["k"].min), math.floor(self.space["k"].max) + 1))
         if sched == "incremental" or (sched == "delayed-sampled" and e < len(ks)):
@@ -185,6 +189,12 @@ class Trainer:
         return obs
 
     def _env_step(self, i: int, action: np.ndarray):
+        if self.learned_k:
+            k = k_of_action(action[-1], self.cfg.k_max)
+            self.envs[i].set_k(k)
+            self._k_chosen[i] += k
+            self._k_decisions[i] += 1
+            action = action[:-1]
         try:
             obs, rew, term, trunc, info = self.envs[i].step(action)
         except Exception as exc:
@@ -233,6 +243,13 @@ class Trainer:
             actions[bad] = self.rng.uniform(-1, 1, size=(int(bad.sum()), self.act_dim))
         return actions
 
+    def _k_chosen_mean(self) -> list[float | None]:
+        """Mean k each member chose while collecting this epoch (learned persistence); resets."""
+        out = [float(s / n) if n else None for s, n in zip(self._k_chosen, self._k_decisions)]
+        self._k_chosen[:] = 0
+        self._k_decisions[:] = 0
+        return out
+
     def _message(self, text: str) -> None:
         if self.cb.on_message:
             self.cb.on_message(text)
@@ -254,7 +271,10 @@ class Trainer:
             self._obs[:, 0] = j + 1  # the state's k feature follows the new persistence at once
             while count > 0:
                 m = min(count, self.M)
-                self._collect(self.rng.uniform(-1, 1, size=(self.M, self.act_dim)), members=m)
+                actions = self.rng.uniform(-1, 1, size=(self.M, self.act_dim))
+                if self.learned_k:
+                    actions[:, -1] = action_of_k(j + 1, k_max)  # the stored action names the k it used
+                self._collect(actions, members=m)
                 count -= m
 
     # -- evaluation and evolution ------------------------------------------------------
@@ -272,7 +292,7 @@ class Trainer:
         """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k; with
         ``eval_all_k`` (k-SAC) at every k, the best k's mean counting."""
         E = self.cfg.eval_episodes
-        if self.cfg.eval_all_k:
+        if self.cfg.eval_all_k and not self.learned_k:
             ks_all = list(range(1, self.cfg.k_max + 1))
             members = np.repeat(np.arange(self.M), len(ks_all))  # group g -> member
             ks = ks_all * self.M
@@ -283,8 +303,9 @@ class Trainer:
         if self._eval_grid is None:
             self._eval_grid = EnvGrid(self._make_env, G, E)
         seeds = self.rng.integers(0, 2**31 - 1, size=(G, E))
-        stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name)
-        if self.cfg.eval_all_k:
+        stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name,
+                             k_from_action=self.cfg.k_max if self.learned_k else None)
+        if self.cfg.eval_all_k and not self.learned_k:
             by_k = stats.returns.reshape(self.M, len(ks_all), E)  # [M, K, E]
             means = by_k.mean(-1)  # [M, K]
             best = means.argmax(axis=0)  # [K]: the member with the best mean at each k
@@ -398,6 +419,7 @@ class Trainer:
             "format_version": ckpt.FORMAT_VERSION, "domain": self.domain.name,
             "env_kwargs": dict(self.cfg.env_kwargs), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
             "k_max": self.cfg.k_max, "hidden": self.cfg.hidden, "reward_scale": self.cfg.reward_scale,
+            "learned_k": self.learned_k,
             "actor": L.actor.detach().cpu().clone(), "critic": L.critic.detach().cpu().clone(),
             "log_alpha": L.log_alpha.detach().cpu().clone(),
             "hparams": [dict(h) for h in self.state.hparams],
@@ -435,7 +457,8 @@ class Trainer:
             "losses/critic": lm.get("critic_loss"), "losses/actor": lm.get("actor_loss"),
             "alpha": lm.get("alpha"), "entropy": lm.get("entropy"),
             "gamma": [gamma_of(h["g"]) for h in self._hparams_before_evolution],
-            **({"returns_by_k": self.state.k_stats} if self.cfg.eval_all_k else {}),
+            **({"returns_by_k": self.state.k_stats} if self.cfg.eval_all_k and not self.learned_k else {}),
+            **({"learned_k_mean": self._k_chosen_mean()} if self.learned_k else {}),
             **({"critic_updates": lm["critic_updates"]} if "critic_updates" in lm else {}),
         }
 
@@ -456,6 +479,8 @@ class Trainer:
                 start = time.monotonic()
                 self._schedule_k()
                 self._apply_hparams()
+                self._k_chosen[:] = 0
+                self._k_decisions[:] = 0
                 for i in range(self.M):
                     self._reset_env(i)
                 c, a = self.counts()

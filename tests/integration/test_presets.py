@@ -102,3 +102,18 @@ def test_seeds_group_and_eval_aggregates(tmp_path, monkeypatch, capsys):
     means = [r["mean"] for r in res["per_seed"]]
     assert abs(res["mean"] - sum(means) / 2) < 1e-9
     assert res["std"] == pytest.approx(abs(means[0] - means[1]) / 2)
+
+
+def test_learned_persistence_schedule(tmp_path):
+    from aactool.errors import UsageError
+    from aactool.evaluate import action_of_k, k_of_action
+    assert [k_of_action(action_of_k(k, 5), 5) for k in range(1, 6)] == [1, 2, 3, 4, 5]
+    assert k_of_action(-1.0, 5) == 1 and k_of_action(1.0, 5) == 5 and k_of_action(7.0, 5) == 5
+    run = aactool.train({"domain": "gym:Pendulum-v1", "algo": "k-sac", "k_schedule": "learned",
+                         "runs_root": str(tmp_path), **TINY})
+    m = run.metrics()
+    assert all(1 <= r["learned_k_mean"][0] <= 3 for r in m) and "returns_by_k" not in m[-1]
+    assert run.final()["act_dim"] == 2 and run.final()["learned_k"]  # Pendulum's 1 + the k dimension
+    from aactool.readers import load_population
+    with pytest.raises(UsageError, match="learned its persistence"):
+        load_population(run.path)
