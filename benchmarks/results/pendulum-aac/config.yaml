@@ -1,0 +1,41 @@
+domain: gym:Pendulum-v1
+env_kwargs: {}
+algo: aac
+total_steps: 20000
+population: 4
+epoch_steps: 1000
+batch_size: 128
+eval_episodes: 3
+warmup_steps: 1000
+reward_scale: 1.0
+k_max: 5
+buffer_size: 2000000
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0001
+init_alpha: 0.1
+sr_anchor: step
+target_tau: null
+target_delay: 2
+elite_fraction: 0.2
+search_space:
+  c:
+    max: 8.0
+  a:
+    max: 4.0
+fixed_hparams: {}
+evolve: true
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+device: auto
+precision: bf16
+seed: 0
+checkpoint_every: 1
+checkpoint_seconds: 600.0
+runs_root: runs
+run_dir: runs/gym-Pendulum-v1-20261212-061154
