@@ -60,6 +60,7 @@ class Population:
     steps: int = 0
     status: str = "?"
     eval_k: list[int] | None = None  # the k each member's fitness was measured at, when the run saved it
+    learned_k: bool = False  # the policy's last action coordinate chooses k (k_schedule: learned)
     _domain: Any = field(default=None, repr=False)
 
     @property
@@ -120,10 +121,6 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     missing = [k for k in need if k not in st]
     if missing:
         raise RunDirError(f"{path / ckpt.FINAL} lacks {', '.join(missing)}", "train the run again with this aactool")
-    if st.get("learned_k"):
-        raise UsageError(f"run {path} learned its persistence as an action (k_schedule: learned); eval, sweep-k "
-                         "and ensemble do not support such policies yet",
-                         "read its fitness from metrics.jsonl, or train with another k schedule")
     actor = st["actor"].detach().to(torch.float32).cpu()
     layout = MLPLayout((int(st["obs_dim"]), int(st["hidden"]), int(st["hidden"]), 2 * int(st["act_dim"])))
     if actor.dim() != 2 or actor.shape[1] != layout.numel or len(st["hparams"]) != actor.shape[0] \
@@ -139,7 +136,13 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
         fitness=np.asarray([float(f) for f in st["fitness"]], dtype=np.float64),
         epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")),
         eval_k=list(st["eval_k"]) if isinstance(st.get("eval_k"), (list, tuple))
-        and len(st["eval_k"]) == actor.shape[0] else None)
+        and len(st["eval_k"]) == actor.shape[0] else None, learned_k=bool(st.get("learned_k", False)))
+
+
+def _refuse_learned_k(pop: Population, what: str) -> None:
+    if pop.learned_k:
+        raise UsageError(f"run {pop.path} learned its persistence as an action (k_schedule: learned): the policy "
+                         f"picks k itself, so {what} does not apply", "use `aac eval` without --k / --misleading-k")
 
 
 # ----------------------------------------------------------------------------- selection
@@ -270,7 +273,8 @@ def evaluate_groups(pop: Population, groups: Sequence[Group], episodes: int, see
             g = grid if len(part) == chunk else _SubGrid(grid, len(part))
             seeds = np.tile(np.arange(seed, seed + E, dtype=np.int64), (len(part), 1))
             stats = run_episodes(g, group_policy(pop, [p.members for p in part]), [p.k for p in part], seeds,
-                                 observed_ks=[p.observed_k for p in part], domain=pop.domain_name)
+                                 observed_ks=[p.observed_k for p in part], domain=pop.domain_name,
+                                 k_from_action=pop.k_max if pop.learned_k else None)
             out.append(stats.returns)
     finally:
         torch.set_num_threads(threads)
@@ -372,6 +376,8 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     _check_int(misleading_k, "--misleading-k")
     _check_seed(seed)
     pop = pop or load_population(run)
+    if k is not None or misleading_k is not None:
+        _refuse_learned_k(pop, "--k / --misleading-k")
     sel = select(pop, member, ensemble, top)
     k_eval = int(k) if k is not None else pop.own_k(sel.k_member)
     t0 = time.monotonic()
@@ -487,6 +493,7 @@ def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None =
     _check_int(episodes, "--episodes")
     _check_seed(seed)
     pop = pop or load_population(run)
+    _refuse_learned_k(pop, "a sweep over k")
     ks = parse_k_range(k_range, pop.k_max) if k_range is None or isinstance(k_range, str) else \
         sorted({int(k) for k in k_range})
     for k in ks:
@@ -642,6 +649,9 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
     if not out.parent.exists():
         raise UsageError(f"the directory of --out {str(out)!r} does not exist", "create it first")
     pop = pop or load_population(run)
+    if pop.learned_k:
+        raise UsageError(f"run {pop.path} learned its persistence as an action; exporting such a policy is not "
+                         "supported yet", "evaluate it with `aac eval`")
     if member is not None and top is not None:
         raise UsageError("--member and --top exclude each other",
                          "use --member i for one member, or --top N for the N fittest")
