@@ -58,7 +58,7 @@ def train(
     env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs (repeatable or comma-separated)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (first seed with --seeds)."),
     seeds: int = typer.Option(1, "--seeds", help="Train this many independent seeds (seed, seed+1, ...) one after another."),
-    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help="k-SAC persistence schedule: incremental | sampled | delayed-sampled (Appendix B)."),
+    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help="k-SAC persistence schedule: incremental | sampled | delayed-sampled | learned (Appendix B)."),
     device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda."),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 (autocast matmuls)."),
     run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
@@ -134,8 +134,9 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
     cfg.run_dir = str(run_path)
     _state["run_dir"] = str(run_path)
     if not quiet:
-        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{cfg.domain}[/]: {cfg.total_steps} steps, "
-                      f"population {cfg.population}, epochs of {cfg.epoch_steps} steps -> {run_path}")
+        epochs = -(-max(1, cfg.total_steps // cfg.population) // cfg.epoch_steps)
+        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {cfg.total_steps} steps = "
+                      f"{epochs} epochs of {cfg.epoch_steps} steps x population {cfg.population} -> {run_path}")
     cb = _callbacks(quiet)
     with cb:
         return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
