@@ -45,6 +45,19 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _steps_axis(ax) -> None:
+    """Few, short step labels (12k, 1.5M) so they never run into each other."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    def short(x, _pos):
+        for div, suffix in ((1e6, "M"), (1e3, "k")):
+            if abs(x) >= div:
+                return f"{x / div:g}{suffix}"
+        return f"{x:g}"
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+    ax.xaxis.set_major_formatter(FuncFormatter(short))
+
+
 def _gamma(h: dict[str, float]) -> float:
     return gamma_of(float(h["g"]))
 
@@ -95,6 +108,7 @@ def fitness_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "")
             ax.text(0.01, 0.01, "some early members below the plotted range", transform=ax.transAxes,
                     fontsize=8, color="tab:gray")
     ax.set_xlabel("environment steps (whole population)")
+    _steps_axis(ax)
     ax.set_ylabel("fitness (mean eval return, env units)")
     ax.set_title(title or "fitness per epoch")
     ax.grid(alpha=0.3)
@@ -127,6 +141,7 @@ def best_hparams_plot(metrics: Sequence[dict[str, Any]], path: Path, act_dim: in
     axes[5].tick_params(labelsize=8)
     for ax in axes[3:]:
         ax.set_xlabel("environment steps", fontsize=9)
+        _steps_axis(ax)
     fig.suptitle(title or "best member's hyperparameters per epoch")
     return _save(fig, path)
 
