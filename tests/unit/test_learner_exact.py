@@ -274,3 +274,18 @@ def test_batched_adam_matches_torch_adam_per_row_with_per_member_lr(fused):
     for i in range(P):
         torch.testing.assert_close(param[i], rows[i].detach(), atol=1e-6, rtol=1e-6)
     assert opt.steps.tolist() == [5, 3, 5, 5]
+
+
+def test_bf16_autocast_tracks_fp32_with_fp32_master_weights():
+    P = 3
+    out = {}
+    for precision in ("fp32", "bf16"):
+        eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H, precision=precision), seed=4)
+        gen = torch.Generator().manual_seed(9)
+        eng.train_step(make_sampler(P, [], gen), [2, 2, 2], [1, 1, 1], generator=torch.Generator().manual_seed(1))
+        assert eng.critic.dtype == torch.float32 and eng.critic_opt.exp_avg.dtype == torch.float32
+        out[precision] = eng
+    start = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H), seed=4)
+    moved32 = (out["fp32"].critic - start.critic).abs().mean()
+    diff = (out["bf16"].critic - out["fp32"].critic).abs().mean()
+    assert moved32 > 0 and diff < 0.2 * moved32  # same direction of travel, bf16-sized noise
