@@ -520,7 +520,7 @@ class Trainer:
                                   "fitness -inf")
                 if not np.isfinite(fitness).any():
                     raise DivergenceError(
-                        f"every member diverged (NaN/inf) in epoch {self.state.epoch}; the last good checkpoint "
+                        f"every member diverged (NaN/inf) in epoch {self.state.epoch + 1}; the last good checkpoint "
                         "is kept", "lower learning rates or reward_scale, then resume")
                 self._hparams_before_evolution = [dict(h) for h in self.state.hparams]
                 self.state.fitness = [float(f) for f in fitness]
