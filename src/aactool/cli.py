@@ -147,6 +147,15 @@ def _print_done(run) -> None:
     best = m[-1]["best_fitness"] if m else None
     console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
                   f"next: aac eval {run.path} --ensemble")
+    try:  # the training plots, when matplotlib is there (it is optional)
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return
+    from .plots import training_plots
+    final = run.final()
+    paths = training_plots(run.path, m, act_dim=int(final["act_dim"]), name=str(final["domain"]))
+    if paths:
+        console.print(f"plots: {paths[0].parent}")
 
 
 class _Display:
@@ -190,22 +199,30 @@ class _Display:
     def on_message(self, text: str) -> None:
         (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
 
+    _COLUMNS = ("epoch", "steps", "raw", "best", "median", "a", "c", "k", "gamma", "h", "sec")
+    _WIDTHS = (5, 8, 9, 9, 9, 3, 3, 3, 6, 4, 5)  # fits 80 columns
+
     def on_epoch(self, rec: dict) -> None:
+        """One row of a compact table per epoch: fitness and the best member's hparams."""
         if _state.get("tensorboard"):
             _tensorboard_log(rec)
+        out = self.progress.console if self.progress is not None else console
+        if not getattr(self, "_header_done", False):
+            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)[/]")
+            out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(self._COLUMNS, self._WIDTHS)) + "[/]")
+            self._header_done = True
         b = rec["best_member"]
         hp = rec["hparams"][b]
-        gamma = rec["gamma"][b]
-        fmt = lambda v: "-" if v is None else f"{v:.4g}"
-        line = (f"epoch {rec['epoch']}: steps {rec['steps']} (raw {rec['raw_steps']}), best {fmt(rec['best_fitness'])} "
-                f"median {fmt(rec['median_fitness'])} | best a={hp['a']} c={hp['c']} k={hp['k']} "
-                f"gamma={gamma:.4f} H={hp['h']:.2f}x-|A| | {rec['epoch_seconds']:.1f}s")
+        def fmt(v):  # at most 9 characters
+            if v is None:
+                return "-"
+            return f"{v:.2e}" if abs(v) >= 1e5 or 0 < abs(v) < 1e-3 else f"{v:.6g}"[:9]
+        cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["best_fitness"]), fmt(rec["median_fitness"]),
+                 hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}")
+        line = " ".join(str(c).rjust(w) for c, w in zip(cells, self._WIDTHS))
         if rec["diverged"]:
-            line += f" | diverged: {rec['diverged']}"
-        if self.progress is not None:
-            self.progress.console.print(line)
-        else:
-            console.print(line)
+            line += f"  [yellow]diverged: {rec['diverged']}[/]"
+        out.print(line)
 
 
 _writers: dict[str, Any] = {}
