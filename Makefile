@@ -2,11 +2,13 @@
 PYTHON ?= python
 PIP = $(PYTHON) -m pip
 
-.PHONY: install test test-fast bench
+.PHONY: install test test-fast
 
 install:
 	$(PIP) install torch==2.13.0
 	$(PIP) install -e ".[dev]"
+	# the versions the DMC plugin was tested with (the plugin itself allows newer)
+	$(PIP) install dm-control==1.0.52 mujoco==4.0.1
 	$(PIP) install -e domains/aac-orgym -e domains/aac-industrial-benchmark -e domains/aac-dmc
 	# upstream reference packages, used only by the conformance tests
 	$(PIP) install scipy pandas networkx matplotlib
