@@ -175,8 +175,8 @@ class PopulationLearner:
         A = self.P if idx is None else len(idx)
         if self.cfg.member_chunk:
             size = self.cfg.member_chunk
-        elif math.isinf(self.cfg.chunk_bytes):
-            size = A
+        elif math.isinf(self.cfg.chunk_bytes) or self.device.type != "cpu":
+            size = A  # a GPU wants the biggest batched calls; cache blocking is a CPU matter
         else:
             elem = 2 if self.cfg.precision == "bf16" else 4
             size = max(1, int(self.cfg.chunk_bytes // (elem * rows_per_member * B * self.cfg.hidden)))
