@@ -14,9 +14,22 @@ from .errors import AacError
 
 def check_domain(domain: Domain, env_kwargs: dict[str, Any] | None = None, steps: int = 50) -> list[tuple[bool, str]]:
     """Returns ``[(passed, message), ...]``; never raises for a faulty env."""
+    opened: list[Any] = []
+    try:
+        return _check(domain, env_kwargs, steps, opened)
+    finally:
+        for env in opened:
+            try:
+                env.close()
+            except Exception:
+                pass
+
+
+def _check(domain: Domain, env_kwargs, steps: int, opened: list) -> list[tuple[bool, str]]:
     results: list[tuple[bool, str]] = []
     try:
         env = domain.make(**(env_kwargs or {}))
+        opened.append(env)
     except AacError as exc:
         return [(False, f"make_env: {exc}")]
     except Exception as exc:
@@ -39,7 +52,9 @@ def check_domain(domain: Domain, env_kwargs: dict[str, Any] | None = None, steps
     try:
         wrapped = PersistenceWrapper(env, k_max=3, k=2)
         obs, _ = wrapped.reset(seed=0)
-        obs2, _ = PersistenceWrapper(domain.make(**(env_kwargs or {})), k_max=3, k=2).reset(seed=0)
+        twin = PersistenceWrapper(domain.make(**(env_kwargs or {})), k_max=3, k=2)
+        opened.append(twin)
+        obs2, _ = twin.reset(seed=0)
         results.append((bool(np.array_equal(obs, obs2)), "reset(seed=0) is reproducible"))
         n_done = 0
         for t in range(steps):
