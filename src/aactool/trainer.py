@@ -255,25 +255,32 @@ class Trainer:
             self.cb.on_message(text)
 
     def warmup(self) -> None:
-        """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max."""
+        """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max (Algorithm 1).
+
+        A run whose members never change k (SAC, Rand-SAC: no evolution, no k schedule) warms up
+        at each member's own k instead: transitions at other k would be data its agent never
+        sees again."""
         total = self.cfg.warmup_steps
         if total == 0:
             return
-        for env in self.envs:
-            env.set_k(1)
-        for i in range(self.M):
-            self._reset_env(i)
         k_max = self.cfg.k_max
-        per_k = [total // k_max + (1 if j < total % k_max else 0) for j in range(k_max)]
-        for j, count in enumerate(per_k):
-            for env in self.envs:
-                env.set_k(j + 1)
-            self._obs[:, 0] = j + 1  # the state's k feature follows the new persistence at once
+        static_k = not self.cfg.evolve and self.cfg.k_schedule in ("evolved", "fixed")
+        if static_k:
+            phases = [([int(h["k"]) for h in self.state.hparams], total)]
+        else:
+            phases = [([j + 1] * self.M, total // k_max + (1 if j < total % k_max else 0)) for j in range(k_max)]
+        for i in range(self.M):
+            self.envs[i].set_k(phases[0][0][i])
+            self._reset_env(i)
+        for ks, count in phases:
+            for env, k in zip(self.envs, ks):
+                env.set_k(k)
+            self._obs[:, 0] = ks  # the state's k feature follows the new persistence at once
             while count > 0:
                 m = min(count, self.M)
                 actions = self.rng.uniform(-1, 1, size=(self.M, self.act_dim))
-                if self.learned_k:
-                    actions[:, -1] = action_of_k(j + 1, k_max)  # the stored action names the k it used
+                if self.learned_k:  # the stored action names the k it used
+                    actions[:, -1] = [action_of_k(k, k_max) for k in ks]
                 self._collect(actions, members=m)
                 count -= m
 

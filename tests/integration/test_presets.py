@@ -121,3 +121,19 @@ def test_learned_persistence_schedule(tmp_path):
         evaluate(run=run.path, k=2, episodes=1)
     with pytest.raises(UsageError, match="learned its persistence"):
         sweep_k(run=run.path, episodes=1)
+
+
+def test_warmup_k_split_for_aac_and_own_k_for_sac():
+    from aactool.domains import resolve
+    from aactool.trainer import Trainer
+    import tempfile
+    for algo, expect in (("aac", {1.0, 2.0, 3.0}), ("sac", {1.0})):
+        over = {"population": 3} if algo == "aac" else {}
+        cfg, dom = build_config([{"domain": "gym:Pendulum-v1", "algo": algo, **TINY, "warmup_steps": 90, **over}])
+        t = Trainer(cfg, dom, tempfile.mkdtemp())
+        t.warmup()
+        n = t.buffer.size
+        assert n == 90
+        ks = set(t.buffer.obs[:n, 0].tolist())
+        assert set(t.buffer.n_steps[:n].tolist()) <= expect and ks == expect, (algo, ks)
+        t.close()
