@@ -28,7 +28,7 @@ from .envs import PersistenceWrapper, make_wrapped
 from .errors import AacError, ConfigError, DivergenceError, EnvFault
 from .evaluate import EnvGrid, action_of_k, k_of_action, run_episodes
 from .evolution import perturb_hparams, sample_hparams, truncation_pairs
-from .learner import LearnerConfig, PopulationLearner
+from .learner import LearnerConfig, PopulationLearner, resolve_device
 from .replay import ReplayBuffer
 
 
@@ -69,10 +69,6 @@ class TrainerState:
     """k-SAC: each member's best k at the last evaluation."""
 
 
-def lcfg_device_is_cpu(device: str) -> bool:
-    return device == "cpu" or (device == "auto" and not torch.cuda.is_available())
-
-
 def available_memory_bytes() -> int | None:
     try:
         with open("/proc/meminfo") as f:
@@ -104,7 +100,7 @@ class Trainer:
         act_dim = self.envs[0].action_space.shape[0] + int(self.learned_k)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         need = ReplayBuffer.nbytes(cfg.buffer_size, obs_dim, act_dim, cfg.k_max)
-        avail = available_memory_bytes() if lcfg_device_is_cpu(cfg.device) else None
+        avail = available_memory_bytes() if resolve_device(cfg.device).type == "cpu" else None
         if avail is not None and need > 0.8 * avail:
             for env in self.envs:
                 env.close()
@@ -244,11 +240,9 @@ class Trainer:
         return actions
 
     def _k_chosen_mean(self) -> list[float | None]:
-        """Mean k each member chose while collecting this epoch (learned persistence); resets."""
-        out = [float(s / n) if n else None for s, n in zip(self._k_chosen, self._k_decisions)]
-        self._k_chosen[:] = 0
-        self._k_decisions[:] = 0
-        return out
+        """Mean k each member chose while collecting this epoch (learned persistence; the counters
+        are reset at every epoch start)."""
+        return [float(s / n) if n else None for s, n in zip(self._k_chosen, self._k_decisions)]
 
     def _message(self, text: str) -> None:
         if self.cb.on_message:
