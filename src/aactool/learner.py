@@ -116,6 +116,12 @@ class PopulationLearner:
         self.gamma = torch.full((population,), 0.99, device=self.device)
         self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
         self.last_metrics: dict[str, torch.Tensor] = {}
+        self._order = torch.arange(population)  # member held by each slot (identity between steps)
+        self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
+        self._critic_lp: torch.Tensor | None = None
+        self._last_sr = torch.zeros(0)
+        self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
+        self._critic_grad = torch.empty_like(self.critic)
 
     # -- hyperparameters ---------------------------------------------------------------
     def set_hparams(self, gamma, target_entropy) -> None:
@@ -127,19 +133,24 @@ class PopulationLearner:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
+    def _mlp(self, x: torch.Tensor, layers) -> torch.Tensor:
+        """Forward in the layers' own dtype: bf16 working copies run as plain bf16 matmuls (no
+        per-call weight casts); fp32 masters under autocast when precision is bf16."""
+        if layers[0][0].dtype == torch.bfloat16:
+            return mlp_forward(x.to(torch.bfloat16), layers).float()
+        with self._autocast():
+            return mlp_forward(x, layers).float()
+
     # -- forward passes ----------------------------------------------------------------
     def actor_sample(self, actor, obs: torch.Tensor, eps: torch.Tensor):
         """Sample a~ ~ pi(.|s) for rows of ``actor`` (flat ``[A, Na]`` or its layer list)."""
         layers = self.actor_layout.layers(actor) if isinstance(actor, torch.Tensor) else actor
-        with self._autocast():
-            out = mlp_forward(obs, layers)  # [A, B, 2*act]
-        return squashed_gaussian(out, eps)
+        return squashed_gaussian(self._mlp(obs, layers), eps)  # out [A, B, 2*act]
 
     def actor_mean(self, actor_flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic action tanh(mu) ``[A, B, act]``."""
-        with self._autocast():
-            out = mlp_forward(obs, self.actor_layout.layers(actor_flat))
-        return torch.tanh(out.float()[..., : self.act_dim])
+        out = self._mlp(obs, self.actor_layout.layers(actor_flat))
+        return torch.tanh(out[..., : self.act_dim])
 
     def critic_q(self, critic, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Both critics' Q for rows of ``critic`` (flat ``[A, Nc]`` or its layer list): ``[A, 2, B]``."""
@@ -147,32 +158,49 @@ class PopulationLearner:
         layers = self.critic_layout.layers(critic) if isinstance(critic, torch.Tensor) else critic
         x = torch.cat([obs, action], dim=-1)  # [A, B, O+act]
         x = x.unsqueeze(1).expand(A, 2, B, x.shape[-1]).reshape(A * 2, B, -1)  # [2A, B, O+act]
-        with self._autocast():
-            q = mlp_forward(x, layers)  # [2A, B, 1]
-        return q.float().view(A, 2, B)
+        return self._mlp(x, layers).view(A, 2, B)  # [2A, B, 1] -> [A, 2, B]
 
     # -- updates -----------------------------------------------------------------------
-    @staticmethod
-    def _rows(t: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
-        return t if idx is None else t[idx]
+    # ``rows`` selects slots of the stacked tensors: a slice (all members, or the prefix of
+    # slots that a round touches) is a view; a LongTensor of slots is a gather (SR-SAC's
+    # loss-ratio loop, whose active set is not a prefix).
+    def _work(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> torch.Tensor:
+        """Rows of the weights the matmuls read: the bf16 working copy where there is one."""
+        return (master if lowp is None else lowp)[rows]
+
+    @torch.no_grad()
+    def _refresh(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> None:
+        """Bring the bf16 working copy of ``rows`` up to date after their optimizer step."""
+        if lowp is None:
+            return
+        if isinstance(rows, slice):
+            lowp[rows].copy_(master[rows])
+        else:
+            lowp[rows] = master[rows].to(lowp.dtype)
 
     def td_target(self, idx, batch: Batch, q_next: torch.Tensor, logp_next: torch.Tensor) -> torch.Tensor:
         """``y [A, B]`` from reward arrays with per-member gamma (Eq. 1; gamma^n bootstrap)."""
-        gamma = self._rows(self.gamma, idx)  # [A]
+        rows = slice(None) if idx is None else idx
+        gamma = self.gamma[rows]  # [A]
         K = batch.reward.shape[-1]
         powers = torch.arange(K, device=gamma.device, dtype=gamma.dtype)
         disc = gamma[:, None] ** powers  # [A, K]
         ret = (batch.reward * disc[:, None, :]).sum(-1)  # [A, B]
         boot = gamma[:, None] ** batch.n_steps  # [A, B]
-        alpha = self._rows(self.log_alpha, idx).exp()  # [A, 1]
+        alpha = self.log_alpha[rows].exp()  # [A, 1]
         v_next = q_next.min(dim=1).values - alpha * logp_next  # [A, B]
         return ret + boot * (1.0 - batch.terminated) * v_next
 
-    def _chunks(self, idx: torch.Tensor | None, B: int, rows_per_member: int):
-        """Split the active members into blocks small enough for their activations to stay in
+    def _blocks(self, rows, B: int, rows_per_member: int):
+        """Split the active slots into blocks small enough for their activations to stay in
         cache: the elementwise work (ReLU and its backward, bias adds) is memory-bound, and one
-        [2P, 2B, hidden] activation streamed through DRAM costs more than the extra op launches."""
-        A = self.P if idx is None else len(idx)
+        [2P, 2B, hidden] activation streamed through DRAM costs more than the extra op launches.
+        Yields (slots, positions within the active set)."""
+        if isinstance(rows, slice):
+            start, stop, _ = rows.indices(self.P)
+            A = stop - start
+        else:
+            A = len(rows)
         if self.cfg.member_chunk:
             size = self.cfg.member_chunk
         elif math.isinf(self.cfg.chunk_bytes) or self.device.type != "cpu":
@@ -181,23 +209,35 @@ class PopulationLearner:
             elem = 2 if self.cfg.precision == "bf16" else 4
             size = max(1, int(self.cfg.chunk_bytes // (elem * rows_per_member * B * self.cfg.hidden)))
         if size >= A:
-            return [(idx, slice(None))]
-        rows = torch.arange(self.P, device=self.device) if idx is None else idx
+            return [(rows, slice(None))]
+        if isinstance(rows, slice):
+            return [(slice(start + i, start + min(i + size, A)), slice(i, i + size)) for i in range(0, A, size)]
         return [(rows[i:i + size], slice(i, i + size)) for i in range(0, A, size)]
 
-    def critic_update(self, idx: torch.Tensor | None, batch: Batch, eps_next: torch.Tensor) -> torch.Tensor:
-        """One critic Adam step for members ``idx`` (None = all). Returns per-member loss [A]."""
-        blocks = self._chunks(idx, batch.obs.shape[1], rows_per_member=4)  # 2 critics x [(s,a); (s',a')]
+    def critic_update(self, idx, batch: Batch, eps_next: torch.Tensor, sr: bool | None = None) -> torch.Tensor:
+        """One critic Adam step for slots ``idx`` (None = all, a slice, or a LongTensor).
+        ``sr`` False skips the self-regularizer, which is exactly zero in value and gradient
+        while the critics still equal the anchor (a step's first update). Returns loss [A]."""
+        rows = slice(None) if idx is None else idx
+        if sr is None:
+            sr = self.anchor is not None
+        use_sr = sr and self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
+        blocks = self._blocks(rows, batch.obs.shape[1], rows_per_member=4 if use_sr else 2)
         if len(blocks) == 1:
-            return self._critic_update_block(idx, batch, eps_next)
-        return torch.cat([self._critic_update_block(rows, Batch(*(t[sl] for t in batch)), eps_next[sl])
-                          for rows, sl in blocks])
+            loss, sr_val = self._critic_update_block(rows, batch, eps_next, use_sr)
+        else:
+            outs = [self._critic_update_block(r, Batch(*(t[sl] for t in batch)), eps_next[sl], use_sr)
+                    for r, sl in blocks]
+            loss = torch.cat([o[0] for o in outs])
+            sr_val = torch.cat([o[1] for o in outs])
+        self._last_sr = sr_val
+        return loss
 
-    def _critic_update_block(self, idx: torch.Tensor | None, batch: Batch, eps_next: torch.Tensor) -> torch.Tensor:
-        use_sr = self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
+    def _critic_update_block(self, rows, batch: Batch, eps_next: torch.Tensor, use_sr: bool):
         with torch.no_grad():
-            a_next, logp_next = self.actor_sample(self._rows(self.actor, idx), batch.next_obs, eps_next)
-        w = self.critic_layout.leaves(self._rows(self.critic, idx))  # layer leaves of [A, Nc]
+            a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs,
+                                                  eps_next)
+        w = self.critic_layout.leaves(self._work(self.critic, self._critic_lp, rows))  # layer leaves [A, Nc]
         B = batch.obs.shape[1]
         if use_sr:
             # one pass over [(s, a); (s', a')]: Q(s', a') is needed with grad for Eq. 3
@@ -205,88 +245,167 @@ class PopulationLearner:
                                   torch.cat([batch.action, a_next], 1))  # [A, 2, 2B]
             q_sa, q_next = q_all[..., :B], q_all[..., B:]
             with torch.no_grad():
-                q_anchor = self.critic_q(self._rows(self.anchor, idx), batch.next_obs, a_next)  # [A, 2, B]
+                q_anchor = self.critic_q(self.anchor[rows], batch.next_obs, a_next)  # [A, 2, B]
             q_next_target = q_next.detach()
         else:
             q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
             with torch.no_grad():
-                src = self.target if self.target is not None else self.critic
-                q_next_target = self.critic_q(self._rows(src, idx), batch.next_obs, a_next)
+                if self.target is not None:
+                    src = self.target[rows]
+                else:  # the online critics, as they are before this update (= w)
+                    src = [(wt.detach(), bt.detach()) for wt, bt in w]
+                q_next_target = self.critic_q(src, batch.next_obs, a_next)
         with torch.no_grad():
-            y = self.td_target(idx, batch, q_next_target, logp_next)  # [A, B]
+            y = self.td_target(rows, batch, q_next_target, logp_next)  # [A, B]
         loss = (q_sa - y[:, None, :]).pow(2).mean(-1).sum(-1)  # [A]
         if use_sr:
             sr = (q_anchor - q_next).pow(2).mean(-1).sum(-1)  # [A]
             loss = loss + sr
-            self.last_metrics["sr_loss"] = sr.detach()
-        self.critic_opt.step(idx, self.critic_layout.flat_grad(w, loss.sum()))
+        else:
+            sr = torch.zeros_like(loss)
+        self.critic_opt.step(rows, self.critic_layout.flat_grad(w, loss.sum(), out=self._critic_grad))
+        self._refresh(self.critic, self._critic_lp, rows)
         if self.target is not None:
-            self._update_target(idx)
-        return loss.detach()
+            self._update_target(rows)
+        return loss.detach(), sr.detach()
 
     @torch.no_grad()
-    def _update_target(self, idx: torch.Tensor | None) -> None:
-        rows = idx if idx is not None else torch.arange(self.P, device=self.device)
+    def _update_target(self, rows) -> None:
+        if isinstance(rows, slice):
+            rows = torch.arange(self.P, device=self.device)[rows]
         self.critic_updates[rows] += 1
         due = rows[self.critic_updates[rows] % self.cfg.target_delay == 0]
         if len(due):
             tau = self.cfg.target_tau
             self.target[due] = self.target[due].lerp(self.critic[due], tau)
 
-    def actor_update(self, idx: torch.Tensor | None, obs: torch.Tensor, eps: torch.Tensor):
-        """One actor + alpha Adam step for members ``idx``. Returns (actor loss [A], logp mean [A])."""
-        blocks = self._chunks(idx, obs.shape[1], rows_per_member=1)  # measured: actor blocks can be larger
+    def actor_update(self, idx, obs: torch.Tensor, eps: torch.Tensor):
+        """One actor + alpha Adam step for slots ``idx``. Returns (actor loss [A], logp mean [A])."""
+        rows = slice(None) if idx is None else idx
+        blocks = self._blocks(rows, obs.shape[1], rows_per_member=1)  # measured: actor blocks can be larger
         if len(blocks) == 1:
-            return self._actor_update_block(idx, obs, eps)
-        outs = [self._actor_update_block(rows, obs[sl], eps[sl]) for rows, sl in blocks]
+            return self._actor_update_block(rows, obs, eps)
+        outs = [self._actor_update_block(r, obs[sl], eps[sl]) for r, sl in blocks]
         return torch.cat([o[0] for o in outs]), torch.cat([o[1] for o in outs])
 
-    def _actor_update_block(self, idx: torch.Tensor | None, obs: torch.Tensor, eps: torch.Tensor):
-        w = self.actor_layout.leaves(self._rows(self.actor, idx))  # layer leaves of [A, Na]
+    def _actor_update_block(self, rows, obs: torch.Tensor, eps: torch.Tensor):
+        w = self.actor_layout.leaves(self._work(self.actor, self._actor_lp, rows))  # layer leaves [A, Na]
         a_new, logp = self.actor_sample(w, obs, eps)  # [A, B, act], [A, B]
-        q = self.critic_q(self._rows(self.critic, idx), obs, a_new)  # [A, 2, B]
-        alpha = self._rows(self.log_alpha, idx).exp().detach()  # [A, 1]
+        q = self.critic_q(self._work(self.critic, self._critic_lp, rows), obs, a_new)  # [A, 2, B]
+        alpha = self.log_alpha[rows].exp().detach()  # [A, 1]
         loss = (alpha * logp - q.min(dim=1).values).mean(-1)  # [A]
-        self.actor_opt.step(idx, self.actor_layout.flat_grad(w, loss.sum()))
+        self.actor_opt.step(rows, self.actor_layout.flat_grad(w, loss.sum(), out=self._actor_grad))
+        self._refresh(self.actor, self._actor_lp, rows)
         logp_mean = logp.detach().mean(-1)  # [A]
         # d/dlog_alpha of -log_alpha * (logp + H), batch mean
-        h = self._rows(self.target_entropy, idx)
-        self.alpha_opt.step(idx, -(logp_mean + h)[:, None])
+        h = self.target_entropy[rows]
+        self.alpha_opt.step(rows, -(logp_mean + h)[:, None])
         return loss.detach(), logp_mean
+
+    # -- slot order ----------------------------------------------------------------------
+    def _member_tensors(self) -> list[torch.Tensor]:
+        """Every tensor with a leading member axis that outlives a training step."""
+        ts = [self.actor, self.critic, self.log_alpha, self.gamma, self.target_entropy, self.critic_updates]
+        if self.target is not None:
+            ts.append(self.target)
+        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+            ts += [opt.exp_avg, opt.exp_avg_sq, opt.steps, opt.lr]
+        return ts
+
+    @torch.no_grad()
+    def _arrange(self, order: torch.Tensor) -> None:
+        """Physically reorder the members so that slot ``j`` holds member ``order[j]``.
+
+        A training step sorts the members by their update count, so the members that take part
+        in round ``r`` are a prefix of the slots: every round then reads views, not gathers.
+        In place (the optimizer's row views stay valid); the working copies follow."""
+        gather = torch.empty_like(self._order)
+        gather[self._order] = torch.arange(self.P)  # slot of each member, in the current order
+        gather = gather[order]
+        if torch.equal(gather, torch.arange(self.P)):
+            return
+        g = gather.to(self.device)
+        for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp) if x is not None]:
+            t.copy_(t[g])
+        self._order = order.clone()
+
+    def _slots_of(self, counts: torch.Tensor) -> tuple[torch.Tensor, list[int]]:
+        """Order members by descending count (stable), and the number active in each round."""
+        order = torch.argsort(-counts, stable=True)
+        sorted_counts = counts[order].tolist()
+        n = [sum(1 for x in sorted_counts if x > r) for r in range(sorted_counts[0] if sorted_counts else 0)]
+        return order, n
+
+    def _to_members(self, t: torch.Tensor) -> torch.Tensor:
+        """A per-slot tensor [P, ...] in member order."""
+        out = torch.empty_like(t)
+        out[self._order.to(t.device)] = t
+        return out
+
+    @torch.no_grad()
+    def _sync_working_copies(self) -> None:
+        """bf16 working copies of all weights, from the fp32 masters (which the trainer, tests or
+        a checkpoint load may have changed since the last step)."""
+        if self.cfg.precision != "bf16":
+            return
+        if self._actor_lp is None:
+            self._actor_lp = torch.empty_like(self.actor, dtype=torch.bfloat16)
+            self._critic_lp = torch.empty_like(self.critic, dtype=torch.bfloat16)
+        self._actor_lp.copy_(self.actor)
+        self._critic_lp.copy_(self.critic)
 
     # -- a full training step ----------------------------------------------------------
     def snapshot_anchor(self) -> None:
+        """The critics as they are at the start of the step (in the dtype the matmuls read)."""
         if self.cfg.sr_anchor == "step" and self.target is None:
-            if self.anchor is None:
-                self.anchor = self.critic.clone()
+            src = self.critic if self._critic_lp is None else self._critic_lp
+            if self.anchor is None or self.anchor.dtype != src.dtype:
+                self.anchor = src.clone()
             else:
-                self.anchor.copy_(self.critic)
+                self.anchor.copy_(src)
 
     def train_step(self, sample, critic_counts, actor_counts, generator: torch.Generator | None = None):
         """Member i does ``c_i`` critic updates then ``a_i`` actor+alpha updates, each on a fresh
-        batch from ``sample(idx) -> Batch`` (idx None = all members). Members whose counts are
-        exhausted are not touched; work is sum(c) + sum(a) member-updates."""
-        c = torch.as_tensor(critic_counts, device=self.device)
-        a = torch.as_tensor(actor_counts, device=self.device)
+        batch from ``sample(idx) -> Batch`` (idx: the member ids of the batch's rows, None = all
+        members in order). Members whose counts are exhausted are not touched; work is
+        sum(c) + sum(a) member-updates.
+
+        Members are sorted by count for each phase, so round r's active members are a prefix of
+        the slots (views, no gathers); the order is restored before returning."""
+        c = torch.as_tensor(critic_counts, dtype=torch.long).cpu()
+        a = torch.as_tensor(actor_counts, dtype=torch.long).cpu()
+        self._sync_working_copies()
+        order, active = self._slots_of(c)
+        self._arrange(order)
         self.snapshot_anchor()
-        metrics: dict[str, torch.Tensor] = {}
         critic_loss = torch.zeros(self.P, device=self.device)
-        for r in range(int(c.max().item()) if len(c) else 0):
-            idx = self._active(c, r)
-            batch = sample(idx)
-            eps = self._noise(idx, batch.obs.shape[1], generator)
-            loss = self.critic_update(idx, batch, eps)
-            critic_loss[self._all_rows(idx)] = loss
-        metrics.update(self._actor_rounds(sample, a, generator))
+        sr_loss = torch.zeros(self.P, device=self.device)
+        for r, A in enumerate(active):
+            rows = slice(0, A)
+            batch = sample(self._batch_idx(A))
+            eps = self._noise(self._batch_idx(A), batch.obs.shape[1], generator)
+            critic_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
+            sr_loss[rows] = self._last_sr
+        critic_loss, sr_loss = self._to_members(critic_loss), self._to_members(sr_loss)
+        metrics = self._actor_rounds(sample, a, generator)
         metrics["critic_loss"] = critic_loss
+        if self.cfg.sr_anchor == "step" and self.target is None:
+            metrics["sr_loss"] = sr_loss
         self.last_metrics.update(metrics)
         return metrics
+
+    def _batch_idx(self, A: int) -> torch.Tensor | None:
+        """Member ids of the first A slots (None when that is every member in order)."""
+        if A == self.P and torch.equal(self._order, torch.arange(self.P)):
+            return None
+        return self._order[:A]
 
     def train_step_loss_ratio(self, sample, beta: float, max_critic_updates: int, actor_counts,
                               generator: torch.Generator | None = None):
         """SR-SAC's critic schedule (GRAC, Shao et al. 2020): each member repeats critic updates on
         ONE batch until its loss falls below ``beta`` times its initial value (at most
         ``max_critic_updates``), then does its actor updates on fresh batches."""
+        self._sync_working_copies()
         self.snapshot_anchor()
         batch = sample(None)
         B = batch.obs.shape[1]
@@ -294,11 +413,11 @@ class PopulationLearner:
         going = torch.ones(self.P, dtype=torch.bool, device=self.device)
         done_updates = torch.zeros(self.P, dtype=torch.long, device=self.device)
         critic_loss = torch.zeros(self.P, device=self.device)
-        for _ in range(max_critic_updates):
+        for j in range(max_critic_updates):
             active = None if bool(going.all()) else going.nonzero().squeeze(-1)
             sub = batch if active is None else Batch(*(t[active] for t in batch))
-            loss = self.critic_update(active, sub, self._noise(active, B, generator))  # loss before the step
-            rows = self._all_rows(active)
+            loss = self.critic_update(active, sub, self._noise(active, B, generator), sr=j > 0)  # pre-step loss
+            rows = slice(None) if active is None else active
             done_updates[rows] += 1
             critic_loss[rows] = loss
             if first is None:
@@ -307,33 +426,26 @@ class PopulationLearner:
             going &= critic_loss >= beta * first
             if not bool(going.any()):
                 break
-        metrics = self._actor_rounds(sample, torch.as_tensor(actor_counts, device=self.device), generator)
+        metrics = self._actor_rounds(sample, torch.as_tensor(actor_counts, dtype=torch.long).cpu(), generator)
         metrics["critic_loss"] = critic_loss
         metrics["critic_updates"] = done_updates.float()
         self.last_metrics.update(metrics)
         return metrics
 
     def _actor_rounds(self, sample, a: torch.Tensor, generator) -> dict[str, torch.Tensor]:
+        order, active = self._slots_of(a)
+        self._arrange(order)
         actor_loss = torch.zeros(self.P, device=self.device)
         logp = torch.zeros(self.P, device=self.device)
-        for r in range(int(a.max().item()) if len(a) else 0):
-            idx = self._active(a, r)
-            batch = sample(idx)
-            eps = self._noise(idx, batch.obs.shape[1], generator)
-            al, lp = self.actor_update(idx, batch.obs, eps)
-            rows = self._all_rows(idx)
-            actor_loss[rows], logp[rows] = al, lp
-        return {"actor_loss": actor_loss, "entropy": -logp,
-                "alpha": self.log_alpha.detach().exp().squeeze(-1)}
-
-    def _active(self, counts: torch.Tensor, r: int) -> torch.Tensor | None:
-        mask = counts > r
-        if bool(mask.all()):
-            return None
-        return mask.nonzero().squeeze(-1)
-
-    def _all_rows(self, idx):
-        return slice(None) if idx is None else idx
+        for A in active:
+            rows = slice(0, A)
+            batch = sample(self._batch_idx(A))
+            eps = self._noise(self._batch_idx(A), batch.obs.shape[1], generator)
+            actor_loss[rows], logp[rows] = self.actor_update(rows, batch.obs, eps)
+        out = {"actor_loss": self._to_members(actor_loss), "entropy": -self._to_members(logp),
+               "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
+        self._arrange(torch.arange(self.P))  # members back in their own slots
+        return out
 
     def _noise(self, idx, B: int, generator) -> torch.Tensor:
         A = self.P if idx is None else len(idx)
@@ -349,8 +461,6 @@ class PopulationLearner:
             t[dst] = t[src]
         if self.target is not None:
             self.target[dst] = self.target[src]
-        if self.anchor is not None:
-            self.anchor[dst] = self.anchor[src]
         for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
             opt.copy_member(dst, src)
 

@@ -55,12 +55,19 @@ class MLPLayout:
         return [(w.detach().requires_grad_(True), b.detach().requires_grad_(True))
                 for w, b in self.layers(flat)]
 
-    def flat_grad(self, layers, loss: torch.Tensor) -> torch.Tensor:
-        """Gradient of ``loss`` w.r.t. the leaves from :meth:`leaves`, as one ``[A, n]`` tensor."""
+    def flat_grad(self, layers, loss: torch.Tensor, dtype: torch.dtype | None = None,
+                  out: torch.Tensor | None = None) -> torch.Tensor:
+        """Gradient of ``loss`` w.r.t. the leaves from :meth:`leaves`, as one ``[A, n]`` tensor
+        (of ``dtype``, default the leaves' own: bf16 leaves give fp32 gradients for fp32 Adam).
+        ``out``: a reusable buffer with at least A rows (a fresh multi-MB tensor per update
+        costs page faults that show up as slow copies)."""
         params = [t for wb in layers for t in wb]
         grads = torch.autograd.grad(loss, params)
         rows = params[0].shape[0] // self.copies
-        out = torch.empty(rows, self.numel, dtype=grads[0].dtype, device=grads[0].device)
+        if out is None:
+            out = torch.empty(rows, self.numel, dtype=dtype or grads[0].dtype, device=grads[0].device)
+        else:
+            out = out[:rows]
         for view, g in zip((t for wb in self.layers(out) for t in wb), grads):
             view.copy_(g)
         return out
@@ -121,11 +128,14 @@ class BatchedAdam:
         return self._rows
 
     @torch.no_grad()
-    def step(self, idx: torch.Tensor | None, grad: torch.Tensor) -> None:
-        """Adam step on rows ``idx`` (None = all rows) with ``grad`` shaped ``[len(idx), n]``."""
+    def step(self, idx, grad: torch.Tensor) -> None:
+        """Adam step on rows ``idx`` (None = all rows, a slice, or a LongTensor) with ``grad``
+        shaped ``[len(idx), n]``."""
+        P = self.param.shape[0]
+        if isinstance(idx, slice):
+            idx = None if idx.indices(P) == (0, P, 1) else torch.arange(P)[idx]
         if not self.fused:
             return self._step_reference(idx, grad)
-        P = self.param.shape[0]
         rows = list(range(P)) if idx is None else idx.tolist()
         p_rows, m_rows, v_rows, s_rows = self._row_views()
         g_rows = list(grad.unbind(0))

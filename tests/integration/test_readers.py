@@ -142,7 +142,9 @@ def test_sweep_groups_match_single_evaluations(root):
     together = evaluate_groups(pop, groups, episodes=2, seed=5)
     for g, grp in enumerate(groups):
         alone = evaluate_groups(pop, [grp], episodes=2, seed=5)[0]
-        np.testing.assert_allclose(together[g], alone, rtol=1e-9, atol=1e-6)
+        # to float tolerance: a GEMM over more rows may block differently (seen on AMD Zen 4: 1e-6 to 4e-5
+        # relative on newsvendor returns of 1e8), a routing error is off by orders of magnitude
+        np.testing.assert_allclose(together[g], alone, rtol=1e-3, atol=1e-6)
 
 
 def test_ensemble_export_loads_without_aactool(root, monkeypatch, capsys, tmp_path):
