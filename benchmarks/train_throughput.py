@@ -12,7 +12,7 @@ the ratio to the loop; ratios hold on a noisy machine where absolute times wande
     python benchmarks/train_throughput.py                      # newsvendor and dmc, fp32 and bf16
     python benchmarks/train_throughput.py --shapes newsvendor --precisions bf16 --steps 30
 
-The ``dmc`` shape (batch 512, obs 24 + k, act 6) is dmc:walker-walk; it needs the aac-dmc plugin.
+The ``dmc`` shape (batch 512, obs 24 + k, act 6) is dmc:walker-run; it needs the aac-dmc plugin.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from learner_throughput import BatchPool, LoopMember, gemm_gflops  # noqa: E402
+from learner_throughput import HIDDEN, BatchPool, LoopMember, critic_update_flops, gemm_gflops  # noqa: E402
 
 from aactool.api import build_config  # noqa: E402
 from aactool.learner import Batch  # noqa: E402
@@ -35,7 +35,7 @@ from aactool.trainer import Callbacks, Trainer, write_config  # noqa: E402
 
 SHAPES = {  # domain and the paper's epoch length (training steps) for the projection
     "newsvendor": dict(domain="newsvendor", epoch_steps=500),
-    "dmc": dict(domain="dmc:walker-walk", epoch_steps=1000),
+    "dmc": dict(domain="dmc:walker-run", epoch_steps=1000),
 }
 
 
@@ -61,6 +61,35 @@ def run_trainer(shape: str, precision: str, steps: int, compile_mode: str | None
             "train_steps_per_s": 1.0 / per_step, "member_updates_per_s": (sum(c) + sum(a)) / per_step,
             "eval_seconds": eval_s,
             "paper_epoch_steps_per_s": paper / (paper * per_step + eval_s)}
+
+
+def actor_update_flops(B: int, o: int, a: int, h: int = HIDDEN) -> int:
+    """Matmul FLOPs of one actor update: actor forward + backward on B rows, twin critics forward
+    + input-gradient backward (no weight gradients) on B rows."""
+    actor = o * h + h * h + h * 2 * a
+    critic = (o + a) * h + h * h + h
+    return 3 * 2 * B * actor + 2 * (2 * B * critic * 2)
+
+
+def batched_gemm_gflops(dtype, G: int = 32, rows: int = 256, seconds: float = 1.0) -> float:
+    """The rate of the learner's dominant GEMM: a [G, rows, 256] x [G, 256, 256] batched matmul."""
+    x, w = torch.randn(G, rows, HIDDEN).to(dtype), torch.randn(G, HIDDEN, HIDDEN).to(dtype)
+    torch.bmm(x, w)
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        torch.bmm(x, w)
+        n += 1
+    return 2 * G * rows * HIDDEN * HIDDEN * n / (time.perf_counter() - start) / 1e9
+
+
+def gemm_floor_steps_per_s(info: dict, precision: str) -> tuple[float, float]:
+    """Training steps/s if the step were nothing but its matmuls at the measured batched rate."""
+    shape = dict(B=info["batch"], obs=info["obs_dim"], act=info["act_dim"])
+    c, a = info["counts"]
+    flops = sum(c) * critic_update_flops(shape, "step") + sum(a) * actor_update_flops(
+        info["batch"], info["obs_dim"], info["act_dim"])
+    rate = batched_gemm_gflops(torch.bfloat16 if precision == "bf16" else torch.float32)
+    return rate, rate * 1e9 / flops
 
 
 def run_loop(info: dict, precision: str, steps: int) -> float:
@@ -106,6 +135,9 @@ def main():
         for prec in args.precisions.split(","):
             info = run_trainer(shape, prec, args.steps)
             loop_s = run_loop(info, prec, args.loop_steps)
+            rate, floor = gemm_floor_steps_per_s(info, prec)
+            info.update(batched_gemm_gflops=rate, gemm_floor_steps_per_s=floor,
+                        fraction_of_gemm_floor=info["train_steps_per_s"] / floor)
             counts = info.pop("counts")
             row = {"shape": shape, "precision": prec, **{k: round(v, 3) if isinstance(v, float) else v
                                                         for k, v in info.items()},

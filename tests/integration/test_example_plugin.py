@@ -1,15 +1,20 @@
 """The example plugin in examples/lot-sizing-plugin installs and registers like a real one.
 
-A throw-away virtualenv with ``--system-site-packages`` sees torch and aactool without
-reinstalling them; the plugin is pip-installed into it offline, then ``aac domains`` and
-``aac domains check lot-sizing`` run under the venv's interpreter. Afterwards the system
-interpreter must still know nothing about the plugin.
+A throw-away virtualenv sees the RUNNING interpreter's packages (torch, aactool, pip,
+setuptools) through a ``.pth`` file that adds its site-packages, so it works the same whether
+the suite runs in an activated venv or in the system interpreter (``--system-site-packages``
+would expose the *base* interpreter instead, which in a venv has none of them). The plugin is
+pip-installed into it offline, then ``aac domains`` and ``aac domains check lot-sizing`` run
+under the venv's interpreter. Afterwards the running interpreter must still know nothing
+about the plugin.
 """
 from __future__ import annotations
 
 import importlib.metadata as md
 import os
 import shutil
+import site
+import sysconfig
 import subprocess
 import sys
 import venv
@@ -51,11 +56,18 @@ def plugin_venv(tmp_path_factory):
     src = tmp / "lot-sizing-plugin"
     shutil.copytree(PLUGIN_SRC, src, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
     env_dir = tmp / "venv"
-    # no pip of its own: the system pip (visible through --system-site-packages) run by the
+    # no pip of its own: the running interpreter's pip (visible through the .pth file) run by the
     # venv's interpreter installs into the venv's prefix - quicker than ensurepip
-    venv.EnvBuilder(system_site_packages=True, with_pip=False, symlinks=True).create(env_dir)
+    venv.EnvBuilder(system_site_packages=False, with_pip=False, symlinks=True).create(env_dir)
     py = env_dir / "bin" / "python"
     env = _clean_env()
+    venv_site = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"], env, tmp).stdout.strip()
+    # addsitedir (not a bare path line) so the running site-packages' own .pth files - editable
+    # installs of aactool and the domain plugins - are processed too
+    dirs = [d for d in dict.fromkeys([sysconfig.get_path("purelib"), sysconfig.get_path("platlib"),
+                                      *site.getsitepackages()]) if Path(d).is_dir()]
+    (Path(venv_site) / "_running_interpreter.pth").write_text(
+        "import site; " + "; ".join(f"site.addsitedir({d!r})" for d in dirs) + "\n")
     prefix = _run([str(py), "-c", "import sys; print(sys.prefix)"], env, tmp).stdout.strip()
     assert Path(prefix).resolve() == env_dir.resolve(), f"venv python has prefix {prefix}"
     r = _run([str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", str(src)],
