@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import aactool
+from aactool import checkpoint as ckpt
 from aactool.config import parse_set_flags
 from aactool.domains import resolve
 from aactool.envs import make_wrapped
@@ -74,7 +75,7 @@ def main():
             run = aactool.train({"domain": args.domain, "algo": algo, "total_steps": args.steps, "seed": s,
                                  "runs_root": str(out / "runs"), **overrides})
             scores.append(final_score(run, args.episodes, 10_000 + s))
-            curves.setdefault(algo, []).append([(r["steps"], r["best_fitness"]) for r in run.metrics()])
+            curves.setdefault(algo, []).append([(r["steps"], ckpt.metric(r, "fitness/best")) for r in run.metrics()])
             print(json.dumps({"algo": algo, "seed": s, "score": scores[-1], "seconds": round(time.time() - t0, 1)}),
                   flush=True)
         results[algo] = {"mean": float(np.mean(scores)), "std": float(np.std(scores)), "scores": scores}

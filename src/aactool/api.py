@@ -57,11 +57,7 @@ class Run:
                               "restore the run's config.yaml as training wrote it") from exc
 
     def metrics(self) -> list[dict[str, Any]]:
-        import json
-        p = self.path / ckpt.METRICS
-        if not p.exists():
-            return []
-        return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+        return ckpt.read_metrics(self.path)
 
     def final(self) -> dict[str, Any]:
         return ckpt.load_state(self.path / ckpt.FINAL, "final population")
@@ -69,7 +65,7 @@ class Run:
     @property
     def best_fitness(self) -> float | None:
         m = self.metrics()
-        return m[-1]["best_fitness"] if m else None
+        return ckpt.metric(m[-1], "fitness/best") if m else None
 
     def resume(self, callbacks=None) -> "Run":
         return _run_trainer(self.config, self.path, resume=True, callbacks=callbacks)

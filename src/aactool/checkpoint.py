@@ -4,7 +4,8 @@ Layout of ``runs/<domain>-<timestamp>/``::
 
     config.yaml        resolved configuration (what was actually run)
     metrics.jsonl      one JSON line per epoch
-    checkpoint.pt      whole trainer state at the last epoch boundary (resume)
+    checkpoint.pt      whole trainer state at the last checkpoint: an epoch end, or a training
+                       step inside an epoch every checkpoint_seconds (resume)
     final.pt           final population: actors, critics, hparams, fitness (eval / export)
     run.json           format version, domain, status
 
@@ -84,10 +85,158 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
 
 
 def append_line(path: Path, line: str) -> None:
-    """Rewrite-and-rename append, so metrics.jsonl never holds a partial line."""
+    """Append one line and fsync: O(1) per epoch. A kill mid-write can leave a torn last line;
+    :func:`read_metrics` skips it and :func:`trim_metrics` (on resume) removes it."""
     path = Path(path)
-    old = path.read_bytes() if path.exists() else b""
-    atomic_write_bytes(path, old + line.encode() + b"\n")
+    try:
+        with open(path, "ab") as f:
+            f.write(line.encode() + b"\n")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise DiskError(f"cannot append to {path}: {exc.strerror}; earlier lines are intact",
+                        "free disk space or fix permissions, then resume with `aac train --resume`") from exc
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
+    """The epoch records of metrics.jsonl (a torn last line, from a kill mid-write, is skipped)."""
+    path = Path(run_dir) / METRICS
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def trim_metrics(run_dir: Path, epoch: int) -> None:
+    """Keep only the records of epochs up to the checkpoint's ``epoch`` (a crash between the two
+    writes, or checkpoint_every > 1, or a torn line), so a resumed run never records an epoch twice."""
+    path = Path(run_dir) / METRICS
+    if not path.exists():
+        return
+    keep = [r for r in read_metrics(run_dir) if r["epoch"] <= epoch]
+    text = "".join(to_json(r) + "\n" for r in keep)
+    if text != path.read_text():
+        atomic_write_text(path, text)
+
+
+def to_json(obj) -> str:
+    return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+
+
+# Metric names (metrics.jsonl, TensorBoard): before 0.2 some had other names.
+_OLD_NAMES = {"fitness/best": "best_fitness", "fitness/median": "median_fitness",
+              "loss/critic": "losses/critic", "loss/actor": "losses/actor"}
+
+
+def metric(record: dict[str, Any], key: str):
+    """``record[key]``, also for runs written with the old metric names."""
+    if key in record:
+        return record[key]
+    return record.get(_OLD_NAMES.get(key, key))
+
+
+_LEARNER_METRICS = {"critic_loss": "loss/critic", "actor_loss": "loss/actor", "sr_loss": "loss/sr",
+                    "alpha": "alpha", "entropy": "entropy", "critic_updates": "critic_updates"}
+
+
+def epoch_record(s, fitness, pairs, hparams, n_steps: int, epoch_wall: float, eval_all_k: bool = False,
+                 learned_k_mean=None) -> dict[str, Any]:
+    """One metrics.jsonl line: the epoch's fitness, the evaluated hparams, lineage, and the
+    learner's metrics as per-member means over the epoch's training steps."""
+    import math
+
+    import numpy as np
+
+    from .config import gamma_of
+    finite = np.isfinite(fitness)
+    best = int(np.argmax(np.where(finite, fitness, -np.inf))) if len(fitness) else 0
+    rec: dict[str, Any] = {
+        "epoch": s.epoch, "steps": s.steps, "raw_steps": s.raw_steps,
+        "wall_time": round(s.wall_time, 3), "epoch_seconds": round(epoch_wall, 3),
+        "fitness": [float(f) if np.isfinite(f) else None for f in fitness],
+        "best_member": best, "fitness/best": float(fitness[best]) if finite[best] else None,
+        "fitness/median": float(np.median(fitness[finite])) if finite.any() else None,
+        "hparams": [dict(h) for h in hparams], "gamma": [gamma_of(h["g"]) for h in hparams],
+        "lineage": [{"dst": d, "src": src} for d, src in pairs],
+        "diverged": [int(i) for i in np.flatnonzero(~finite)],
+    }
+    for key, name in _LEARNER_METRICS.items():
+        if key in s.metric_sums and n_steps:
+            rec[name] = [v / n_steps if math.isfinite(v) else None for v in s.metric_sums[key]]
+    if eval_all_k:
+        rec["returns_by_k"] = s.k_stats
+    if learned_k_mean is not None:
+        rec["learned_k_mean"] = learned_k_mean
+    return rec
+
+
+# -- trainer state -----------------------------------------------------------------------
+def trainer_state(t) -> dict[str, Any]:
+    """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`)."""
+    import dataclasses
+    s = t.state
+    envs = t.collector.snapshot()
+    if envs is None and not getattr(t, "_warned_snapshot", False):
+        t._warned_snapshot = True
+        t._message(f"domain {t.domain.name!r}: its envs can be neither snapshotted nor pickled; a resumed run "
+                   "restarts their episodes (seeded) at the resume point")
+    return {
+        "format_version": FORMAT_VERSION, "domain": t.domain.name,
+        "obs_dim": t.obs_dim, "act_dim": t.act_dim, "k_max": t.cfg.k_max, "population": t.M,
+        "epoch": s.epoch, "epoch_step": s.epoch_step, "steps": s.steps,  # where the run stands, at a glance
+        "state": dataclasses.asdict(s),
+        "learner": t.learner.state_dict(), "buffer": t.buffer.state_dict(),
+        "rng": t.rng.bit_generator.state, "torch_gen": t.torch_gen.get_state(),
+        **({"envs": envs} if envs is not None else {}),
+    }
+
+
+def load_trainer(t, st: dict[str, Any]) -> None:
+    """Restore :func:`trainer_state` into a freshly built trainer of the same run."""
+    for key, mine in (("domain", t.domain.name), ("obs_dim", t.obs_dim), ("act_dim", t.act_dim),
+                      ("k_max", t.cfg.k_max), ("population", t.M)):
+        if st.get(key) != mine:
+            raise RunDirError(f"checkpoint was made with {key}={st.get(key)!r}, this run has {key}={mine!r}",
+                              "resume with the run's own config (do not change domain or sizes)")
+    fields = {f.name for f in __import__("dataclasses").fields(t.state)}
+    saved = st["state"] if "state" in st else {k: st[k] for k in fields if k in st}  # format of 0.1
+    for key, value in saved.items():
+        if key in fields:
+            setattr(t.state, key, value)
+    if "diverged" in st and "state" not in st:
+        t.state.diverged = [bool(d) for d in st["diverged"]]
+    t.learner.load_state_dict(st["learner"])
+    t.buffer.load_state_dict(st["buffer"])
+    t.rng.bit_generator.state = st["rng"]
+    t.torch_gen.set_state(st["torch_gen"])
+    if "envs" in st:
+        t.collector.restore(st["envs"])
+    else:  # no env state (an unpicklable env, or a 0.1 checkpoint): restart the episodes, seeded
+        t.collector.set_k([int(h["k"]) for h in t.state.hparams])
+        for i in range(t.M):
+            t.collector.reset(i, t._seed())
+
+
+def save_final(t, epoch: int) -> None:
+    """final.pt: the population as last evaluated, with what the readers need to rebuild it."""
+    L, s, cfg = t.learner, t.state, t.cfg
+    final = {
+        "format_version": FORMAT_VERSION, "domain": t.domain.name,
+        "env_kwargs": dict(cfg.env_kwargs), "obs_dim": t.obs_dim, "act_dim": t.act_dim,
+        "k_max": cfg.k_max, "hidden": cfg.hidden, "reward_scale": cfg.reward_scale,
+        "learned_k": t.learned_k,
+        "actor": L.actor.detach().cpu().clone(), "critic": L.critic.detach().cpu().clone(),
+        "log_alpha": L.log_alpha.detach().cpu().clone(),
+        "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
+        "epoch": epoch, "steps": s.steps,
+        **({"eval_k": list(s.eval_k)} if s.eval_k else {}),
+    }
+    atomic_torch_save(Path(t.run_dir) / FINAL, final)
 
 
 def slug(name: str) -> str:

@@ -143,8 +143,9 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
 
 
 def _print_done(run) -> None:
+    from . import checkpoint as ckpt
     m = run.metrics()
-    best = m[-1]["best_fitness"] if m else None
+    best = ckpt.metric(m[-1], "fitness/best") if m else None
     console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
                   f"next: aac eval {run.path} --ensemble")
     try:  # the training plots, when matplotlib is there (it is optional)
@@ -217,7 +218,7 @@ class _Display:
             if v is None:
                 return "-"
             return f"{v:.2e}" if abs(v) >= 1e5 or 0 < abs(v) < 1e-3 else f"{v:.6g}"[:9]
-        cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["best_fitness"]), fmt(rec["median_fitness"]),
+        cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
                  hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}")
         line = " ".join(str(c).rjust(w) for c, w in zip(cells, self._WIDTHS))
         if rec["diverged"]:
@@ -234,18 +235,18 @@ def _tensorboard_log(rec: dict) -> None:
     run_dir = _state["run_dir"]
     w = _writers.get(run_dir) or _writers.setdefault(run_dir, SummaryWriter(str(Path(run_dir) / "tensorboard")))
     step = rec["steps"]
-    for key in ("best_fitness", "median_fitness"):
+    for key in ("fitness/best", "fitness/median"):
         if rec.get(key) is not None:
-            w.add_scalar(f"fitness/{key}", rec[key], step)
+            w.add_scalar(key, rec[key], step)
     b = rec["best_member"]
     for hp, v in rec["hparams"][b].items():
-        w.add_scalar(f"best_hparams/{hp}", v, step)
-    w.add_scalar("best_hparams/gamma", rec["gamma"][b], step)
-    for key in ("losses/critic", "losses/actor", "alpha", "entropy"):
+        w.add_scalar(f"hparams/{hp}", v, step)  # the best member's
+    w.add_scalar("hparams/gamma", rec["gamma"][b], step)
+    for key in ("loss/critic", "loss/actor", "loss/sr", "alpha", "entropy"):  # population means
         vals = [v for v in (rec.get(key) or []) if v is not None]
         if vals:
-            w.add_scalar(f"{key}_mean", sum(vals) / len(vals), step)
-    w.add_scalar("charts/raw_steps", rec["raw_steps"], step)
+            w.add_scalar(key, sum(vals) / len(vals), step)
+    w.add_scalar("raw_steps", rec["raw_steps"], step)
     w.flush()
 
 

@@ -60,3 +60,16 @@ def truncation_pairs(fitness, fraction: float, rng: np.random.Generator) -> list
     partners = [elite[j % len(elite)] for j in rng.permutation(len(bad))] if len(elite) < len(bad) \
         else list(rng.permutation(elite))
     return [(int(d), int(s)) for d, s in zip(bad, partners)]
+
+
+def selection_pairs(fitness, fraction: float, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """AAC's selection: :func:`truncation_pairs`, plus every diverged (non-finite) member outside
+    the bottom fraction, each copying a random finite elite. Returns ``[(dst, src), ...]``."""
+    f = np.asarray(fitness, dtype=np.float64)
+    pairs = truncation_pairs(f, fraction, rng)
+    replaced = {d for d, _ in pairs}
+    elite = sorted({s for _, s in pairs}) or [int(np.argmax(np.nan_to_num(f, nan=-np.inf)))]
+    for i in np.flatnonzero(~np.isfinite(f)):
+        if int(i) not in replaced and int(i) not in elite:
+            pairs.append((int(i), int(elite[int(rng.integers(len(elite)))])))
+    return pairs

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
+from .checkpoint import metric
 from .config import gamma_of
 from .errors import UsageError
 
@@ -19,6 +20,10 @@ PLOTS_DIR = "plots"
 SAC_DEFAULTS = {"a": 1.0, "c": 1.0, "k": 1.0, "gamma": 0.99, "h": 1.0}
 _LABELS = {"a": "a (actor updates / step)", "c": "c (critic updates / step)", "k": "k (action persistence)",
            "gamma": "γ (discount)", "H": "H (target entropy)", "h": "h (target entropy / −|A|)"}
+
+
+def _or_nan(v) -> float:
+    return math.nan if v is None else float(v)
 
 
 def require_matplotlib() -> None:
@@ -93,8 +98,8 @@ def fitness_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "")
         finite += [y for y in ys if not math.isnan(y)]
         ax.plot(steps, ys, color="tab:blue", alpha=0.35, linewidth=0.9, marker=".", markersize=3,
                 label="members (by slot)" if i == 0 else None)
-    best = [r["best_fitness"] if r["best_fitness"] is not None else math.nan for r in metrics]
-    med = [r["median_fitness"] if r["median_fitness"] is not None else math.nan for r in metrics]
+    best = [_or_nan(metric(r, "fitness/best")) for r in metrics]
+    med = [_or_nan(metric(r, "fitness/median")) for r in metrics]
     ax.plot(steps, best, color="black", linewidth=2.2, marker="o", markersize=4, label="best")
     ax.plot(steps, med, color="tab:orange", linewidth=1.6, linestyle="--", label="median")
     # early random members can score orders of magnitude worse; keep the interesting range
@@ -134,7 +139,7 @@ def best_hparams_plot(metrics: Sequence[dict[str, Any]], path: Path, act_dim: in
         if name in ("a", "c", "k"):
             ax.yaxis.get_major_locator().set_params(integer=True)
     axes[0].legend(fontsize=8)
-    fit = [r["best_fitness"] if r["best_fitness"] is not None else math.nan for r in metrics]
+    fit = [_or_nan(metric(r, "fitness/best")) for r in metrics]
     axes[5].plot(steps, fit, color="black", marker="o", markersize=4)
     axes[5].set_title("best fitness", fontsize=10)
     axes[5].grid(alpha=0.3)

@@ -55,3 +55,16 @@ def nan_reward():
 
 def bad_shape():
     return Faulty("shape", at=100)
+
+
+class Unpicklable(Faulty):
+    """A well-behaved env whose state cannot be pickled (it holds a lock)."""
+
+    def __init__(self):
+        super().__init__("ok")
+        import threading
+        self.lock = threading.Lock()
+
+
+def unpicklable():
+    return Unpicklable()

@@ -136,15 +136,26 @@ def test_sweep_k(root, monkeypatch, capsys):
 
 
 def test_sweep_groups_match_single_evaluations(root):
-    """The batched routing gives each group exactly what evaluating it alone gives."""
+    """The batched routing gives each group exactly the actions that evaluating it alone gives.
+
+    Compared on actions, not returns: a member's GEMM over more stacked rows may block
+    differently (1e-7 on AMD Zen 4), and newsvendor's 40-period returns amplify that to
+    percents, while a routing error (a wrong member or weight) changes actions at O(1)."""
+    from aactool.readers import group_policy
     pop = load_population(root / "runs" / "latest")
-    groups = [Group((0,), 2, None), Group((0, 1, 2), 3, 1), Group((2,), 1, None)]
-    together = evaluate_groups(pop, groups, episodes=2, seed=5)
-    for g, grp in enumerate(groups):
-        alone = evaluate_groups(pop, [grp], episodes=2, seed=5)[0]
-        # to float tolerance: a GEMM over more rows may block differently (seen on AMD Zen 4: 1e-6 to 4e-5
-        # relative on newsvendor returns of 1e8), a routing error is off by orders of magnitude
-        np.testing.assert_allclose(together[g], alone, rtol=1e-3, atol=1e-6)
+    groups = [(0,), (0, 1, 2), (2,)]
+    one = np.random.default_rng(0).normal(size=(1, 4, pop.obs_dim)).astype(np.float32) * 50
+    one[..., 0] = 1.0  # the k feature
+    obs = np.repeat(one, len(groups), axis=0)  # every group sees the same states
+    together = group_policy(pop, groups)(obs)
+    for g, members in enumerate(groups):
+        alone = group_policy(pop, [members])(obs[g:g + 1])[0]
+        np.testing.assert_allclose(together[g], alone, atol=1e-5)
+    # and the routing is not trivially equal: on the same states, members 0 and 2 act differently
+    assert not np.allclose(together[0], together[2], atol=1e-3)
+    # the batched evaluation runs every group with the same seeds (common random numbers)
+    res = evaluate_groups(pop, [Group(m, 1, None) for m in groups], episodes=2, seed=5)
+    assert res.shape == (3, 2) and np.isfinite(res).all()
 
 
 def test_ensemble_export_loads_without_aactool(root, monkeypatch, capsys, tmp_path):

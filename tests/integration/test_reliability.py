@@ -184,16 +184,20 @@ def test_resume_cli_errors_are_one_line(tmp_path):
 
 def test_sigkill_loop_then_resume_to_the_end(tmp_path):
     """SIGKILL `aac train` at random moments (mid-step, mid-evaluation, mid-save), resume each
-    time from what is on disk, and finish: the checkpoint is always loadable."""
+    time from what is on disk, and finish: the checkpoint is always loadable. With
+    checkpoint_seconds 0.5 the checkpoints land inside epochs too, so a kill loses at most
+    ~0.5 s of training plus the step in progress."""
     import random
     env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     run_dir = tmp_path / "run"
     cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:ok", "--quiet",
            "--run-dir", str(run_dir), "--steps", str(3 * 20 * 6), "--population", "3"]
     for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
-                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
+                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1),
+                 ("checkpoint_seconds", 0.5)):
         cmd += ["--set", f"{k}={v}"]
     rnd = random.Random(3)
+    steps_seen = []
     epochs_seen = []
     for attempt in range(4):
         has_ckpt = (run_dir / ckpt.CHECKPOINT).exists()
@@ -206,9 +210,11 @@ def test_sigkill_loop_then_resume_to_the_end(tmp_path):
         proc.kill()
         proc.wait()
         if (run_dir / ckpt.CHECKPOINT).exists():
-            epochs_seen.append(ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"])
+            st = ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")
+            epochs_seen.append(st["epoch"])
+            steps_seen.append(st["steps"])
     assert epochs_seen, "no checkpoint was ever written"
-    assert epochs_seen == sorted(epochs_seen)  # progress is never lost
+    assert epochs_seen == sorted(epochs_seen) and steps_seen == sorted(steps_seen)  # progress is never lost
     out = subprocess.run([sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"],
                          env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr

@@ -18,7 +18,7 @@ from aactool import checkpoint as ckpt
 from aactool.api import build_config
 from aactool.domains import resolve
 from aactool.errors import RunDirError
-from aactool.trainer import Trainer, write_config
+from aactool.trainer import Callbacks, Trainer, write_config
 
 TINY = {
     "domain": "gym:Pendulum-v1", "population": 3, "total_steps": 3 * 60, "epoch_steps": 20,
@@ -71,6 +71,68 @@ def test_resume_is_bit_for_bit(tmp_path):
         assert torch.equal(a[k], b[k]), k
     assert full.buffer.size == resumed.buffer.size
     assert torch.equal(full.buffer.obs[: full.buffer.size], resumed.buffer.obs[: resumed.buffer.size])
+
+
+def _same_run(a: Trainer, b: Trainer, dir_a: Path, dir_b: Path) -> None:
+    assert _metrics(dir_a) == _metrics(dir_b)
+    sa, sb = a.learner.state_dict(), b.learner.state_dict()
+    for k in sa:
+        assert torch.equal(sa[k], sb[k]), k
+    assert a.buffer.size == b.buffer.size
+    assert torch.equal(a.buffer.obs[: a.buffer.size], b.buffer.obs[: b.buffer.size])
+
+
+def test_mid_epoch_checkpoint_resumes_bit_for_bit(tmp_path):
+    """A crash inside an epoch loses at most the steps since the last checkpoint, and the resumed
+    run (envs mid-episode, the epoch's metric sums, every RNG) equals the uninterrupted one."""
+    full = _trainer(tmp_path / "full")
+    full.run()
+
+    class Crash(Exception):
+        pass
+
+    def crash_at(p):
+        if p.steps == 3 * 30:  # epoch 2, its 10th training step
+            raise Crash
+    cut = _trainer(tmp_path / "cut", checkpoint_seconds=1e-9)  # a checkpoint at every step
+    cut.cb = Callbacks(on_step=crash_at)
+    with pytest.raises(Crash):
+        cut.run()
+    st = ckpt.load_state(tmp_path / "cut" / ckpt.CHECKPOINT, "checkpoint")
+    assert (st["epoch"], st["epoch_step"], st["steps"]) == (1, 9, 3 * 29)  # the step before the crash
+    assert "envs" in st
+    resumed = _trainer(tmp_path / "cut", checkpoint_seconds=1e-9)
+    resumed.run(resume=True)
+    _same_run(full, resumed, tmp_path / "full", tmp_path / "cut")
+
+
+def _elapsed_steps(env) -> int:
+    while not hasattr(env, "_elapsed_steps"):
+        env = env.env
+    return env._elapsed_steps
+
+
+def test_episodes_run_on_across_epochs(tmp_path):
+    """No reset at an epoch start (Pendulum's episodes are 200 raw steps; an epoch here is at most
+    20 decisions x k 3 = 60): member 0's episode outlives the first epochs."""
+    t = _trainer(tmp_path / "r")
+    t.run(stop_after_epoch=2)
+    assert _elapsed_steps(t.collector.envs[0].env) > 60
+
+
+def test_unpicklable_env_falls_back_with_one_warning(tmp_path):
+    import sys as _sys
+    _sys.path.insert(0, str(Path(__file__).parent))
+    messages = []
+    t = _trainer(tmp_path / "r", domain="faulty_envs:unpicklable", total_steps=3 * 40)
+    t.cb = Callbacks(on_message=messages.append)
+    t.run(stop_after_epoch=1)
+    warned = [m for m in messages if "neither snapshotted nor pickled" in m]
+    assert len(warned) == 1, messages
+    assert "envs" not in ckpt.load_state(tmp_path / "r" / ckpt.CHECKPOINT, "checkpoint")
+    resumed = _trainer(tmp_path / "r", domain="faulty_envs:unpicklable", total_steps=3 * 40)
+    resumed.run(resume=True)  # restarts the episodes, seeded, and finishes
+    assert [r["epoch"] for r in _metrics(tmp_path / "r")] == [1, 2]
 
 
 def test_resume_refuses_other_domain(tmp_path):
