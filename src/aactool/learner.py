@@ -214,29 +214,46 @@ class PopulationLearner:
             return [(slice(start + i, start + min(i + size, A)), slice(i, i + size)) for i in range(0, A, size)]
         return [(rows[i:i + size], slice(i, i + size)) for i in range(0, A, size)]
 
-    def critic_update(self, idx, batch: Batch, eps_next: torch.Tensor, sr: bool | None = None) -> torch.Tensor:
+    def critic_update(self, idx, batch: Batch, eps_next: torch.Tensor | None, sr: bool | None = None,
+                      held: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """One critic Adam step for slots ``idx`` (None = all, a slice, or a LongTensor).
         ``sr`` False skips the self-regularizer, which is exactly zero in value and gradient
-        while the critics still equal the anchor (a step's first update). Returns loss [A]."""
+        while the critics still equal the anchor (a step's first update). ``held``: a TD target
+        and its a' ``(a_next [A, B, act], y [A, B])`` held fixed (SR-SAC), instead of computing
+        them from ``eps_next``. Returns loss [A]."""
         rows = slice(None) if idx is None else idx
         if sr is None:
             sr = self.anchor is not None
         use_sr = sr and self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
         blocks = self._blocks(rows, batch.obs.shape[1], rows_per_member=4 if use_sr else 2)
         if len(blocks) == 1:
-            loss, sr_val = self._critic_update_block(rows, batch, eps_next, use_sr)
+            loss, sr_val = self._critic_update_block(rows, batch, eps_next, use_sr, held)
         else:
-            outs = [self._critic_update_block(r, Batch(*(t[sl] for t in batch)), eps_next[sl], use_sr)
+            cut = lambda t, sl: None if t is None else t[sl]
+            outs = [self._critic_update_block(r, Batch(*(t[sl] for t in batch)), cut(eps_next, sl), use_sr,
+                                              None if held is None else (held[0][sl], held[1][sl]))
                     for r, sl in blocks]
             loss = torch.cat([o[0] for o in outs])
             sr_val = torch.cat([o[1] for o in outs])
         self._last_sr = sr_val
         return loss
 
-    def _critic_update_block(self, rows, batch: Batch, eps_next: torch.Tensor, use_sr: bool):
-        with torch.no_grad():
-            a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs,
-                                                  eps_next)
+    @torch.no_grad()
+    def td_targets(self, idx, batch: Batch, eps_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(a' [A, B, act], y [A, B])`` from the current actor and online critics."""
+        rows = slice(None) if idx is None else idx
+        a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs, eps_next)
+        src = self.target if self.target is not None else self._work(self.critic, self._critic_lp, slice(None))
+        q_next = self.critic_q(src[rows], batch.next_obs, a_next)
+        return a_next, self.td_target(rows, batch, q_next, logp_next)
+
+    def _critic_update_block(self, rows, batch: Batch, eps_next: torch.Tensor | None, use_sr: bool, held=None):
+        if held is None:
+            with torch.no_grad():
+                a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs,
+                                                      eps_next)
+        else:
+            a_next, y_held = held
         w = self.critic_layout.leaves(self._work(self.critic, self._critic_lp, rows))  # layer leaves [A, Nc]
         B = batch.obs.shape[1]
         if use_sr:
@@ -247,6 +264,8 @@ class PopulationLearner:
             with torch.no_grad():
                 q_anchor = self.critic_q(self.anchor[rows], batch.next_obs, a_next)  # [A, 2, B]
             q_next_target = q_next.detach()
+        elif held is not None:
+            q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
         else:
             q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
             with torch.no_grad():
@@ -255,8 +274,11 @@ class PopulationLearner:
                 else:  # the online critics, as they are before this update (= w)
                     src = [(wt.detach(), bt.detach()) for wt, bt in w]
                 q_next_target = self.critic_q(src, batch.next_obs, a_next)
-        with torch.no_grad():
-            y = self.td_target(rows, batch, q_next_target, logp_next)  # [A, B]
+        if held is not None:
+            y = y_held
+        else:
+            with torch.no_grad():
+                y = self.td_target(rows, batch, q_next_target, logp_next)  # [A, B]
         loss = (q_sa - y[:, None, :]).pow(2).mean(-1).sum(-1)  # [A]
         if use_sr:
             sr = (q_anchor - q_next).pow(2).mean(-1).sum(-1)  # [A]
@@ -402,22 +424,24 @@ class PopulationLearner:
 
     def train_step_loss_ratio(self, sample, beta: float, max_critic_updates: int, actor_counts,
                               generator: torch.Generator | None = None):
-        """SR-SAC's critic schedule (GRAC, Shao et al. 2020): each member repeats critic updates on
-        ONE batch until its loss falls below ``beta`` times its initial value (at most
-        ``max_critic_updates``), then does its actor updates on fresh batches."""
+        """SR-SAC's critic schedule (GRAC, Shao et al. 2020, Algorithm 1): ONE batch per training
+        step; its TD target and a' are computed once, before the first update, and held fixed
+        while each member repeats critic updates on that batch until its loss falls below
+        ``beta`` times its first value (at most ``max_critic_updates``). The actor updates use the
+        same batch."""
         self._sync_working_copies()
         self.snapshot_anchor()
         batch = sample(None)
-        B = batch.obs.shape[1]
+        a_next, y = self.td_targets(None, batch, self._noise(None, batch.obs.shape[1], generator))
         first: torch.Tensor | None = None
         going = torch.ones(self.P, dtype=torch.bool, device=self.device)
         done_updates = torch.zeros(self.P, dtype=torch.long, device=self.device)
         critic_loss = torch.zeros(self.P, device=self.device)
         for j in range(max_critic_updates):
             active = None if bool(going.all()) else going.nonzero().squeeze(-1)
-            sub = batch if active is None else Batch(*(t[active] for t in batch))
-            loss = self.critic_update(active, sub, self._noise(active, B, generator), sr=j > 0)  # pre-step loss
             rows = slice(None) if active is None else active
+            sub = batch if active is None else Batch(*(t[active] for t in batch))
+            loss = self.critic_update(active, sub, None, sr=j > 0, held=(a_next[rows], y[rows]))  # pre-step loss
             done_updates[rows] += 1
             critic_loss[rows] = loss
             if first is None:
@@ -426,7 +450,8 @@ class PopulationLearner:
             going &= critic_loss >= beta * first
             if not bool(going.any()):
                 break
-        metrics = self._actor_rounds(sample, torch.as_tensor(actor_counts, dtype=torch.long).cpu(), generator)
+        same_batch = lambda idx: batch if idx is None else Batch(*(t[idx.to(batch.obs.device)] for t in batch))
+        metrics = self._actor_rounds(same_batch, torch.as_tensor(actor_counts, dtype=torch.long).cpu(), generator)
         metrics["critic_loss"] = critic_loss
         metrics["critic_updates"] = done_updates.float()
         self.last_metrics.update(metrics)

@@ -289,3 +289,27 @@ def test_bf16_autocast_tracks_fp32_with_fp32_master_weights():
     moved32 = (out["fp32"].critic - start.critic).abs().mean()
     diff = (out["bf16"].critic - out["fp32"].critic).abs().mean()
     assert moved32 > 0 and diff < 0.2 * moved32  # same direction of travel, bf16-sized noise
+
+
+def test_sr_sac_holds_the_td_target_and_reuses_one_batch():
+    """GRAC's Algorithm 1 (and the published sac.py): one batch per training step, its TD target
+    and a' computed once and held while the critic repeats its update; the actor uses that batch."""
+    P = 3
+    eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H), seed=0)
+    batches, targets, actor_obs = [], [], []
+    sampler = make_sampler(P, batches, torch.Generator().manual_seed(0))
+    orig_target, orig_actor = eng.td_target, eng.actor_update
+    eng.td_target = lambda *a, **k: (targets.append(1), orig_target(*a, **k))[1]
+    eng.actor_update = lambda idx, obs, eps: (actor_obs.append(obs.clone()), orig_actor(idx, obs, eps))[1]
+    before = eng.critic.clone()
+    m = eng.train_step_loss_ratio(sampler, beta=0.0, max_critic_updates=4, actor_counts=[2, 1, 0],
+                                  generator=torch.Generator().manual_seed(1))
+    assert len(batches) == 1  # one batch for the whole step
+    assert len(targets) == 1  # the TD target: once, not once per repetition
+    assert m["critic_updates"].tolist() == [4.0, 4.0, 4.0]
+    assert not torch.equal(before, eng.critic)
+    # the actor's two rounds (members sorted by a: slots hold members 0, 1) read the same batch's states
+    obs = batches[0][1].obs
+    assert len(actor_obs) == 2
+    torch.testing.assert_close(actor_obs[0], obs[[0, 1]])
+    torch.testing.assert_close(actor_obs[1], obs[[0]])
