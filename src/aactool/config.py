@@ -72,6 +72,9 @@ class RunConfig:
     """Replay batch per member update."""
     eval_episodes: int | None = None
     """Episodes per member per fitness evaluation."""
+    common_eval_seeds: bool = True
+    """Evaluate every member on the same episode seeds in an epoch (common random numbers), so
+    fitness differences are policy differences, not the luck of the draw."""
     warmup_steps: int | None = None
     """Random transitions before learning, split evenly over k = 1..k_max."""
     reward_scale: float | None = None

@@ -312,7 +312,10 @@ class Trainer:
         ks = ks_all * self.M if all_k else [int(h["k"]) for h in self.state.hparams]
         if self._eval_grid is None:
             self._eval_grid = EnvGrid(self._make_env, len(ks), E)
-        seeds = self.rng.integers(0, 2**31 - 1, size=(len(ks), E))
+        if self.cfg.common_eval_seeds:  # common random numbers: the same episodes for everyone
+            seeds = np.tile(self.rng.integers(0, 2**31 - 1, size=E), (len(ks), 1))
+        else:
+            seeds = self.rng.integers(0, 2**31 - 1, size=(len(ks), E))
         stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name,
                              k_from_action=self.cfg.k_max if self.learned_k else None)
         if all_k:

@@ -171,7 +171,7 @@ def test_actions_clipped_and_shape_checked(cheetah):
 def test_domains_registered_with_paper_defaults(plugins):
     by_name = {p.name: p for p in plugins}
     assert set(by_name) == {"dmc", *PAPER_NAMES}
-    paper = DomainDefaults(k_max=15, epoch_steps=1000, batch_size=512, eval_episodes=3,
+    paper = DomainDefaults(k_max=15, epoch_steps=1000, batch_size=512, eval_episodes=10,
                            reward_scale=1.0, population=20, warmup_steps=10_000)
     for name, info in by_name.items():
         assert info.status == "ok", (name, info.status)

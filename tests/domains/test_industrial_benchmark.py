@@ -252,7 +252,7 @@ def test_domain_defaults_and_entry_point():
     dom = aib.industrial_benchmark
     assert isinstance(dom, Domain) and dom.name == "industrial-benchmark"
     assert dom.defaults == DomainDefaults(k_max=15, epoch_steps=1000, batch_size=128,
-                                          eval_episodes=3, reward_scale=1e-2, population=20,
+                                          eval_episodes=10, reward_scale=1e-2, population=20,
                                           warmup_steps=10_000)
     assert dom.env_kwargs == dict(setpoint=70, reward_type="classic", action_type="continuous",
                                   observation_type="include_past")

@@ -341,8 +341,8 @@ PAPER = dict(k_max=5, epoch_steps=500, batch_size=128, population=20, warmup_ste
 
 def test_domain_objects_have_paper_defaults():
     nv, inv = aac_orgym.newsvendor, aac_orgym.inventory
-    assert nv.defaults == DomainDefaults(**PAPER, eval_episodes=3, reward_scale=1e-4)
-    assert inv.defaults == DomainDefaults(**PAPER, eval_episodes=3, reward_scale=1.0)
+    assert nv.defaults == DomainDefaults(**PAPER, eval_episodes=10, reward_scale=1e-4)
+    assert inv.defaults == DomainDefaults(**PAPER, eval_episodes=10, reward_scale=1.0)
     assert isinstance(nv.make(), NewsvendorEnv)
     env = inv.make(periods=5)
     assert isinstance(env, InvManagementEnv) and env.periods == 5

@@ -10,6 +10,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -196,3 +197,22 @@ def test_train_accepts_runconfig_without_masking_presets(tmp_path):
                     hidden=16, eval_episodes=1, batch_size=8, k_max=2, runs_root=str(tmp_path))
     run = aactool.train(cfg)
     assert run.config.population == 1 and run.config.target_tau == 0.005  # from the sac preset
+
+
+@pytest.mark.parametrize("common", [True, False])
+def test_fitness_uses_common_random_numbers(tmp_path, monkeypatch, common):
+    """Every member is evaluated on the same episode seeds in an epoch (unless turned off)."""
+    import aactool.trainer as trainer_mod
+    seen = []
+    real = trainer_mod.run_episodes
+
+    def spy(grid, policy, ks, seeds, **kw):
+        seen.append(np.array(seeds))
+        return real(grid, policy, ks, seeds, **kw)
+    monkeypatch.setattr(trainer_mod, "run_episodes", spy)
+    t = _trainer(tmp_path / "r", eval_episodes=3, common_eval_seeds=common)
+    t.run(stop_after_epoch=2)
+    assert len(seen) == 2 and seen[0].shape == (3, 3)
+    for s in seen:
+        assert (s == s[0]).all() == common  # one row of seeds for every member, or one each
+    assert not np.array_equal(seen[0][0], seen[1][0])  # fresh episodes every epoch

@@ -10,7 +10,7 @@ from .env import DMCEnv, make_dmc_env
 __all__ = ["PAPER_DEFAULTS", "PAPER_TASKS", "dmc", "task_domain", "cheetah_run", "fish_swim",
            "humanoid_stand", "reacher_hard", "swimmer_swimmer6", "walker_run"]
 
-PAPER_DEFAULTS = DomainDefaults(k_max=15, epoch_steps=1000, batch_size=512, eval_episodes=3,
+PAPER_DEFAULTS = DomainDefaults(k_max=15, epoch_steps=1000, batch_size=512, eval_episodes=10,
                                 reward_scale=1.0, population=20, warmup_steps=10_000)
 """The paper's DMC settings (the same for every suite task)."""
 

@@ -46,7 +46,7 @@ industrial_benchmark = Domain(
         k_max=15,
         epoch_steps=1000,
         batch_size=128,
-        eval_episodes=3,
+        eval_episodes=10,
         # Per-step rewards are about -160 (good policies) to -450 (random, setpoint 100);
         # x1e-2 puts them at O(1), the scale SAC's entropy term and initialisation assume.
         reward_scale=1e-2,

@@ -6,7 +6,7 @@ Registers two domains under the entry-point group ``aactool.domains``:
 * ``inventory`` - or-gym ``InvManagement-v1``, lost sales (:class:`InvManagementEnv`).
 
 Training defaults follow the paper's OR-Gym settings: k_max 5 (episodes are only 40 and 30
-steps), 500-step epochs, batch 128, population 20, 10,000 warm-up steps. Newsvendor rewards
+steps), 500-step epochs, batch 128, population 20, 10,000 warm-up steps, fitness over 10 episodes. Newsvendor rewards
 are scaled by 1e-4 for learning (returns reach -1e8); reported returns stay in env units.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ __version__ = "0.1.0"
 
 __all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_DEFAULTS"]
 
-OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=3,
+OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=10,
                              reward_scale=1.0, population=20, warmup_steps=10_000)
 
 newsvendor = Domain(
