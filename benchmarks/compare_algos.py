@@ -46,7 +46,7 @@ def random_policy_score(domain, env_kwargs, episodes, seed):
 def final_score(run, episodes, seed):
     """Best final member (by training fitness) re-evaluated on fresh seeded episodes at its own k
     (k-SAC: the k it scored best at)."""
-    from aactool.readers import evaluate
+    from aactool.evaluate import evaluate
     return float(evaluate(run=run.path, member="best", episodes=episodes, seed=seed)["mean"])
 
 

@@ -17,7 +17,8 @@ import sys
 import numpy as np
 
 from aactool.evaluate import EnvGrid, run_episodes
-from aactool.readers import group_policy, load_population
+from aactool.checkpoint import load_population
+from aactool.evaluate import group_policy
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:

@@ -1,4 +1,5 @@
-"""The run directory: atomic writes, checkpoints, resume, and the readers' view of a run.
+"""The run directory: atomic writes, checkpoints, resume, and the readers' view of a run
+(:func:`load_population`).
 
 Layout of ``runs/<domain>-<timestamp>/``::
 
@@ -15,7 +16,6 @@ a kill at any moment leaves either the old or the new version, never a torn file
 from __future__ import annotations
 
 import errno
-import io
 import json
 import os
 import re
@@ -24,10 +24,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import yaml
 
+from dataclasses import dataclass, field
+
 from .errors import AacError, RunDirError
+from .config import gamma_of, target_entropy_of
+from .population import MLPLayout, actor_layout
 
 FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"
@@ -149,10 +154,6 @@ def epoch_record(s, fitness, pairs, hparams, n_steps: int, epoch_wall: float, ev
     """One metrics.jsonl line: the epoch's fitness, the evaluated hparams, lineage, and the
     learner's metrics as per-member means over the epoch's training steps."""
     import math
-
-    import numpy as np
-
-    from .config import gamma_of
     finite = np.isfinite(fitness)
     best = int(np.argmax(np.where(finite, fitness, -np.inf))) if len(fitness) else 0
     rec: dict[str, Any] = {
@@ -229,7 +230,7 @@ def save_final(t, epoch: int) -> None:
         "format_version": FORMAT_VERSION, "domain": t.domain.name,
         "env_kwargs": dict(cfg.env_kwargs), "obs_dim": t.obs_dim, "act_dim": t.act_dim,
         "k_max": cfg.k_max, "hidden": cfg.hidden, "reward_scale": cfg.reward_scale,
-        "learned_k": t.learned_k,
+        "learned_k": t.learned_k, "actor_sizes": list(L.actor_layout.sizes),
         "actor": L.actor.detach().cpu().clone(), "critic": L.critic.detach().cpu().clone(),
         "log_alpha": L.log_alpha.detach().cpu().clone(),
         "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
@@ -343,3 +344,125 @@ def load_state(path: Path, what: str) -> dict[str, Any]:
         raise RunDirError(f"{path} has format version {state['format_version']}, newer than "
                           f"{FORMAT_VERSION}", "upgrade aactool")
     return state
+
+
+# -- the trained population (final.pt), as the readers see it ---------------------------
+@dataclass
+class TrainedPopulation:
+    """The final population of a run, as read from ``final.pt``."""
+
+    path: Path
+    domain_name: str
+    env_kwargs: dict[str, Any]
+    obs_dim: int  # includes the leading k feature
+    act_dim: int
+    k_max: int
+    hidden: int
+    reward_scale: float
+    actor: torch.Tensor  # [P, Na]
+    hparams: list[dict[str, float]]
+    fitness: np.ndarray  # [P], -inf / nan for diverged members
+    epoch: int = 0
+    steps: int = 0
+    status: str = "?"
+    eval_k: list[int] | None = None  # the k each member's fitness was measured at, when the run saved it
+    learned_k: bool = False  # the policy's last action coordinate chooses k (k_schedule: learned)
+    _domain: Any = field(default=None, repr=False)
+
+    @property
+    def size(self) -> int:
+        return int(self.actor.shape[0])
+
+    actor_sizes: tuple[int, ...] | None = None  # layer sizes, as final.pt stores them
+
+    @property
+    def layout(self):
+        if self.actor_sizes is not None:
+            return MLPLayout(tuple(self.actor_sizes))
+        return actor_layout(self.obs_dim, self.act_dim, self.hidden)
+
+    def ranked(self) -> list[int]:
+        """Member indices, fittest first (non-finite fitness last; ties by index)."""
+        f = np.where(np.isfinite(self.fitness), self.fitness, -np.inf)
+        return sorted(range(self.size), key=lambda i: (-f[i], i))
+
+    @property
+    def best(self) -> int:
+        return self.ranked()[0]
+
+    def own_k(self, i: int) -> int:
+        """Member i's persistence: the k its fitness was measured at (k-SAC: its best k), else its hparam k."""
+        if self.eval_k is not None and self.eval_k[i] is not None:
+            return int(self.eval_k[i])
+        return int(self.hparams[i]["k"])
+
+    def healthy(self, i: int) -> bool:
+        return bool(torch.isfinite(self.actor[i]).all())
+
+    def gamma(self, i: int) -> float:
+        return gamma_of(float(self.hparams[i]["g"]))
+
+    def target_entropy(self, i: int) -> float:
+        return target_entropy_of(float(self.hparams[i]["h"]), self.act_dim)
+
+    def member_card(self, i: int) -> dict[str, Any]:
+        h = self.hparams[i]
+        return {"member": i, "a": int(h["a"]), "c": int(h["c"]), "k": self.own_k(i), "g": float(h["g"]),
+                "h": float(h["h"]), "gamma": self.gamma(i), "target_entropy": self.target_entropy(i),
+                "fitness": _num(self.fitness[i])}
+
+    def domain(self):
+        if self._domain is None:
+            from .domains import resolve
+            self._domain = resolve(self.domain_name)
+        return self._domain
+
+    def make_env(self):
+        from .envs import make_wrapped
+        return make_wrapped(self.domain(), self.env_kwargs, self.k_max, k=1, reward_scale=self.reward_scale)
+
+
+def load_population(run: str | Path | None = None, runs_root: str | Path = "runs") -> TrainedPopulation:
+    """Read a run's final population (RUN defaults to ``runs/latest``), with clear errors."""
+    path = resolve_run(run, runs_root)
+    info = read_run_json(path)
+    st = load_state(path / FINAL, "final population")
+    need = ("actor", "hparams", "fitness", "obs_dim", "act_dim", "k_max", "hidden", "domain")
+    missing = [k for k in need if k not in st]
+    if missing:
+        raise RunDirError(f"{path / FINAL} lacks {', '.join(missing)}", "train the run again with this aactool")
+    actor = st["actor"].detach().to(torch.float32).cpu()
+    sizes = tuple(int(x) for x in st["actor_sizes"]) if "actor_sizes" in st else None
+    layout = MLPLayout(sizes) if sizes else actor_layout(int(st["obs_dim"]), int(st["act_dim"]), int(st["hidden"]))
+    if actor.dim() != 2 or actor.shape[1] != layout.numel or len(st["hparams"]) != actor.shape[0] \
+            or len(st["fitness"]) != actor.shape[0]:
+        raise RunDirError(f"{path / FINAL} is inconsistent (actor {tuple(actor.shape)}, "
+                          f"{len(st['hparams'])} hparams, {len(st['fitness'])} fitness values)",
+                          "the file was damaged; train again")
+    return TrainedPopulation(
+        path=path, domain_name=str(st["domain"]), env_kwargs=dict(st.get("env_kwargs") or {}),
+        obs_dim=int(st["obs_dim"]), act_dim=int(st["act_dim"]), k_max=int(st["k_max"]),
+        hidden=int(st["hidden"]), reward_scale=float(st.get("reward_scale", 1.0)), actor=actor,
+        hparams=[dict(h) for h in st["hparams"]],
+        fitness=np.asarray([float(f) for f in st["fitness"]], dtype=np.float64),
+        epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")),
+        eval_k=list(st["eval_k"]) if isinstance(st.get("eval_k"), (list, tuple))
+        and len(st["eval_k"]) == actor.shape[0] else None, learned_k=bool(st.get("learned_k", False)),
+        actor_sizes=sizes)
+
+
+def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:
+    """The seed runs of a ``--seeds N`` group directory, or None for an ordinary run."""
+    path = resolve_run(run, runs_root)
+    info = read_run_json(path)
+    if info.get("kind") != "seed-group":
+        return None
+    runs = [path / name for name in info.get("runs", [])]
+    if not runs:
+        raise RunDirError(f"seed group {path} lists no runs", "train it again with --seeds N")
+    return runs
+
+
+def _num(x: float) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None

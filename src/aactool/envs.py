@@ -91,6 +91,20 @@ class PersistenceWrapper(gym.Wrapper):
             self.action_space = gym.spaces.Box(-1.0, 1.0, act.shape, dtype=np.float32)
         self._ended = True
 
+    @property
+    def action_low(self) -> np.ndarray:
+        """The wrapped env's own action bounds (policy actions in [-1, 1] are rescaled to them)."""
+        return self._act_low.copy()
+
+    @property
+    def action_high(self) -> np.ndarray:
+        return self._act_high.copy()
+
+    @property
+    def inner_observation_space(self) -> gym.spaces.Box:
+        """The wrapped env's observation space, without the leading k feature."""
+        return self.env.observation_space
+
     # -- persistence -------------------------------------------------------------------
     @property
     def k(self) -> int:

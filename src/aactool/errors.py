@@ -40,3 +40,8 @@ class EnvFault(AacError):
 
 class DivergenceError(AacError):
     """Every member of the population diverged numerically."""
+
+
+class AacWarning(UserWarning):
+    """A soft problem the library reports through ``warnings`` (the CLI prints it in yellow):
+    an extrapolated k, ensemble members left out, a skipped plot."""

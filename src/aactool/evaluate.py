@@ -1,18 +1,40 @@
-"""Batched evaluation: many policies x many seeded episodes, stepped in lockstep.
+"""Batched evaluation: many policies x many seeded episodes, stepped in lockstep, and the
+readers' library: ``evaluate`` (``aac eval``) and ``sweep_k`` (``aac sweep-k``).
 
 A *policy group* ``g`` is evaluated on ``E`` episodes; the policy is called once per lockstep
 with observations ``[G, E, obs]`` and returns actions ``[G, E, act]`` in [-1, 1], so a whole
 population (or ensemble, or sweep over k) costs one network call per decision.
+
+Policies are deterministic: member ``i`` acts with ``tanh(mu_i)``; the *ensemble* acts with
+the mean of its members' actions in [-1, 1] (then rescaled to the env's bounds, like any action).
+
+Persistence at evaluation time:
+
+* ``k``: how many times the env repeats each action (the control frequency).
+* ``observed_k``: the k written into the state the policy sees. Normally equal to ``k``.
+  The paper's "Misleading k" experiment changes the control frequency (``k``) while the
+  state keeps showing ``k = 1``; ``sweep_k`` runs exactly that.
+
+Everything here validates its arguments (raising :class:`~aactool.errors.UsageError`) and
+reports soft problems as :class:`~aactool.errors.AacWarning` through ``warnings``; it prints
+nothing. The CLI shows both.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Sequence
+import re
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 import numpy as np
+import torch
 
+from .checkpoint import TrainedPopulation, _num, load_population
 from .envs import PersistenceWrapper
-from .errors import EnvFault
+from .errors import AacWarning, EnvFault, RunDirError, UsageError
+from .population import deterministic_action, mlp_forward
 
 Policy = Callable[[np.ndarray], np.ndarray]  # [G, E, obs] -> [G, E, act]
 
@@ -114,3 +136,290 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                 if term or trunc:
                     alive[g, e] = False
     return EpisodeStats(returns, raw)
+
+
+MAX_ENVS = 4096
+"""Most envs alive at once in one evaluation; bigger sweeps run in chunks of groups."""
+
+
+def _refuse_learned_k(pop: TrainedPopulation, what: str) -> None:
+    if pop.learned_k:
+        raise UsageError(f"run {pop.path} learned its persistence as an action (k_schedule: learned): the policy "
+                         f"picks k itself, so {what} does not apply", "use `aac eval` without --k / --misleading-k")
+
+
+# ----------------------------------------------------------------------------- selection
+@dataclass
+class Selection:
+    kind: str  # "member" | "ensemble"
+    members: list[int]
+    label: str
+    k_member: int  # whose k is the default persistence (best member of the selection)
+    dropped: list[int] = field(default_factory=list)  # ensemble members left out (non-finite weights)
+
+
+def _parse_member(member: str | int | None, P: int) -> int | None:
+    if member is None or (isinstance(member, str) and member.strip().lower() == "best"):
+        return None
+    try:
+        i = int(str(member).strip())
+    except ValueError:
+        raise UsageError(f"--member must be 'best' or a member index, got {member!r}",
+                         f"use --member best or --member 0..{P - 1}") from None
+    if not 0 <= i < P:
+        raise UsageError(f"member {i} does not exist: the run has {P} members (0..{P - 1})",
+                         "use --member best or a valid index")
+    return i
+
+
+def _check_top(top: int | None, P: int) -> None:
+    if top is None:
+        return
+    if top < 1:
+        raise UsageError(f"--top must be >= 1, got {top}", f"use --top 1..{P}")
+    if top > P:
+        raise UsageError(f"--top {top} is larger than the population ({P} members)", f"use --top 1..{P}")
+
+
+def select(pop: TrainedPopulation, member: str | int | None = "best", ensemble: bool = False,
+           top: int | None = None) -> Selection:
+    """Which members act: one member (``best`` or an index), or the ensemble of all / the top N."""
+    P = pop.size
+    _check_top(top, P)
+    idx = _parse_member(member, P)
+    if ensemble:
+        if idx is not None:
+            raise UsageError("--member and --ensemble exclude each other",
+                             "use --ensemble [--top N] for the ensemble, or --member i for one member")
+        ranked = pop.ranked()
+        chosen = ranked[:top] if top is not None else ranked
+        dropped = [i for i in chosen if not pop.healthy(i)]
+        chosen = [i for i in chosen if pop.healthy(i)]
+        if not chosen:
+            raise RunDirError("every ensemble member has non-finite weights (diverged)", "train the run again")
+        label = (f"ensemble of top {len(chosen)}" if top is not None else f"ensemble of {len(chosen)}")
+        return Selection("ensemble", sorted(chosen), label, chosen[0], dropped)
+    if top is not None:
+        raise UsageError("--top selects ensemble members; it needs --ensemble", "add --ensemble")
+    i = pop.best if idx is None else idx
+    if not pop.healthy(i):
+        raise RunDirError(f"member {i} has non-finite weights (it diverged)", "evaluate another member")
+    return Selection("member", [i], f"member {i}" + (" (best)" if i == pop.best else ""), i)
+
+
+# ----------------------------------------------------------------------------- batched evaluation
+@dataclass(frozen=True)
+class Group:
+    """One evaluated configuration: these members' mean action, env repeats k, state shows observed_k."""
+
+    members: tuple[int, ...]
+    k: int
+    observed_k: int | None = None  # None: the true k
+
+
+def group_policy(pop: TrainedPopulation, groups: Sequence[Sequence[int]]) -> Callable[[np.ndarray], np.ndarray]:
+    """Policy callback for :func:`run_episodes`: obs ``[G, E, O]`` -> actions ``[G, E, act]``.
+
+    Group ``g`` acts with the mean deterministic action of ``groups[g]``; each member's
+    network runs once per call, on the stacked observations of every group that uses it.
+    """
+    G, A = len(groups), pop.act_dim
+    uses: dict[int, list[tuple[int, float]]] = {}
+    for g, ms in enumerate(groups):
+        for m in ms:
+            uses.setdefault(int(m), []).append((g, 1.0 / len(ms)))
+    layout = pop.layout
+    plan = []
+    for m in sorted(uses):
+        gi = torch.tensor([g for g, _ in uses[m]], dtype=torch.long)
+        w = torch.tensor([w for _, w in uses[m]], dtype=torch.float32).view(-1, 1, 1)
+        plan.append((layout.layers(pop.actor[m:m + 1]), gi, w))
+
+    @torch.no_grad()
+    def policy(obs: np.ndarray) -> np.ndarray:
+        o = torch.as_tensor(obs, dtype=torch.float32)  # [G, E, O]
+        E, O = o.shape[1], o.shape[2]
+        out = torch.zeros(G, E, A)
+        for layers, gi, w in plan:
+            x = o.index_select(0, gi).reshape(1, -1, O)
+            a = deterministic_action(mlp_forward(x, layers), A).view(len(gi), E, A)
+            out.index_add_(0, gi, a * w)
+        return out.numpy().astype(np.float64)
+
+    return policy
+
+
+class _SubGrid:
+    """The first ``G`` groups of an :class:`EnvGrid` (the last, smaller chunk of a sweep)."""
+
+    def __init__(self, grid: EnvGrid, groups: int):
+        self.G, self.E, self.envs = groups, grid.E, grid.envs[:groups]
+
+
+def evaluate_groups(pop: TrainedPopulation, groups: Sequence[Group], episodes: int, seed: int,
+                    max_envs: int = MAX_ENVS) -> np.ndarray:
+    """Returns ``[len(groups), episodes]`` in env units; episode ``e`` uses seed ``seed + e``
+    in every group (common random numbers), all groups in one lockstep run when they fit."""
+    if not groups:
+        return np.zeros((0, episodes))
+    E = episodes
+    chunk = max(1, min(len(groups), max_envs // E))
+    grid = EnvGrid(pop.make_env, chunk, E)
+    out = []
+    threads = torch.get_num_threads()
+    # the per-decision matmuls are tiny ([1, rows<=~1e3, 256]); intra-op threads only add sync
+    # cost (10x slower with 2 threads on a busy 2-core machine)
+    torch.set_num_threads(1)
+    try:
+        for start in range(0, len(groups), chunk):
+            part = list(groups[start:start + chunk])
+            g = grid if len(part) == chunk else _SubGrid(grid, len(part))
+            seeds = np.tile(np.arange(seed, seed + E, dtype=np.int64), (len(part), 1))
+            stats = run_episodes(g, group_policy(pop, [p.members for p in part]), [p.k for p in part], seeds,
+                                 observed_ks=[p.observed_k for p in part], domain=pop.domain_name,
+                                 k_from_action=pop.k_max if pop.learned_k else None)
+            out.append(stats.returns)
+    finally:
+        torch.set_num_threads(threads)
+        grid.close()
+    return np.concatenate(out, axis=0)
+
+
+# ----------------------------------------------------------------------------- argument checks
+def _check_int(value: int | None, flag: str) -> None:
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise UsageError(f"{flag} must be an integer >= 1, got {value!r}", f"e.g. {flag} 3")
+    if value < 1:
+        raise UsageError(f"{flag} must be >= 1, got {value}", f"e.g. {flag} 3")
+
+
+def _check_seed(seed: int) -> None:
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**63 - 2**32:
+        raise UsageError(f"--seed must be a non-negative integer, got {seed!r}", "e.g. --seed 12345")
+
+
+def _extrapolation_warning(pop: TrainedPopulation, ks: Sequence[int], what: str = "k") -> None:
+    over = sorted({int(k) for k in ks if k is not None and k > pop.k_max})
+    if over:
+        shown = ", ".join(str(k) for k in over)
+        warnings.warn(f"{what}={shown} extrapolates beyond its training range (k_max={pop.k_max})",
+                      AacWarning, stacklevel=3)
+
+
+def parse_k_range(text: str | None, k_max: int) -> list[int]:
+    """``None`` -> 1..k_max; ``"1-10"``, ``"1,2,4"``, ``"1-5,8"`` -> sorted unique ks >= 1."""
+    if text is None:
+        return list(range(1, k_max + 1))
+    hint = "use e.g. --k-range 1-10 or --k-range 1,2,4,8"
+    ks: set[int] = set()
+    parts = [p.strip() for p in str(text).split(",")]
+    if not parts or any(not p for p in parts):
+        raise UsageError(f"--k-range {text!r} is not a list of ks or ranges", hint)
+    for p in parts:
+        m = re.fullmatch(r"(\d+)\s*-\s*(\d+)|(\d+)", p)
+        if not m:
+            raise UsageError(f"--k-range {text!r}: {p!r} is not a k or a range a-b of positive integers", hint)
+        lo, hi = (int(m.group(1)), int(m.group(2))) if m.group(3) is None else (int(m.group(3)),) * 2
+        if lo < 1:
+            raise UsageError(f"--k-range {text!r}: k must be >= 1", hint)
+        if hi < lo:
+            raise UsageError(f"--k-range {text!r}: range {p!r} is empty (start > end)", hint)
+        if hi - lo > 10_000:
+            raise UsageError(f"--k-range {text!r}: range {p!r} is too long", hint)
+        ks.update(range(lo, hi + 1))
+    return sorted(ks)
+
+
+# ----------------------------------------------------------------------------- eval
+def evaluate(run: str | Path | None = None, member: str | int | None = "best", ensemble: bool = False,
+             top: int | None = None, k: int | None = None, misleading_k: int | None = None,
+             episodes: int = 10, seed: int = 12345, pop: TrainedPopulation | None = None) -> dict[str, Any]:
+    """Evaluate one member or the ensemble; returns the result dict ``aac eval --json`` prints."""
+    _check_int(episodes, "--episodes")
+    _check_int(k, "--k")
+    _check_int(misleading_k, "--misleading-k")
+    _check_seed(seed)
+    pop = pop or load_population(run)
+    if k is not None or misleading_k is not None:
+        _refuse_learned_k(pop, "--k / --misleading-k")
+    sel = select(pop, member, ensemble, top)
+    k_eval = int(k) if k is not None else pop.own_k(sel.k_member)
+    _extrapolation_warning(pop, [k_eval, misleading_k])
+    if sel.dropped:
+        warnings.warn(f"left members {', '.join(map(str, sel.dropped))} out of the ensemble (non-finite weights)",
+                      AacWarning, stacklevel=2)
+    t0 = time.monotonic()
+    returns = evaluate_groups(pop, [Group(tuple(sel.members), k_eval, misleading_k)], episodes, seed)[0]
+    res = {
+        "run": str(pop.path), "domain": pop.domain_name, "policy": sel.kind, "label": sel.label,
+        "members": sel.members, "best_member": pop.best, "k": k_eval,
+        "observed_k": int(misleading_k) if misleading_k is not None else k_eval,
+        "misleading": misleading_k is not None and int(misleading_k) != k_eval,
+        "k_max": pop.k_max, "extrapolated": k_eval > pop.k_max, "episodes": int(episodes),
+        "seeds": [int(seed), int(seed) + int(episodes) - 1],
+        **{key: v for key, v in summarize(returns).items() if key != "episodes"},
+        "returns": [float(r) for r in returns], "seconds": round(time.monotonic() - t0, 3),
+        "trained_fitness": {str(i): _num(pop.fitness[i]) for i in sel.members},
+        "best_member_card": pop.member_card(pop.best), "status": pop.status, "epoch": pop.epoch,
+    }
+    if sel.dropped:
+        res["dropped_members"] = sel.dropped
+    return res
+
+
+def evaluate_seed_group(runs: Sequence[Path], **kwargs) -> dict[str, Any]:
+    """``evaluate`` on every seed's run; the mean +- std across seeds of each seed's mean return
+    (the paper's tables)."""
+    per_seed = [evaluate(run=r, **kwargs) for r in runs]
+    means = np.array([r["mean"] for r in per_seed])
+    return {"seed_group": True, "seeds": len(runs), "mean": float(means.mean()), "std": float(means.std()),
+            "per_seed": per_seed}
+
+
+# ----------------------------------------------------------------------------- sweep-k
+def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None = None, episodes: int = 10,
+            members: bool = False, top: int | None = None, seed: int = 12345,
+            pop: TrainedPopulation | None = None) -> dict[str, Any]:
+    """Best member and ensemble (and every member) at each k, true and misleading (state shows 1)."""
+    _check_int(episodes, "--episodes")
+    _check_seed(seed)
+    pop = pop or load_population(run)
+    _refuse_learned_k(pop, "a sweep over k")
+    ks = parse_k_range(k_range, pop.k_max) if k_range is None or isinstance(k_range, str) else \
+        sorted({int(k) for k in k_range})
+    for k in ks:
+        _check_int(k, "k")
+    best = select(pop, "best")
+    _extrapolation_warning(pop, ks)
+    ens = select(pop, None, ensemble=True, top=top)
+    policies = [{"name": "best", "kind": "best", "label": f"best member ({best.members[0]})",
+                 "members": best.members},
+                {"name": "ensemble", "kind": "ensemble", "label": ens.label, "members": ens.members}]
+    if members:
+        policies += [{"name": f"member {i}", "kind": "member", "label": f"member {i}", "members": [i],
+                      "own_k": pop.own_k(i)} for i in range(pop.size) if pop.healthy(i)]
+    # every distinct (members, k, shown k) once; misleading at k=1 is the true k=1 run
+    index: dict[Group, int] = {}
+    for p in policies:
+        for k in ks:
+            for shown in (k, 1):
+                index.setdefault(Group(tuple(p["members"]), k, shown), len(index))
+    groups = list(index)
+    t0 = time.monotonic()
+    returns = evaluate_groups(pop, groups, episodes, seed)
+    seconds = time.monotonic() - t0
+    for p in policies:
+        p["results"] = []
+        for k in ks:
+            for misleading in (False, True):
+                shown = 1 if misleading else k
+                s = summarize(returns[index[Group(tuple(p["members"]), k, shown)]])
+                p["results"].append({"k": k, "observed_k": shown, "misleading": misleading, **s})
+    return {"run": str(pop.path), "domain": pop.domain_name, "k_range": ks, "k_max": pop.k_max,
+            "episodes": int(episodes), "seeds": [int(seed), int(seed) + int(episodes) - 1],
+            "best_member": best.members[0], "best_k": pop.own_k(best.members[0]),
+            "groups": len(groups), "seconds": round(seconds, 3), "policies": policies,
+            "misleading": "the env repeats each action k times while the state shows k=1",
+            "status": pop.status, "epoch": pop.epoch}

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import torch
 import torch.nn.functional as F
 
-from .population import BatchedAdam, MLPLayout, mlp_forward
+from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -101,8 +101,8 @@ class PopulationLearner:
         self.device = resolve_device(cfg.device)
         gen = torch.Generator().manual_seed(seed)
         h = cfg.hidden
-        self.actor_layout = MLPLayout((obs_dim, h, h, 2 * act_dim))
-        self.critic_layout = MLPLayout((obs_dim + act_dim, h, h, 1), copies=2)
+        self.actor_layout = actor_layout(obs_dim, act_dim, h)
+        self.critic_layout = critic_layout(obs_dim, act_dim, h)
         self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
         self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
         self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
@@ -149,8 +149,7 @@ class PopulationLearner:
 
     def actor_mean(self, actor_flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic action tanh(mu) ``[A, B, act]``."""
-        out = self._mlp(obs, self.actor_layout.layers(actor_flat))
-        return torch.tanh(out[..., : self.act_dim])
+        return deterministic_action(self._mlp(obs, self.actor_layout.layers(actor_flat)), self.act_dim)
 
     def critic_q(self, critic, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Both critics' Q for rows of ``critic`` (flat ``[A, Nc]`` or its layer list): ``[A, 2, B]``."""

@@ -249,3 +249,10 @@ def sweep_plot(sweep: dict[str, Any], path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return _save(fig, path)
+
+
+def run_plots(run_dir) -> list[Path]:
+    """The training plots of a run directory, written into it (needs matplotlib)."""
+    from . import checkpoint as ckpt
+    pop = ckpt.load_population(run_dir)
+    return training_plots(pop.path, ckpt.read_metrics(pop.path), act_dim=pop.act_dim, name=pop.domain_name)

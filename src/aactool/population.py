@@ -82,6 +82,22 @@ class MLPLayout:
         return flat.to(device)
 
 
+def actor_layout(obs_dim: int, act_dim: int, hidden: int, depth: int = 2) -> MLPLayout:
+    """The actor, everywhere (training, evaluation, the ensemble, the export): ``depth`` ReLU
+    layers of ``hidden`` units from the ``[k, *obs]`` state to the Gaussian's ``(mu, log_std)``."""
+    return MLPLayout((obs_dim, *[hidden] * depth, 2 * act_dim))
+
+
+def critic_layout(obs_dim: int, act_dim: int, hidden: int, depth: int = 2) -> MLPLayout:
+    """Twin critics ``Q_1, Q_2(s, a)``, stored one after another in a member's row."""
+    return MLPLayout((obs_dim + act_dim, *[hidden] * depth, 1), copies=2)
+
+
+def deterministic_action(out: torch.Tensor, act_dim: int) -> torch.Tensor:
+    """A member's deterministic action ``tanh(mu)`` from the actor's output ``[..., 2*act]``."""
+    return torch.tanh(out[..., :act_dim])
+
+
 def mlp_forward(x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
     """ReLU MLP over a batch of independent networks: x ``[G, B, in]`` -> ``[G, B, out]``."""
     last = len(layers) - 1

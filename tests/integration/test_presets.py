@@ -114,7 +114,7 @@ def test_learned_persistence_schedule(tmp_path):
     m = run.metrics()
     assert all(1 <= r["learned_k_mean"][0] <= 3 for r in m) and "returns_by_k" not in m[-1]
     assert run.final()["act_dim"] == 2 and run.final()["learned_k"]  # Pendulum's 1 + the k dimension
-    from aactool.readers import evaluate, sweep_k
+    from aactool.evaluate import evaluate, sweep_k
     res = evaluate(run=run.path, episodes=2)  # the policy picks k at every decision
     assert res["episodes"] == 2 and res["mean"] < 0
     with pytest.raises(UsageError, match="picks k itself"):

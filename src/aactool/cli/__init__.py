@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
-from .errors import AacError, UsageError
+from ..errors import AacError, UsageError
 
 app = typer.Typer(
     name="aac",
@@ -42,7 +42,7 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show full traceback
 
 
 def _env_kwargs(items: Optional[List[str]]) -> dict[str, Any]:
-    from .config import parse_assignments
+    from ..config import parse_assignments
     return parse_assignments(items, "--env-kwargs")
 
 
@@ -68,9 +68,9 @@ def train(
     tensorboard: bool = typer.Option(False, "--tensorboard", help="Also log the epoch metrics to RUN/tensorboard (needs the tensorboard package)."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
-    from . import api
-    from .config import load_yaml, parse_set_flags
-    from . import checkpoint as ckpt
+    from .. import api
+    from ..config import load_yaml, parse_set_flags
+    from .. import checkpoint as ckpt
 
     _state["tensorboard"] = tensorboard
     if tensorboard:
@@ -109,7 +109,7 @@ def train(
     layers.append(flags)
     cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
-    from .envs import make_wrapped
+    from ..envs import make_wrapped
     make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
     if seeds > 1:
         group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
@@ -143,7 +143,7 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
 
 
 def _print_done(run) -> None:
-    from . import checkpoint as ckpt
+    from .. import checkpoint as ckpt
     m = run.metrics()
     best = ckpt.metric(m[-1], "fitness/best") if m else None
     console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
@@ -152,7 +152,7 @@ def _print_done(run) -> None:
         import matplotlib  # noqa: F401
     except ImportError:
         return
-    from .plots import training_plots
+    from ..plots import training_plots
     final = run.final()
     paths = training_plots(run.path, m, act_dim=int(final["act_dim"]), name=str(final["domain"]))
     if paths:
@@ -163,7 +163,7 @@ class _Display:
     """Rich live display: progress over steps with ETA and steps/s, a table row per epoch."""
 
     def __init__(self, quiet: bool):
-        from .trainer import Callbacks
+        from ..trainer import Callbacks
         self.quiet = quiet
         self.progress = None
         self.task = None
@@ -309,7 +309,7 @@ def domains_list(ctx: typer.Context):
     """List installed domain plugins with distribution, version and status."""
     if ctx.invoked_subcommand is not None:
         return
-    from .domains import discover
+    from ..domains import discover
     infos = discover()
     table = Table(title="aactool domains")
     for col in ("name", "distribution", "version"):
@@ -333,8 +333,8 @@ def domains_check(
     env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs."),
 ):
     """Run gymnasium's env checker and aactool's own checks on a domain."""
-    from .domains import resolve
-    from .checks import check_domain
+    from ..domains import resolve
+    from ..checks import check_domain
     dom = resolve(name)
     results = check_domain(dom, _env_kwargs(env_kwargs))
     failed = False

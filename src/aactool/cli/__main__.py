@@ -1,0 +1,4 @@
+"""``python -m aactool.cli``: the same as the ``aac`` command."""
+from . import main
+
+main()

@@ -1,0 +1,194 @@
+"""The readers' commands: ``aac eval``, ``aac sweep-k``, ``aac ensemble`` - tables, files, lines.
+
+The work is done by the library (:mod:`aactool.evaluate`, :mod:`aactool.export`), which
+validates every argument once and reports soft problems as warnings; this module prints.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import json
+import re
+import warnings
+from pathlib import Path
+from typing import Any
+
+from .. import checkpoint as ckpt
+from ..errors import AacWarning, UsageError
+
+
+@contextlib.contextmanager
+def shown_warnings():
+    """Print the library's :class:`AacWarning` s as yellow lines on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AacWarning)
+        try:
+            yield
+        finally:
+            for w in caught:
+                if issubclass(w.category, AacWarning):
+                    _warn(str(w.message))
+
+
+def _warn(text: str) -> None:
+    from rich.console import Console
+    Console(stderr=True, highlight=False).print(f"[yellow]warning:[/] {text}", soft_wrap=True)
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    if abs(x) < 1e5:
+        return f"{x:.5g}"
+    return _compact(f"{x:.3g}")
+
+
+def _fmt_std(x: float) -> str:
+    return _compact(f"{x:.3g}") if math.isfinite(x) else "-"
+
+
+def _compact(text: str) -> str:
+    """'-8.03e+07' -> '-8.03e7' (narrower table cells)."""
+    return re.sub(r"e([+-])0*(\d)", lambda m: "e" + ("-" if m.group(1) == "-" else "") + m.group(2), text)
+
+
+def _print_json(console, obj: Any) -> None:
+    console.file.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+    console.file.flush()
+
+
+def _status_note(console, res: dict[str, Any]) -> None:
+    if res["status"] not in ("finished", "?"):
+        console.print(f"[dim]note: run status is {res['status']!r}; using the population saved after epoch "
+                      f"{res['epoch']}[/]")
+
+
+def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console) -> None:
+    from ..evaluate import evaluate, evaluate_seed_group
+    args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
+                seed=seed)
+    group = ckpt.seed_group_runs(run)
+    if group is not None:
+        with shown_warnings():
+            res = evaluate_seed_group(group, **args)
+        if json_out:
+            _print_json(console, res)
+            return
+        from rich.table import Table
+        table = Table(title=f"aac eval: {res['per_seed'][0]['label']} over {res['seeds']} seeds", title_justify="left")
+        for col in ("run", "k", "mean", "std", "IQM"):
+            table.add_column(col, justify="right", no_wrap=True)
+        for r in res["per_seed"]:
+            table.add_row(Path(r["run"]).name, str(r["k"]), _fmt(r["mean"]), _fmt(r["std"]), _fmt(r["iqm"]))
+        console.print(table)
+        console.print(f"across seeds: {_fmt(res['mean'])} ± {_fmt(res['std'])} (mean ± std of the per-seed means, "
+                      "env units)")
+        return
+    if plots:
+        from ..plots import require_matplotlib
+        require_matplotlib()  # before the evaluation's work
+    with shown_warnings():
+        res = evaluate(run=run, **args)
+    if plots:
+        from ..plots import run_plots
+        res["plots"] = [str(p) for p in run_plots(res["run"])]
+    if json_out:
+        _print_json(console, res)
+        return
+    from rich.table import Table
+    _status_note(console, res)
+    members = ", ".join(map(str, res["members"])) if res["policy"] == "ensemble" else ""
+    title = f"aac eval: {res['label']} on {res['domain']}" + (f" (members {members})" if members else "")
+    table = Table(title=title, title_justify="left")
+    for col in ("k", "k shown", "episodes", "mean", "std", "min", "max", "IQM"):
+        table.add_column(col, justify="right", no_wrap=True)
+    shown = f"[yellow]{res['observed_k']}[/]" if res["misleading"] else str(res["observed_k"])
+    table.add_row(str(res["k"]), shown, str(res["episodes"]), _fmt(res["mean"]), _fmt(res["std"]),
+                  _fmt(res["min"]), _fmt(res["max"]), _fmt(res["iqm"]))
+    console.print(table)
+    best = res["best_member_card"]
+    if res["misleading"]:
+        console.print(f"[yellow]misleading k[/]: the env repeats each action {res['k']} times while the state "
+                      f"shows k={res['observed_k']}")
+    console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
+    console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
+                  f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
+    for p in res.get("plots", []):
+        console.print(f"wrote {p}", soft_wrap=True)
+
+
+def cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console) -> None:
+    from ..evaluate import sweep_k
+    with shown_warnings():
+        res = sweep_k(run=run, k_range=k_range, episodes=episodes, members=members, top=top, seed=seed)
+        run_dir = Path(res["run"])
+        json_path, png_path = run_dir / "sweep-k.json", run_dir / "sweep-k.png"
+        ckpt.atomic_write_text(json_path, json.dumps(res, indent=2, allow_nan=False))
+        files = [json_path]
+        try:
+            from ..plots import sweep_plot
+            sweep_plot(res, png_path)
+            files.append(png_path)
+        except UsageError as exc:  # matplotlib missing: the numbers are still worth having
+            _warn(f"{exc.message}; skipped {png_path.name} ({exc.hint})")
+    if json_out:
+        _print_json(console, res)
+        return
+    _status_note(console, res)
+    _print_sweep(console, res)
+    n_ep = res["groups"] * res["episodes"]
+    console.print("'shown 1' = misleading k: the env repeats each action k times while the state shows k=1")
+    console.print(f"{res['groups']} (policy, k, shown k) groups x {res['episodes']} episodes = {n_ep} episodes "
+                  f"in {res['seconds']:.1f}s")
+    for f in files:
+        console.print(f"wrote {f}", soft_wrap=True)
+
+
+def _print_sweep(console, res: dict[str, Any]) -> None:
+    from rich.table import Table
+    k_max = res["k_max"]
+    main = [p for p in res["policies"] if p["kind"] != "member"]
+    table = Table(title=f"aac sweep-k: {res['domain']}, mean ± std return over {res['episodes']} episodes",
+                  title_justify="left", show_edge=False)
+    table.add_column("k", justify="right", no_wrap=True)
+    for p in main:
+        short = f"best (m{p['members'][0]})" if p["kind"] == "best" else f"ens. of {len(p['members'])}"
+        table.add_column(short, justify="right", no_wrap=True)
+        table.add_column(f"{short.split(' ')[0]} shown 1", justify="right", style="dim", no_wrap=True)
+    for k in res["k_range"]:
+        row = [str(k) + (" [yellow]*[/]" if k > k_max else "")]
+        for p in main:
+            for misleading in (False, True):
+                r = next(r for r in p["results"] if r["k"] == k and r["misleading"] == misleading)
+                row.append(f"{_fmt(r['mean'])} ± {_fmt_std(r['std'])}")
+        table.add_row(*row)
+    console.print(table)
+    if any(k > k_max for k in res["k_range"]):
+        console.print(f"[yellow]*[/] beyond the training range (k_max={k_max})")
+    mem = [p for p in res["policies"] if p["kind"] == "member"]
+    if mem:
+        mt = Table(title="members: mean return at each k (true k shown)", title_justify="left")
+        mt.add_column("member", justify="right", no_wrap=True)
+        mt.add_column("own k", justify="right", no_wrap=True)
+        for k in res["k_range"]:
+            mt.add_column(f"k={k}", justify="right")
+        for p in mem:
+            i = p["members"][0]
+            cells = [_fmt(r["mean"]) for r in p["results"] if not r["misleading"]]
+            mt.add_row(str(i) + (" (best)" if i == res["best_member"] else ""), str(p["own_k"]), *cells)
+        console.print(mt)
+
+
+def cmd_ensemble(run, out, top, member, console) -> None:
+    from ..export import export_policy
+    with shown_warnings():
+        res = export_policy(out, run=run, top=top, member=member)
+    card = res["card"]
+    what = (f"member {card['members'][0]}" if card["policy"] == "member"
+            else f"{card['label']} (members {', '.join(map(str, card['members']))})")
+    console.print(f"wrote {res['policy_file']} (TorchScript, {what}, {res['bytes'] / 1e6:.2f} MB) "
+                  f"and its model card {res['model_card']}", soft_wrap=True)
+    console.print(f"use: policy = torch.jit.load({res['policy_file']!r}); action = policy(obs, k={card['k_tuned']})"
+                  f"  # raw obs [{card['observation']['dim']}] or [B, {card['observation']['dim']}] -> action in "
+                  f"env units [{card['action']['dim']}]; repeat it k times (tuned k={card['k_tuned']})",
+                  soft_wrap=True)
