@@ -149,7 +149,7 @@ _LEARNER_METRICS = {"critic_loss": "loss/critic", "actor_loss": "loss/actor", "s
                     "alpha": "alpha", "entropy": "entropy", "critic_updates": "critic_updates"}
 
 
-def epoch_record(s, fitness, pairs, hparams, n_steps: int, epoch_wall: float, eval_all_k: bool = False,
+def epoch_record(s, fitness, pairs, hparams, steps_done: int, epoch_wall: float, eval_all_k: bool = False,
                  learned_k_mean=None) -> dict[str, Any]:
     """One metrics.jsonl line: the epoch's fitness, the evaluated hparams, lineage, and the
     learner's metrics as per-member means over the epoch's training steps."""
@@ -167,8 +167,8 @@ def epoch_record(s, fitness, pairs, hparams, n_steps: int, epoch_wall: float, ev
         "diverged": [int(i) for i in np.flatnonzero(~finite)],
     }
     for key, name in _LEARNER_METRICS.items():
-        if key in s.metric_sums and n_steps:
-            rec[name] = [v / n_steps if math.isfinite(v) else None for v in s.metric_sums[key]]
+        if key in s.metric_sums and steps_done:
+            rec[name] = [v / steps_done if math.isfinite(v) else None for v in s.metric_sums[key]]
     if eval_all_k:
         rec["returns_by_k"] = s.k_stats
     if learned_k_mean is not None:

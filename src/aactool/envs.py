@@ -89,7 +89,6 @@ class PersistenceWrapper(gym.Wrapper):
         self._act_high = np.asarray(act.high, np.float64)
         if rescale_actions:
             self.action_space = gym.spaces.Box(-1.0, 1.0, act.shape, dtype=np.float32)
-        self._ended = True
 
     @property
     def action_low(self) -> np.ndarray:
@@ -142,7 +141,6 @@ class PersistenceWrapper(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self._ended = False
         return self._augment(obs), info
 
     def step(self, action):  # type: ignore[override]
@@ -161,7 +159,6 @@ class PersistenceWrapper(gym.Wrapper):
             n = j + 1
             if terminated or truncated:
                 break
-        self._ended = bool(terminated or truncated)
         info = dict(info)
         info["n_steps"] = n
         info["raw_return"] = raw_return

@@ -42,11 +42,6 @@ Policy = Callable[[np.ndarray], np.ndarray]  # [G, E, obs] -> [G, E, act]
 @dataclass
 class EpisodeStats:
     returns: np.ndarray  # [G, E], env units
-    raw_steps: np.ndarray  # [G, E]
-
-    def summary(self, g: int | None = None) -> dict[str, float]:
-        r = self.returns.reshape(-1) if g is None else self.returns[g]
-        return summarize(r)
 
 
 def summarize(r: np.ndarray) -> dict[str, float]:
@@ -92,7 +87,6 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
     G, E = grid.G, grid.E
     obs = None
     returns = np.zeros((G, E))
-    raw = np.zeros((G, E), dtype=np.int64)
     alive = np.ones((G, E), dtype=bool)
     first = None
     for g in range(G):
@@ -131,11 +125,10 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc
                 returns[g, e] += info["raw_return"]
-                raw[g, e] += info["n_steps"]
                 obs[g, e] = o
                 if term or trunc:
                     alive[g, e] = False
-    return EpisodeStats(returns, raw)
+    return EpisodeStats(returns)
 
 
 MAX_ENVS = 4096

@@ -22,27 +22,16 @@ from __future__ import annotations
 import contextlib
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 
+from .replay import Batch  # noqa: F401  (re-exported: the learner consumes replay batches)
 from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _LOG2 = math.log(2.0)
-
-
-class Batch(NamedTuple):
-    """Replay batch for ``A`` members: leading axes ``[A, B]``."""
-
-    obs: torch.Tensor  # [A, B, obs_dim]
-    action: torch.Tensor  # [A, B, act_dim]
-    reward: torch.Tensor  # [A, B, K] raw (scaled) sub-step rewards
-    n_steps: torch.Tensor  # [A, B] sub-steps executed
-    terminated: torch.Tensor  # [A, B] 1.0 where the episode truly terminated
-    next_obs: torch.Tensor  # [A, B, obs_dim]
 
 
 @dataclass(frozen=True)
@@ -97,7 +86,7 @@ class PopulationLearner:
             raise ValueError(f"sr_anchor must be 'step' or 'none', got {cfg.sr_anchor!r}")
         if cfg.precision not in ("fp32", "bf16"):
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {cfg.precision!r}")
-        self.P, self.obs_dim, self.act_dim = population, obs_dim, act_dim
+        self.M, self.obs_dim, self.act_dim = population, obs_dim, act_dim
         self.device = resolve_device(cfg.device)
         gen = torch.Generator().manual_seed(seed)
         h = cfg.hidden
@@ -196,7 +185,7 @@ class PopulationLearner:
         [2P, 2B, hidden] activation streamed through DRAM costs more than the extra op launches.
         Yields (slots, positions within the active set)."""
         if isinstance(rows, slice):
-            start, stop, _ = rows.indices(self.P)
+            start, stop, _ = rows.indices(self.M)
             A = stop - start
         else:
             A = len(rows)
@@ -293,7 +282,7 @@ class PopulationLearner:
     @torch.no_grad()
     def _update_target(self, rows) -> None:
         if isinstance(rows, slice):
-            rows = torch.arange(self.P, device=self.device)[rows]
+            rows = torch.arange(self.M, device=self.device)[rows]
         self.critic_updates[rows] += 1
         due = rows[self.critic_updates[rows] % self.cfg.target_delay == 0]
         if len(due):
@@ -341,9 +330,9 @@ class PopulationLearner:
         in round ``r`` are a prefix of the slots: every round then reads views, not gathers.
         In place (the optimizer's row views stay valid); the working copies follow."""
         gather = torch.empty_like(self._order)
-        gather[self._order] = torch.arange(self.P)  # slot of each member, in the current order
+        gather[self._order] = torch.arange(self.M)  # slot of each member, in the current order
         gather = gather[order]
-        if torch.equal(gather, torch.arange(self.P)):
+        if torch.equal(gather, torch.arange(self.M)):
             return
         g = gather.to(self.device)
         for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp) if x is not None]:
@@ -399,8 +388,8 @@ class PopulationLearner:
         order, active = self._slots_of(c)
         self._arrange(order)
         self.snapshot_anchor()
-        critic_loss = torch.zeros(self.P, device=self.device)
-        sr_loss = torch.zeros(self.P, device=self.device)
+        critic_loss = torch.zeros(self.M, device=self.device)
+        sr_loss = torch.zeros(self.M, device=self.device)
         for r, A in enumerate(active):
             rows = slice(0, A)
             batch = sample(self._batch_idx(A))
@@ -417,7 +406,7 @@ class PopulationLearner:
 
     def _batch_idx(self, A: int) -> torch.Tensor | None:
         """Member ids of the first A slots (None when that is every member in order)."""
-        if A == self.P and torch.equal(self._order, torch.arange(self.P)):
+        if A == self.M and torch.equal(self._order, torch.arange(self.M)):
             return None
         return self._order[:A]
 
@@ -433,9 +422,9 @@ class PopulationLearner:
         batch = sample(None)
         a_next, y = self.td_targets(None, batch, self._noise(None, batch.obs.shape[1], generator))
         first: torch.Tensor | None = None
-        going = torch.ones(self.P, dtype=torch.bool, device=self.device)
-        done_updates = torch.zeros(self.P, dtype=torch.long, device=self.device)
-        critic_loss = torch.zeros(self.P, device=self.device)
+        going = torch.ones(self.M, dtype=torch.bool, device=self.device)
+        done_updates = torch.zeros(self.M, dtype=torch.long, device=self.device)
+        critic_loss = torch.zeros(self.M, device=self.device)
         for j in range(max_critic_updates):
             active = None if bool(going.all()) else going.nonzero().squeeze(-1)
             rows = slice(None) if active is None else active
@@ -459,8 +448,8 @@ class PopulationLearner:
     def _actor_rounds(self, sample, a: torch.Tensor, generator) -> dict[str, torch.Tensor]:
         order, active = self._slots_of(a)
         self._arrange(order)
-        actor_loss = torch.zeros(self.P, device=self.device)
-        logp = torch.zeros(self.P, device=self.device)
+        actor_loss = torch.zeros(self.M, device=self.device)
+        logp = torch.zeros(self.M, device=self.device)
         for A in active:
             rows = slice(0, A)
             batch = sample(self._batch_idx(A))
@@ -468,11 +457,11 @@ class PopulationLearner:
             actor_loss[rows], logp[rows] = self.actor_update(rows, batch.obs, eps)
         out = {"actor_loss": self._to_members(actor_loss), "entropy": -self._to_members(logp),
                "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
-        self._arrange(torch.arange(self.P))  # members back in their own slots
+        self._arrange(torch.arange(self.M))  # members back in their own slots
         return out
 
     def _noise(self, idx, B: int, generator) -> torch.Tensor:
-        A = self.P if idx is None else len(idx)
+        A = self.M if idx is None else len(idx)
         return torch.randn(A, B, self.act_dim, generator=generator, device="cpu").to(self.device)
 
     # -- member state transfer ---------------------------------------------------------

@@ -1,10 +1,34 @@
 """The shared replay buffer (Algorithm 1): one preallocated ring for the whole population."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 
-from .learner import Batch
+from .errors import ConfigError
+
+
+class Batch(NamedTuple):
+    """Replay batch for ``A`` members: leading axes ``[A, B]``."""
+
+    obs: torch.Tensor  # [A, B, obs_dim]
+    action: torch.Tensor  # [A, B, act_dim]
+    reward: torch.Tensor  # [A, B, K] raw (scaled) sub-step rewards
+    n_steps: torch.Tensor  # [A, B] sub-steps executed
+    terminated: torch.Tensor  # [A, B] 1.0 where the episode truly terminated
+    next_obs: torch.Tensor  # [A, B, obs_dim]
+
+
+def available_memory_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
 
 
 class ReplayBuffer:
@@ -32,6 +56,16 @@ class ReplayBuffer:
     @staticmethod
     def nbytes(capacity: int, obs_dim: int, act_dim: int, reward_len: int) -> int:
         return 4 * int(capacity) * (2 * obs_dim + act_dim + reward_len + 2)
+
+    @classmethod
+    def check_fits(cls, capacity: int, obs_dim: int, act_dim: int, reward_len: int) -> None:
+        """Refuse a host-memory buffer that would not fit (a clear error, not an OOM kill later)."""
+        need = cls.nbytes(capacity, obs_dim, act_dim, reward_len)
+        avail = available_memory_bytes()
+        if avail is not None and need > 0.8 * avail:
+            raise ConfigError(
+                f"replay buffer_size {capacity} needs {need / 2**30:.1f} GiB, more than the "
+                f"{avail / 2**30:.1f} GiB of memory available", "lower buffer_size (e.g. --set buffer_size=500000)")
 
     def __len__(self) -> int:
         return self.size

@@ -44,7 +44,6 @@ class Progress:
     raw_steps: int
     epoch: int
     epochs: int
-    steps_per_s: float
 
 
 @dataclass
@@ -80,17 +79,6 @@ class TrainerState:
     """Per-member sums of the learner's metrics over the epoch's steps (for epoch means)."""
     epoch_seconds: float = 0.0
     """Wall time spent in the current epoch before the last checkpoint (mid-epoch resume)."""
-
-
-def available_memory_bytes() -> int | None:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    return None
 
 
 class Trainer:
@@ -130,14 +118,12 @@ class Trainer:
         return make_wrapped(self.domain, self.cfg.env_kwargs, self.cfg.k_max, k=1, reward_scale=self.cfg.reward_scale)
 
     def _check_memory(self) -> None:
-        cfg = self.cfg
-        need = ReplayBuffer.nbytes(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
-        avail = available_memory_bytes() if resolve_device(cfg.device).type == "cpu" else None
-        if avail is not None and need > 0.8 * avail:
-            self.collector.close()
-            raise ConfigError(
-                f"replay buffer_size {cfg.buffer_size} needs {need / 2**30:.1f} GiB, more than the "
-                f"{avail / 2**30:.1f} GiB of memory available", "lower buffer_size (e.g. --set buffer_size=500000)")
+        if resolve_device(self.cfg.device).type == "cpu":
+            try:
+                ReplayBuffer.check_fits(self.cfg.buffer_size, self.obs_dim, self.act_dim, self.cfg.k_max)
+            except ConfigError:
+                self.collector.close()
+                raise
 
     def counts(self) -> tuple[list[int], list[int]]:
         return [int(h["c"]) for h in self.state.hparams], [int(h["a"]) for h in self.state.hparams]
@@ -230,10 +216,8 @@ class Trainer:
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
         if self.cb.on_step:
-            el = time.monotonic() - self._epoch_start
-            rate = self.state.epoch_step * self.M / el if el > 0 else 0.0
             self.cb.on_step(Progress(self.state.steps, self.cfg.total_steps, self.state.raw_steps,
-                                     self.state.epoch, self.epochs, rate))
+                                     self.state.epoch, self.epochs))
         if self._stop_signal is not None:
             self.save_checkpoint()
             name = signal.Signals(self._stop_signal).name
@@ -375,12 +359,12 @@ class Trainer:
                or (stop_after_epoch is not None and s.epoch + 1 >= stop_after_epoch))
         if due:
             ckpt.save_final(self, epoch=s.epoch + 1)  # the population as evaluated
-        n_steps = s.epoch_step
+        steps_done = s.epoch_step  # training steps of this epoch (for the metrics' epoch means)
         s.epoch += 1
         s.epoch_step = 0
         epoch_wall = time.monotonic() - self._epoch_start
         s.wall_time += epoch_wall
-        record = ckpt.epoch_record(s, fitness, pairs, self._hparams_evaluated, n_steps, epoch_wall,
+        record = ckpt.epoch_record(s, fitness, pairs, self._hparams_evaluated, steps_done, epoch_wall,
                                    eval_all_k=cfg.eval_all_k and not self.learned_k,
                                    learned_k_mean=self.collector.k_chosen_mean() if self.learned_k else None)
         ckpt.append_line(self.run_dir / ckpt.METRICS, ckpt.to_json(record))

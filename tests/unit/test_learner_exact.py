@@ -149,7 +149,6 @@ def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None):
 
 
 def assert_match(eng, refs, tol=2e-5):
-    P = eng.P
     alayers = eng.actor_layout.layers(eng.actor)
     clayers = eng.critic_layout.layers(eng.critic)
     for i, r in enumerate(refs):
