@@ -50,6 +50,25 @@ def final_score(run, episodes, seed):
     return float(evaluate(run=run.path, member="best", episodes=episodes, seed=seed)["mean"])
 
 
+def train_on_ray(args, overrides, out: Path) -> dict:
+    """Every (algo, seed) as one Ray Tune trial, into ``<out>/runs/<algo>/seed-<s>``."""
+    from aactool import ray_grid
+    from aactool.api import Run
+    jobs = []
+    for algo in args.algos.split(","):
+        if algo == "random":
+            continue
+        for s in range(args.seeds):
+            run_dir = out / "runs" / algo / f"seed-{s}"
+            layer = {"domain": args.domain, "algo": algo, "total_steps": args.steps, "seed": s,
+                     "run_dir": str(run_dir), **overrides}
+            jobs.append(ray_grid.Job(f"{algo}-seed-{s}", [layer], run_dir))
+    ray_cfg = overrides.get("ray", {})
+    ray_grid.run_grid(jobs, args.ray, out / "ray", cpus_per_trial=float(ray_cfg.get("cpus_per_trial", 1)),
+                      gpus_per_trial=float(ray_cfg.get("gpus_per_trial", 0)), name="compare")
+    return {(j.name.rsplit("-seed-", 1)[0], int(j.name.rsplit("-", 1)[1])): Run(j.run_dir) for j in jobs}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--domain", required=True)
@@ -60,11 +79,14 @@ def main():
     ap.add_argument("--scale", type=float, default=1.0, help="divide reported returns by this (e.g. 1e4)")
     ap.add_argument("--set", dest="set_", action="append", default=[])
     ap.add_argument("--out", default="benchmarks/results/compare")
+    ap.add_argument("--ray", default=None, metavar="ADDRESS",
+                    help="run every (algo, seed) as a Ray Tune trial first: 'local' or a cluster address")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     overrides = parse_set_flags(args.set_)
     results, curves = {}, {}
+    trained = train_on_ray(args, overrides, out) if args.ray else {}
     for algo in args.algos.split(","):
         scores = []
         for s in range(args.seeds):
@@ -72,8 +94,9 @@ def main():
             if algo == "random":
                 scores.append(random_policy_score(args.domain, overrides.get("env_kwargs", {}), 100, 1000 * s))
                 continue
-            run = aactool.train({"domain": args.domain, "algo": algo, "total_steps": args.steps, "seed": s,
-                                 "runs_root": str(out / "runs"), **overrides})
+            run = trained.get((algo, s)) or aactool.train(
+                {"domain": args.domain, "algo": algo, "total_steps": args.steps, "seed": s,
+                 "runs_root": str(out / "runs"), **overrides})
             scores.append(final_score(run, args.episodes, 10_000 + s))
             curves.setdefault(algo, []).append([(r["steps"], ckpt.metric(r, "fitness/best")) for r in run.metrics()])
             print(json.dumps({"algo": algo, "seed": s, "score": scores[-1], "seconds": round(time.time() - t0, 1)}),

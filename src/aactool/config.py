@@ -122,6 +122,9 @@ class RunConfig:
     """Also checkpoint when this much wall time passed since the last one."""
     runs_root: str = "runs"
     run_dir: str | None = None
+    ray: dict[str, Any] = field(default_factory=dict)
+    """Ray grids (`--ray`): cpus_per_trial (default 1), gpus_per_trial (default 0, fractions
+    share a GPU), storage_path (Tune's own files; default GROUP/ray)."""
 
     def space(self) -> dict[str, HParamRange]:
         base = default_search_space(int(self.k_max or 1))
@@ -392,6 +395,24 @@ def resolve_config(layers: list[Mapping[str, Any]], domain_defaults: Mapping[str
     return finalize(cfg)
 
 
+RAY_KEYS = {"cpus_per_trial": 1.0, "gpus_per_trial": 0.0, "storage_path": None}
+
+
+def _validate_ray(ray: Mapping[str, Any]) -> None:
+    for key, value in ray.items():
+        if key not in RAY_KEYS:
+            raise ConfigError(f"unknown config field 'ray.{key}'", _suggest(key, RAY_KEYS))
+        if key == "storage_path":
+            if not isinstance(value, str) or not value:
+                raise ConfigError(f"config field 'ray.storage_path' must be a path, got {value!r}",
+                                  "e.g. --set ray.storage_path=/shared/ray")
+        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ConfigError(f"config field 'ray.{key}' must be a number >= 0, got {value!r}",
+                              f"e.g. --set ray.{key}=1")
+    if ray.get("cpus_per_trial", 1) == 0:
+        raise ConfigError("config field 'ray.cpus_per_trial' must be > 0, got 0", "e.g. --set ray.cpus_per_trial=1")
+
+
 def finalize(cfg: RunConfig) -> RunConfig:
     """Cross-field checks once everything is merged."""
     for name in ("population", "epoch_steps", "batch_size", "eval_episodes", "warmup_steps",
@@ -409,6 +430,7 @@ def finalize(cfg: RunConfig) -> RunConfig:
     if cfg.k_schedule not in ("evolved", "fixed") and cfg.evolve:
         raise ConfigError(f"k_schedule {cfg.k_schedule!r} is a k-SAC schedule and needs evolve: false",
                           "use --algo k-sac, or k_schedule: evolved for AAC")
+    _validate_ray(cfg.ray)
     min_pop = 1 if not cfg.evolve else 2
     if cfg.population < min_pop:
         raise ConfigError(f"population {cfg.population} is too small for evolution", "use population >= 2 or evolve: false")

@@ -66,6 +66,7 @@ def train(
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
     tensorboard: bool = typer.Option(False, "--tensorboard", help="Also log the epoch metrics to RUN/tensorboard (needs the tensorboard package)."),
+    ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials: 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -81,7 +82,7 @@ def train(
     if resume is not None:
         cb = _callbacks(quiet)
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root)) or set_ or env_kwargs or seeds != 1):
+                                        k_schedule, run_dir, runs_root, ray)) or set_ or env_kwargs or seeds != 1):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
         run_path = ckpt.resolve_run(resume)
@@ -111,6 +112,9 @@ def train(
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from ..envs import make_wrapped
     make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
+    if ray is not None:
+        _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
+        return
     if seeds > 1:
         group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
         group.mkdir(parents=True, exist_ok=True)
@@ -127,6 +131,32 @@ def train(
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     _print_done(_train_one(api, ckpt, cfg, run_path, quiet))
+
+
+def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) -> None:
+    """``--seeds N --ray ADDRESS``: every seed a Ray Tune trial, laid out as a seed group."""
+    from .. import ray_grid
+    group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
+    group.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for i in range(seeds):
+        s = cfg.seed + i
+        job_layers = layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]
+        api.build_config(job_layers)  # every trial's config is valid before Ray starts
+        jobs.append(ray_grid.Job(f"seed-{s}", job_layers, group / f"seed-{s}"))
+    storage = Path(cfg.ray.get("storage_path") or group / "ray")
+    console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {seeds} seeds as Ray Tune "
+                  f"trials ({address}) -> {group}")
+    ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
+                        runs=[j.name for j in jobs], status="running")
+
+    def show(name, metrics):
+        console.print(f"{name}: epoch {metrics.get('epoch')}, best fitness {metrics.get('fitness_best')}")
+    ray_grid.run_grid(jobs, address, storage, cpus_per_trial=float(cfg.ray.get("cpus_per_trial", 1)),
+                      gpus_per_trial=float(cfg.ray.get("gpus_per_trial", 0)), name=group.name, on_result=show)
+    ckpt.write_run_json(group, status="finished")
+    ckpt.point_latest(group)
+    console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
 
 
 def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):

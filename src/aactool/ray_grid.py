@@ -1,0 +1,139 @@
+"""Grids of runs (seeds x algorithms x domains) as Ray Tune trials.
+
+Imported only when a grid is asked to run on Ray (``aac train --seeds N --ray ADDRESS``,
+``benchmarks/compare_algos.py --ray``); ``pip install aactool[ray]`` brings Ray in.
+
+Each (domain, algo, seed) is one Tune trial wrapping the unchanged :class:`~aactool.trainer.Trainer`:
+
+* the run directory is laid out exactly as without Ray (``<group>/seed-<s>/...``), so
+  ``aac eval GROUP``, ``sweep-k`` and ``ensemble`` read it unchanged. On a cluster it must be on
+  storage every node sees (a shared file system); ``ray.storage_path`` holds Tune's own files;
+* every epoch the trial reports its metrics with ``tune.report`` and a Tune ``Checkpoint``
+  naming the run directory and the epoch; the training state itself is the run's
+  ``checkpoint.pt`` (written at every epoch end and every ``checkpoint_seconds``);
+* a trial whose worker dies is restarted by Tune (``FailureConfig``) and resumes from the
+  run's last checkpoint - mid-epoch included - and ends bit-identical to an uninterrupted run
+  on CPU (with the same number of threads);
+* resources per trial come from the config: ``ray.cpus_per_trial`` (default 1) and
+  ``ray.gpus_per_trial`` (default 0; fractional GPUs let several small runs share one).
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from . import checkpoint as ckpt
+from .errors import AacError, UsageError
+
+POINTER = "aactool-run.json"
+
+
+@dataclass
+class Job:
+    """One trial: the config layers that build its RunConfig, and its run directory."""
+
+    name: str
+    layers: list[dict[str, Any]]
+    run_dir: Path
+
+
+def _require_ray():
+    try:
+        import ray  # noqa: F401
+        from ray import tune  # noqa: F401
+    except ImportError:
+        raise UsageError("--ray needs Ray Tune", "python -m pip install 'aactool[ray]'") from None
+
+
+def init(address: str | None) -> None:
+    """Connect to a cluster (``address``: ``auto``, ``ray://...`` or ``host:port``), or start a
+    local Ray on this machine (``local`` / None)."""
+    _require_ray()
+    import ray
+    if ray.is_initialized():
+        return
+    if address in (None, "", "local"):
+        ray.init(include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    else:
+        ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+
+
+def _trial(config: dict[str, Any]) -> None:
+    """The Tune function trainable: one run, resumed from its own checkpoint after a restart."""
+    import torch
+    from ray import tune
+
+    from .api import _run_trainer, build_config
+    from .trainer import Callbacks
+
+    torch.set_num_threads(max(1, int(config["threads"])))
+    restored = tune.get_checkpoint()
+    run_dir = Path(config["run_dir"])
+    if restored is not None:
+        with restored.as_directory() as d:
+            run_dir = Path(json.loads((Path(d) / POINTER).read_text())["run_dir"])
+    cfg, _ = build_config(config["layers"])
+    cfg.run_dir = str(run_dir)
+
+    def report(record: Mapping[str, Any]) -> None:
+        ckpt.write_run_json(run_dir, worker_pid=os.getpid())  # which process runs the trial now
+        metrics = {"epoch": record["epoch"], "steps": record["steps"], "raw_steps": record["raw_steps"],
+                   "fitness_best": record.get("fitness/best"), "fitness_median": record.get("fitness/median")}
+        with tempfile.TemporaryDirectory() as d:
+            (Path(d) / POINTER).write_text(json.dumps({"run_dir": str(run_dir), "epoch": record["epoch"]}))
+            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    info = json.loads((run_dir / ckpt.RUN_JSON).read_text()) if (run_dir / ckpt.RUN_JSON).exists() else {}
+    if info.get("status") == "finished":
+        return  # a rerun of the grid skips what is done
+    resume = (run_dir / ckpt.CHECKPOINT).exists()
+    if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh
+        for name in (ckpt.RUN_JSON, ckpt.METRICS):
+            (run_dir / name).unlink(missing_ok=True)
+    _run_trainer(cfg, run_dir, resume=resume, callbacks=Callbacks(on_epoch=report))
+
+
+def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_trial: float = 1,
+             gpus_per_trial: float = 0, max_failures: int = 3, name: str = "grid",
+             on_result: Callable[[str, Mapping[str, Any]], None] | None = None) -> dict[str, str]:
+    """Run every job as a Tune trial; returns ``{job name: final status}``. Raises when a trial
+    failed for good (after ``max_failures`` restarts)."""
+    init(address)
+    from ray import tune
+    for job in jobs:
+        job.run_dir.mkdir(parents=True, exist_ok=True)
+    space = {"job": tune.grid_search([j.name for j in jobs])}
+    by_name = {j.name: j for j in jobs}
+
+    def trainable(config):
+        job = by_name[config["job"]]
+        _trial({"layers": job.layers, "run_dir": str(job.run_dir), "threads": cpus_per_trial})
+
+    resources = {"cpu": cpus_per_trial, "gpu": gpus_per_trial}
+    storage = Path(storage).resolve()
+    storage.mkdir(parents=True, exist_ok=True)
+    tuner = tune.Tuner(
+        tune.with_resources(trainable, resources), param_space=space,
+        run_config=tune.RunConfig(name=name, storage_path=str(storage), verbose=0,
+                                  failure_config=tune.FailureConfig(max_failures=max_failures),
+                                  checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
+    results = tuner.fit()
+    status = {}
+    failed = []
+    for res in results:
+        job = res.config["job"]
+        status[job] = "failed" if res.error else "finished"
+        if res.error:
+            failed.append(f"{job}: {type(res.error).__name__}: {str(res.error).splitlines()[0][:200]}")
+        elif on_result:
+            on_result(job, res.metrics)
+    if failed:
+        raise AacError(f"{len(failed)} of {len(jobs)} Ray trials failed: " + "; ".join(failed),
+                       "fix the cause, then run the same command again: finished runs are skipped and the "
+                       "others resume from their checkpoints")
+    return status
