@@ -24,7 +24,7 @@ from aactool import checkpoint as ckpt
 from aactool.config import parse_set_flags
 from aactool.domains import resolve
 from aactool.envs import make_wrapped
-from aactool.evaluate import EnvGrid, run_episodes
+from aactool.evaluation import EnvGrid, run_episodes
 
 NAMES = {"random": "Random Policy", "rand-sac": "Rand-SAC", "sac": "SAC", "k-sac": "k-SAC",
          "sr-sac": "SR-SAC", "aac": "AAC"}
@@ -46,7 +46,7 @@ def random_policy_score(domain, env_kwargs, episodes, seed):
 def final_score(run, episodes, seed):
     """Best final member (by training fitness) re-evaluated on fresh seeded episodes at its own k
     (k-SAC: the k it scored best at)."""
-    from aactool.evaluate import evaluate
+    from aactool.evaluation import evaluate
     return float(evaluate(run=run.path, member="best", episodes=episodes, seed=seed)["mean"])
 
 

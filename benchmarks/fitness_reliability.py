@@ -16,9 +16,9 @@ import sys
 
 import numpy as np
 
-from aactool.evaluate import EnvGrid, run_episodes
+from aactool.evaluation import EnvGrid, run_episodes
 from aactool.checkpoint import load_population
-from aactool.evaluate import group_policy
+from aactool.evaluation import group_policy
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:

@@ -3,13 +3,16 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "train", "Run", "load_run"]
+__all__ = ["__version__", "train", "resume", "Run", "Policy", "load_run", "evaluate", "sweep_k", "export_policy"]
+
+_HOMES = {"train": "api", "resume": "api", "Run": "api", "Policy": "api", "load_run": "api",
+          "evaluate": "evaluation", "sweep_k": "evaluation", "export_policy": "export"}
 
 
 def __getattr__(name: str):
     # Heavy modules (torch) load only when the API is used, so `aac --help` stays fast.
-    if name in ("train", "Run", "load_run"):
-        from . import api
+    if name in _HOMES:
+        import importlib
 
-        return getattr(api, name)
+        return getattr(importlib.import_module(f".{_HOMES[name]}", __name__), name)
     raise AttributeError(name)

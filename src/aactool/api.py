@@ -67,6 +67,19 @@ class Run:
         m = self.metrics()
         return ckpt.metric(m[-1], "fitness/best") if m else None
 
+    def policy(self, member: str | int | None = None, ensemble: bool = True, top: int | None = None,
+               k: int | None = None) -> "Policy":
+        """The deterministic policy of one member (``member``: an index or ``"best"``) or of the
+        ensemble (default: every healthy member; ``top``: the N fittest), acting at ``k``
+        (default: its tuned k)."""
+        from .evaluation import select
+        from .export import build_policy
+        pop = ckpt.load_population(self.path)
+        sel = select(pop, member, ensemble=False) if member is not None else select(pop, None, ensemble=ensemble,
+                                                                                     top=top)
+        module, card = build_policy(pop, sel)
+        return Policy(module, card, k)
+
     def resume(self, callbacks=None) -> "Run":
         return _run_trainer(self.config, self.path, resume=True, callbacks=callbacks)
 
@@ -90,6 +103,29 @@ def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) ->
     trainer = Trainer(cfg, domain, run_dir, callbacks)
     trainer.run(resume=resume)
     return Run(run_dir)
+
+
+class Policy:
+    """A trained policy: ``predict(obs) -> action`` in the env's own units (float64). Repeat
+    each action ``k`` times in the env (``policy.k``; the state the policy sees carries k)."""
+
+    def __init__(self, module, card: dict[str, Any], k: int | None = None):
+        self.module, self.card = module, card
+        self.k = int(card["k_tuned"] if k is None else k)
+        if self.k < 1:
+            from .errors import UsageError
+            raise UsageError(f"k must be >= 1, got {self.k}", "e.g. k=1")
+
+    def predict(self, obs, k: int | None = None):
+        """``obs``: the raw env observation ``[obs_dim]`` or a batch ``[B, obs_dim]``."""
+        import numpy as np
+        import torch
+        with torch.no_grad():
+            a = self.module(torch.as_tensor(np.asarray(obs, dtype=np.float32)), self.k if k is None else int(k))
+        return a.numpy()
+
+    def __repr__(self) -> str:
+        return f"Policy({self.card['label']} of {self.card['domain']}, k={self.k})"
 
 
 def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:

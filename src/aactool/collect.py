@@ -21,7 +21,7 @@ import torch
 
 from .envs import PersistenceWrapper
 from .errors import EnvFault
-from .evaluate import k_of_action
+from .evaluation import k_of_action
 
 _KEEP = "fix the environment; the last checkpoint is kept"
 

@@ -183,7 +183,7 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
     if member is not None and top is not None:
         raise UsageError("--member and --top exclude each other",
                          "use --member i for one member, or --top N for the N fittest")
-    from .evaluate import select
+    from .evaluation import select
     sel = select(pop, member, ensemble=False) if member is not None else select(pop, None, ensemble=True, top=top)
     if sel.dropped:
         warnings.warn(f"left members {', '.join(map(str, sel.dropped))} out (non-finite weights)", AacWarning,

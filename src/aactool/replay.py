@@ -21,14 +21,12 @@ class Batch(NamedTuple):
 
 
 def available_memory_bytes() -> int | None:
+    """Memory available to a new allocation (psutil: Linux, macOS and Windows alike)."""
     try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
+        import psutil
+    except ImportError:
         return None
-    return None
+    return int(psutil.virtual_memory().available)
 
 
 class ReplayBuffer:

@@ -30,7 +30,7 @@ from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
 from .errors import AacError, ConfigError, DivergenceError
-from .evaluate import EnvGrid, action_of_k, run_episodes
+from .evaluation import EnvGrid, action_of_k, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import LearnerConfig, PopulationLearner, resolve_device
 from .replay import ReplayBuffer
@@ -48,7 +48,9 @@ class Progress:
 
 @dataclass
 class Callbacks:
-    on_step: Callable[[Progress], None] | None = None
+    on_step: Callable[[Progress], bool | None] | None = None
+    """Called after every training step; returning True stops the run cleanly at that step
+    (checkpoint written, status 'stopped'; ``aac train --resume`` continues it)."""
     on_epoch: Callable[[dict[str, Any]], None] | None = None
     on_message: Callable[[str], None] | None = None
 
@@ -157,6 +159,8 @@ class Trainer:
                         return record
                 ckpt.write_run_json(self.run_dir, status="finished")
                 return record
+            except _StopRequested:
+                return record
             finally:
                 self.close()
 
@@ -215,9 +219,11 @@ class Trainer:
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
-        if self.cb.on_step:
-            self.cb.on_step(Progress(self.state.steps, self.cfg.total_steps, self.state.raw_steps,
-                                     self.state.epoch, self.epochs))
+        if self.cb.on_step and self.cb.on_step(Progress(self.state.steps, self.cfg.total_steps,
+                                                        self.state.raw_steps, self.state.epoch, self.epochs)) is True:
+            self.save_checkpoint()
+            ckpt.write_run_json(self.run_dir, status="stopped")
+            raise _StopRequested
         if self._stop_signal is not None:
             self.save_checkpoint()
             name = signal.Signals(self._stop_signal).name
@@ -401,6 +407,10 @@ class Trainer:
         if self._eval_grid is not None:
             self._eval_grid.close()
             self._eval_grid = None
+
+
+class _StopRequested(Exception):
+    """A callback asked the run to stop (after a checkpoint at the current step)."""
 
 
 def write_config(run_dir: Path, cfg: RunConfig) -> None:

@@ -106,7 +106,7 @@ def test_seeds_group_and_eval_aggregates(tmp_path, monkeypatch, capsys):
 
 def test_learned_persistence_schedule(tmp_path):
     from aactool.errors import UsageError
-    from aactool.evaluate import action_of_k, k_of_action
+    from aactool.evaluation import action_of_k, k_of_action
     assert [k_of_action(action_of_k(k, 5), 5) for k in range(1, 6)] == [1, 2, 3, 4, 5]
     assert k_of_action(-1.0, 5) == 1 and k_of_action(1.0, 5) == 5 and k_of_action(7.0, 5) == 5
     run = aactool.train({"domain": "gym:Pendulum-v1", "algo": "k-sac", "k_schedule": "learned",
@@ -114,7 +114,7 @@ def test_learned_persistence_schedule(tmp_path):
     m = run.metrics()
     assert all(1 <= r["learned_k_mean"][0] <= 3 for r in m) and "returns_by_k" not in m[-1]
     assert run.final()["act_dim"] == 2 and run.final()["learned_k"]  # Pendulum's 1 + the k dimension
-    from aactool.evaluate import evaluate, sweep_k
+    from aactool.evaluation import evaluate, sweep_k
     res = evaluate(run=run.path, episodes=2)  # the policy picks k at every decision
     assert res["episodes"] == 2 and res["mean"] < 0
     with pytest.raises(UsageError, match="picks k itself"):

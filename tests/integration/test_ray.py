@@ -97,7 +97,7 @@ def test_killed_trial_worker_resumes_mid_epoch_and_ends_identical(tmp_path):
 
 
 def test_no_ray_import_without_ray(tmp_path):
-    code = ("import sys, aactool; import aactool.cli, aactool.trainer, aactool.evaluate, aactool.export; "
+    code = ("import sys, aactool; import aactool.cli, aactool.trainer, aactool.evaluation, aactool.export; "
             f"aactool.train({{'domain': 'gym:Pendulum-v1', 'population': 2, 'total_steps': 40, 'epoch_steps': 20, "
             f"'warmup_steps': 20, 'hidden': 8, 'eval_episodes': 1, 'batch_size': 8, 'k_max': 2, "
             f"'runs_root': {str(tmp_path)!r}}}); "

@@ -19,7 +19,7 @@ from aactool.cli import main
 from aactool.domains import resolve
 from aactool.errors import DomainError
 from aactool.checkpoint import load_population
-from aactool.evaluate import Group, evaluate_groups, group_policy, select
+from aactool.evaluation import Group, evaluate_groups, group_policy, select
 from aactool.export import build_policy
 
 
@@ -143,7 +143,7 @@ def test_sweep_groups_match_single_evaluations(root):
     Compared on actions, not returns: a member's GEMM over more stacked rows may block
     differently (1e-7 on AMD Zen 4), and newsvendor's 40-period returns amplify that to
     percents, while a routing error (a wrong member or weight) changes actions at O(1)."""
-    from aactool.evaluate import group_policy
+    from aactool.evaluation import group_policy
     pop = load_population(root / "runs" / "latest")
     groups = [(0,), (0, 1, 2), (2,)]
     one = np.random.default_rng(0).normal(size=(1, 4, pop.obs_dim)).astype(np.float32) * 50

@@ -216,3 +216,23 @@ def test_fitness_uses_common_random_numbers(tmp_path, monkeypatch, common):
     for s in seen:
         assert (s == s[0]).all() == common  # one row of seeds for every member, or one each
     assert not np.array_equal(seen[0][0], seen[1][0])  # fresh episodes every epoch
+
+
+def test_python_api_callback_stops_and_policy_predicts(tmp_path):
+    """A callback stops the run cleanly (checkpoint at that step, status 'stopped', resumable);
+    ``load_run(...).policy().predict(obs)`` gives actions in the env's units."""
+    run = aactool.train({**TINY, "runs_root": str(tmp_path)},
+                        callbacks=Callbacks(on_step=lambda p: p.steps >= 3 * 30))
+    assert json.loads((run.path / "run.json").read_text())["status"] == "stopped"
+    st = ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")
+    assert (st["epoch"], st["epoch_step"]) == (1, 10)
+    done = aactool.resume(run.path)
+    assert [r["epoch"] for r in done.metrics()] == [1, 2, 3]
+    ens, one = done.policy(), done.policy(member=0)
+    obs = np.random.default_rng(0).normal(size=(5, 3)).astype(np.float32)  # Pendulum: cos, sin, velocity
+    a, b = ens.predict(obs), one.predict(obs)
+    assert a.shape == (5, 1) and a.dtype == np.float64
+    assert np.all(np.abs(a) <= 2.0) and np.all(np.abs(b) <= 2.0)  # Pendulum's torque bounds
+    assert not np.allclose(a, b)
+    assert ens.predict(obs[0]).shape == (1,)
+    assert callable(aactool.evaluate) and callable(aactool.export_policy)

@@ -15,7 +15,7 @@ from aactool.errors import UsageError
 from aactool.export import EnsemblePolicy, load, save, script
 from aactool.population import MLPLayout
 from aactool.checkpoint import TrainedPopulation as Population
-from aactool.evaluate import Group, evaluate_groups, group_policy, parse_k_range, select
+from aactool.evaluation import Group, evaluate_groups, group_policy, parse_k_range, select
 
 # actor: input [k, t] -> hidden 2 (identity, ReLU) -> hidden 2 (identity, ReLU) -> [mu, log_std]
 # so member i's deterministic action is tanh(s_i * k + u_i * t + c_i) for k, t >= 0

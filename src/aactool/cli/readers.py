@@ -1,6 +1,6 @@
 """The readers' commands: ``aac eval``, ``aac sweep-k``, ``aac ensemble`` - tables, files, lines.
 
-The work is done by the library (:mod:`aactool.evaluate`, :mod:`aactool.export`), which
+The work is done by the library (:mod:`aactool.evaluation`, :mod:`aactool.export`), which
 validates every argument once and reports soft problems as warnings; this module prints.
 """
 from __future__ import annotations
@@ -64,7 +64,7 @@ def _status_note(console, res: dict[str, Any]) -> None:
 
 
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console) -> None:
-    from ..evaluate import evaluate, evaluate_seed_group
+    from ..evaluation import evaluate, evaluate_seed_group
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
@@ -118,7 +118,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
 
 
 def cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console) -> None:
-    from ..evaluate import sweep_k
+    from ..evaluation import sweep_k
     with shown_warnings():
         res = sweep_k(run=run, k_range=k_range, episodes=episodes, members=members, top=top, seed=seed)
         run_dir = Path(res["run"])

@@ -12,3 +12,19 @@ from .env import DMCEnv, make_dmc_env, valid_tasks
 __version__ = "0.1.0"
 
 __all__ = ["DMCEnv", "make_dmc_env", "valid_tasks", "__version__"]
+
+
+def register_gymnasium() -> None:
+    """Register the paper's suite tasks with gymnasium as ``aac_dmc/<domain>-<task>-v0`` (e.g.
+    ``aac_dmc/cheetah-run-v0``; the suite's own 1,000-step limit ends episodes). Does not import
+    dm_control. Run on import; idempotent."""
+    import gymnasium
+    from .domains import PAPER_TASKS
+    for domain_name, task_name in PAPER_TASKS:
+        env_id = f"aac_dmc/{domain_name}-{task_name}-v0"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point="aac_dmc.env:make_dmc_env",
+                               kwargs={"domain_name": domain_name, "task_name": task_name})
+
+
+register_gymnasium()

@@ -55,3 +55,17 @@ industrial_benchmark = Domain(
     ),
     env_kwargs=dict(DEFAULT_ENV_KWARGS),
 )
+
+
+def register_gymnasium() -> None:
+    """Register ``aac_ib/IndustrialBenchmark-v0`` (setpoint 70, continuous actions, 1000-step
+    episodes) with gymnasium as a plain gymnasium env: ``gymnasium.make("aac_ib/IndustrialBenchmark-v0",
+    setpoint=100)`` after ``import aac_industrial_benchmark``, or with the
+    ``"aac_industrial_benchmark:aac_ib/IndustrialBenchmark-v0"`` id without it. Idempotent."""
+    import gymnasium
+    if "aac_ib/IndustrialBenchmark-v0" not in gymnasium.registry:
+        gymnasium.register(id="aac_ib/IndustrialBenchmark-v0", entry_point="aac_industrial_benchmark:make_env",
+                           kwargs=dict(DEFAULT_ENV_KWARGS))
+
+
+register_gymnasium()

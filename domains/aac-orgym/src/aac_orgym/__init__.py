@@ -40,3 +40,18 @@ inventory = Domain(
     make_env=InvManagementEnv,
     defaults=OR_DEFAULTS,
 )
+
+
+def register_gymnasium() -> None:
+    """Register the envs with gymnasium, as plain gymnasium envs (no persistence wrapper):
+    ``gymnasium.make("aac_orgym/Newsvendor-v0")`` after ``import aac_orgym``, or
+    ``gymnasium.make("aac_orgym:aac_orgym/Newsvendor-v0")`` without it (gymnasium imports
+    the module named before the colon). Run on import; idempotent."""
+    import gymnasium
+    for env_id, entry in (("aac_orgym/Newsvendor-v0", "aac_orgym.newsvendor_env:NewsvendorEnv"),
+                          ("aac_orgym/InvManagement-v1", "aac_orgym.inventory_env:InvManagementEnv")):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry)
+
+
+register_gymnasium()
