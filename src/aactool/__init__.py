@@ -3,10 +3,11 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "train", "resume", "Run", "Policy", "load_run", "evaluate", "sweep_k", "export_policy"]
+__all__ = ["__version__", "train", "resume", "Run", "Policy", "load_run", "evaluate", "sweep_k", "export_policy",
+           "Callbacks"]
 
 _HOMES = {"train": "api", "resume": "api", "Run": "api", "Policy": "api", "load_run": "api",
-          "evaluate": "evaluation", "sweep_k": "evaluation", "export_policy": "export"}
+          "evaluate": "evaluation", "sweep_k": "evaluation", "export_policy": "export", "Callbacks": "trainer"}
 
 
 def __getattr__(name: str):
