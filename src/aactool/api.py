@@ -17,10 +17,8 @@ from .presets import preset_for
 
 
 def domain_defaults(domain: Domain) -> dict[str, Any]:
-    d = domain.defaults
-    return {"k_max": d.k_max, "epoch_steps": d.epoch_steps, "batch_size": d.batch_size,
-            "eval_episodes": d.eval_episodes, "reward_scale": d.reward_scale, "population": d.population,
-            "warmup_steps": d.warmup_steps}
+    import dataclasses
+    return dataclasses.asdict(domain.defaults)
 
 
 def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:

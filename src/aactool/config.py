@@ -12,7 +12,7 @@ import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -52,6 +52,27 @@ def default_search_space(k_max: int) -> dict[str, HParamRange]:
     }
 
 
+# Choices: each a Literal, read by the validator (and by the learner's own check)
+Algo = Literal["aac", "sac", "k-sac", "sr-sac", "rand-sac"]
+SrAnchor = Literal["step", "none"]
+Precision = Literal["fp32", "bf16"]
+KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
+CriticSchedule = Literal["fixed", "loss-ratio"]
+
+
+def choices_of(cls) -> dict[str, tuple[str, ...]]:
+    """The Literal-typed fields of a dataclass and their allowed values."""
+    return {name: get_args(hint) for name, hint in get_type_hints(cls).items() if get_origin(hint) is Literal}
+
+
+def check_choices(obj) -> None:
+    """Reject a dataclass instance whose Literal-typed fields hold other values."""
+    for name, allowed in choices_of(type(obj)).items():
+        value = getattr(obj, name)
+        if value not in allowed:
+            raise ConfigError(f"config field {name!r} is {value!r}", f"choose one of {', '.join(allowed)}")
+
+
 @dataclass
 class RunConfig:
     """Everything a run needs. Field docstrings double as documentation of the YAML keys."""
@@ -60,8 +81,8 @@ class RunConfig:
     """Domain name (`aac domains`), gym:<id>, or <module>:<callable>."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the domain's make_env."""
-    algo: str = "aac"
-    """aac | sac | k-sac | sr-sac | rand-sac."""
+    algo: Algo = "aac"
+    """aac | sac | k-sac | sr-sac | rand-sac (the baselines are presets of the same engine)."""
     total_steps: int = 500_000
     """Transitions collected by the whole population (the paper's step accounting)."""
     population: int | None = None
@@ -88,7 +109,7 @@ class RunConfig:
     critic_lr: float = 3e-4
     alpha_lr: float = 1e-4
     init_alpha: float = 0.1
-    sr_anchor: str = "step"
+    sr_anchor: SrAnchor = "step"
     """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
     target_tau: float | None = None
     """Polyak rate for target critics; null = no target networks (AAC)."""
@@ -101,10 +122,10 @@ class RunConfig:
     """Hyperparameters held fixed (not sampled, not evolved), e.g. {k: 1} for SAC."""
     evolve: bool = True
     """Run truncation selection at the end of each epoch."""
-    k_schedule: str = "evolved"
+    k_schedule: KSchedule = "evolved"
     """evolved | fixed | incremental | sampled | delayed-sampled | learned (k-SAC schedules,
     Appendix B; learned: k is an extra action dimension the policy outputs)."""
-    critic_schedule: str = "fixed"
+    critic_schedule: CriticSchedule = "fixed"
     """fixed: c critic updates per step; loss-ratio: SR-SAC's GRAC rule (repeat on one batch
     until the loss falls below beta x its initial value, beta from loss_ratio_start to _end)."""
     loss_ratio_start: float = 0.7
@@ -114,7 +135,9 @@ class RunConfig:
     eval_all_k: bool = False
     """Evaluate every member at every k = 1..k_max and take the best as fitness (k-SAC)."""
     device: str = "auto"
-    precision: str = "fp32"
+    """auto | cpu | cuda (or cuda:N)."""
+    precision: Precision = "fp32"
+    """fp32, or bf16: matmuls on bf16 working copies of the weights (fp32 masters and Adam)."""
     seed: int = 0
     checkpoint_every: int = 1
     """Epochs between checkpoints."""
@@ -139,13 +162,7 @@ class RunConfig:
 
 
 _FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
-_CHOICES = {
-    "algo": ("aac", "sac", "k-sac", "sr-sac", "rand-sac"),
-    "sr_anchor": ("step", "none"),
-    "precision": ("fp32", "bf16"),
-    "k_schedule": ("evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"),
-    "critic_schedule": ("fixed", "loss-ratio"),
-}
+_CHOICES = choices_of(RunConfig)
 _POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
                  "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates")
 _NONNEG_INT = ("warmup_steps",)
@@ -438,3 +455,17 @@ def finalize(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"total_steps {cfg.total_steps} is fewer than one step per member ({cfg.population})",
                           "raise --steps")
     return cfg
+
+
+def field_help(name: str, cls=None) -> str:
+    """A config field's docstring (the text under it in the class body), for ``--help``."""
+    import ast
+    import inspect
+    cls = cls or RunConfig
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.target.id == name
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
+            return " ".join(str(nxt.value.value).split())
+    return ""

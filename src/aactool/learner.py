@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from .config import Precision, SrAnchor, check_choices
 from .replay import Batch  # noqa: F401  (re-exported: the learner consumes replay batches)
 from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
@@ -43,7 +44,7 @@ class LearnerConfig:
     alpha_lr: float = 1e-4
     alpha_betas: tuple[float, float] = (0.5, 0.999)
     init_alpha: float = 0.1
-    sr_anchor: str = "step"
+    sr_anchor: SrAnchor = "step"
     """Self-regularization anchor: 'step' (snapshot at the start of each training step) or 'none'."""
     target_tau: float | None = None
     """Polyak rate of target critics; None = no target networks (AAC)."""
@@ -55,7 +56,7 @@ class LearnerConfig:
     """Target size of one block's hidden activation when member_chunk is None (inf = no blocks).
     ~4 MiB measured best on a 2-core AVX-512 CPU at both the newsvendor and the DMC shape."""
     device: str = "cpu"
-    precision: str = "fp32"
+    precision: Precision = "fp32"
     """'fp32' or 'bf16' (autocast matmuls; fp32 master weights and optimizer state)."""
 
 
@@ -82,10 +83,7 @@ class PopulationLearner:
     def __init__(self, population: int, obs_dim: int, act_dim: int, cfg: LearnerConfig | None = None,
                  seed: int = 0):
         self.cfg = cfg = cfg or LearnerConfig()
-        if cfg.sr_anchor not in ("step", "none"):
-            raise ValueError(f"sr_anchor must be 'step' or 'none', got {cfg.sr_anchor!r}")
-        if cfg.precision not in ("fp32", "bf16"):
-            raise ValueError(f"precision must be 'fp32' or 'bf16', got {cfg.precision!r}")
+        check_choices(cfg)  # the same Literal choices the run config validates
         self.M, self.obs_dim, self.act_dim = population, obs_dim, act_dim
         self.device = resolve_device(cfg.device)
         gen = torch.Generator().manual_seed(seed)

@@ -13,6 +13,7 @@ epochs equal E1 epochs + resume + (E - E1) epochs bit for bit on CPU, wherever t
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import signal
 import time
@@ -100,10 +101,9 @@ class Trainer:
         # learned persistence: the policy has one more action dimension, which chooses k
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
         self._check_memory()
-        lcfg = LearnerConfig(hidden=cfg.hidden, actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr,
-                             alpha_lr=cfg.alpha_lr, init_alpha=cfg.init_alpha, sr_anchor=cfg.sr_anchor,
-                             target_tau=cfg.target_tau, target_delay=cfg.target_delay,
-                             device=cfg.device, precision=cfg.precision)
+        # the learner's fields that the run config sets, by name (each declared once per concern)
+        lcfg = LearnerConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(LearnerConfig)
+                                if hasattr(cfg, f.name)})
         self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, lcfg, seed=init_seed)
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],

@@ -129,3 +129,15 @@ def test_integer_range_without_integers_and_nonnegative_g():
         resolve({"search_space": {"a": {"min": 1.2, "max": 1.8}}})
     with pytest.raises(ConfigError, match="g: max 0.5 must be < 0"):
         resolve({"search_space": {"g": {"max": 0.5}}})
+
+
+def test_choices_come_from_one_literal_for_config_and_learner():
+    """The run config and the learner read the same Literal choices; field docs are the help."""
+    from aactool.config import choices_of, field_help
+    from aactool.learner import LearnerConfig, PopulationLearner
+    assert choices_of(RunConfig)["precision"] == ("fp32", "bf16") == choices_of(LearnerConfig)["precision"]
+    with pytest.raises(ConfigError, match="'precision' is 'fp16'.*fp32, bf16"):
+        validate_mapping({"precision": "fp16"})
+    with pytest.raises(ConfigError, match="'sr_anchor' is 'always'"):
+        PopulationLearner(2, 3, 1, LearnerConfig(sr_anchor="always"))
+    assert field_help("population").startswith("Population size M")

@@ -18,6 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from ..config import field_help
 from ..errors import AacError, UsageError
 
 app = typer.Typer(
@@ -49,18 +50,18 @@ def _env_kwargs(items: Optional[List[str]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- train
 @app.command()
 def train(
-    domain: Optional[str] = typer.Option(None, "--domain", "-d", help="Domain name (`aac domains`), gym:<id>, or module:callable."),
-    steps: Optional[int] = typer.Option(None, "--steps", help="Transitions collected by the whole population (paper accounting)."),
-    population: Optional[int] = typer.Option(None, "--population", "-p", help="Population size M (domain default: 20)."),
-    algo: Optional[str] = typer.Option(None, "--algo", help="aac | sac | k-sac | sr-sac | rand-sac."),
+    domain: Optional[str] = typer.Option(None, "--domain", "-d", help=field_help("domain")),
+    steps: Optional[int] = typer.Option(None, "--steps", help=field_help("total_steps")),
+    population: Optional[int] = typer.Option(None, "--population", "-p", help=field_help("population")),
+    algo: Optional[str] = typer.Option(None, "--algo", help=field_help("algo")),
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML config file (overrides domain defaults)."),
     set_: Optional[List[str]] = typer.Option(None, "--set", help="key=value config override (repeatable; dotted keys like search_space.c.max=20)."),
     env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs (repeatable or comma-separated)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (first seed with --seeds)."),
     seeds: int = typer.Option(1, "--seeds", help="Train this many independent seeds (seed, seed+1, ...) one after another."),
-    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help="k-SAC persistence schedule: incremental | sampled | delayed-sampled | learned (Appendix B)."),
-    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda."),
-    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 (autocast matmuls)."),
+    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help=field_help("k_schedule")),
+    device: Optional[str] = typer.Option(None, "--device", help=field_help("device")),
+    precision: Optional[str] = typer.Option(None, "--precision", help=field_help("precision")),
     run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
     runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
