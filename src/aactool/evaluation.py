@@ -131,6 +131,18 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
     return EpisodeStats(returns)
 
 
+def best_k_fitness(returns: np.ndarray, members: int, ks: Sequence[int]):
+    """k-SAC's fitness from returns ``[members * len(ks), E]`` (member-major): each member's best
+    mean over the ks, that k, and per k the best member's mean/std (Thompson sampling's input)."""
+    E = returns.shape[1]
+    by_k = returns.reshape(members, len(ks), E)  # [M, K, E]
+    means = by_k.mean(-1)  # [M, K]
+    best = means.argmax(axis=0)  # [K]: the member with the best mean at each k
+    stats = {str(k): {"mean": float(means[best[j], j]), "std": float(by_k[best[j], j].std()), "n": E}
+             for j, k in enumerate(ks)}
+    return means.max(axis=1), [int(ks[j]) for j in means.argmax(axis=1)], stats
+
+
 MAX_ENVS = 4096
 """Most envs alive at once in one evaluation; bigger sweeps run in chunks of groups."""
 

@@ -31,7 +31,7 @@ from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
 from .errors import AacError, ConfigError, DivergenceError
-from .evaluation import EnvGrid, action_of_k, run_episodes
+from .evaluation import EnvGrid, action_of_k, best_k_fitness, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import LearnerConfig, PopulationLearner, resolve_device
 from .replay import ReplayBuffer
@@ -309,13 +309,7 @@ class Trainer:
         stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name,
                              k_from_action=self.cfg.k_max if self.learned_k else None)
         if all_k:
-            by_k = stats.returns.reshape(self.M, len(ks_all), E)  # [M, K, E]
-            means = by_k.mean(-1)  # [M, K]
-            best = means.argmax(axis=0)  # [K]: the member with the best mean at each k
-            self.state.k_stats = {str(k): {"mean": float(means[best[j], j]), "std": float(by_k[best[j], j].std()),
-                                           "n": E} for j, k in enumerate(ks_all)}
-            fitness = means.max(axis=1)
-            self.state.eval_k = [int(ks_all[j]) for j in means.argmax(axis=1)]
+            fitness, self.state.eval_k, self.state.k_stats = best_k_fitness(stats.returns, self.M, ks_all)
         else:
             fitness = stats.returns.mean(axis=1)
         fitness[self.diverged_members()] = -np.inf
