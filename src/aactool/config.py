@@ -141,6 +141,9 @@ class RunConfig:
     seed: int = 0
     checkpoint_every: int = 1
     """Epochs between checkpoints."""
+    time_budget: str | None = None
+    """Train for this much wall time instead of total_steps, e.g. 90m, 2h, 5400s: after each
+    epoch the trainer fits the number of epochs to the time left, ending at an epoch boundary."""
     checkpoint_seconds: float = 600.0
     """Also checkpoint when this much wall time passed since the last one."""
     runs_root: str = "runs"
@@ -167,6 +170,16 @@ _POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval
                  "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates")
 _NONNEG_INT = ("warmup_steps",)
 _POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds")
+
+
+def parse_duration(text: str) -> float:
+    """``"90m"``, ``"2h"``, ``"1.5h"``, ``"5400s"`` or ``"5400"`` -> seconds (> 0)."""
+    import re
+    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?)\s*([smhd]?)\s*", str(text))
+    if not m or float(m.group(1)) <= 0:
+        raise ConfigError(f"config field 'time_budget' is {text!r}, not a duration",
+                          "use e.g. --time-budget 90m (units s, m, h, d)")
+    return float(m.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600, "d": 86400}[m.group(2)]
 
 
 def _suggest(key: str, options) -> str:
@@ -304,6 +317,8 @@ def validate_mapping(raw: Mapping[str, Any]) -> dict[str, Any]:
             raise ConfigError(f"config field 'elite_fraction' must be in (0, 0.5], got {value}", "the paper uses 0.2")
         if key in ("loss_ratio_start", "loss_ratio_end") and not 0 < value < 1:
             raise ConfigError(f"config field {key!r} must be in (0, 1), got {value}", "GRAC uses 0.7 -> 0.9")
+        if key == "time_budget" and value is not None:
+            parse_duration(value)
         if key == "target_tau" and value is not None and not 0 < value <= 1:
             raise ConfigError(f"config field 'target_tau' must be in (0, 1], got {value}", "the literature uses 0.005")
         out[key] = value

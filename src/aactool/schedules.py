@@ -31,6 +31,14 @@ def scheduled_k(schedule: str, epoch: int, ks: list[int], k_stats: Mapping[str, 
     return ks[int(np.argmax(draws))]
 
 
+def epochs_within_budget(done: int, elapsed: float, epoch_seconds: float, budget: float) -> int:
+    """The run's epoch count under a time budget: the ``done`` epochs plus as many more as fit
+    in the time left at the mean epoch time so far (none when the next would overrun: the run
+    then ends at this epoch boundary). At least one epoch in all."""
+    left = budget - elapsed
+    return max(1, done + max(0, int(left // max(epoch_seconds, 1e-9))))
+
+
 def loss_ratio_beta(start: float, end: float, steps_done: int, total_steps: int) -> float:
     """SR-SAC's threshold, linear in the run's progress: repeat critic updates on one batch until
     the loss falls below beta times its first value."""

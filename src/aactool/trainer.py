@@ -27,7 +27,7 @@ import yaml
 
 from . import checkpoint as ckpt
 from .collect import Collector
-from .config import RunConfig, gamma_of, target_entropy_of
+from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
 from .errors import AacError, ConfigError, DivergenceError
@@ -35,7 +35,7 @@ from .evaluation import EnvGrid, action_of_k, best_k_fitness, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import LearnerConfig, PopulationLearner, resolve_device
 from .replay import ReplayBuffer
-from .schedules import loss_ratio_beta, scheduled_k
+from .schedules import epochs_within_budget, loss_ratio_beta, scheduled_k
 
 
 @dataclass
@@ -82,6 +82,9 @@ class TrainerState:
     """Per-member sums of the learner's metrics over the epoch's steps (for epoch means)."""
     epoch_seconds: float = 0.0
     """Wall time spent in the current epoch before the last checkpoint (mid-epoch resume)."""
+    warmup_seconds: float = 0.0
+    budget_epochs: int | None = None
+    """With a time budget: the epoch count fitted to it (updated after every epoch)."""
 
 
 class Trainer:
@@ -112,8 +115,9 @@ class Trainer:
         self._stop_signal: int | None = None
         self._last_ckpt_time = time.monotonic()
         self._epoch_start = time.monotonic()
-        self.total_train_steps = max(1, cfg.total_steps // M)
-        self.epochs = max(1, math.ceil(self.total_train_steps / cfg.epoch_steps))
+        self.budget = parse_duration(cfg.time_budget) if cfg.time_budget else None
+        # with a time budget the epoch count is fitted after every epoch (until then: open-ended)
+        self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
 
     # -- set-up ------------------------------------------------------------------------
     def _make_env(self):
@@ -126,6 +130,27 @@ class Trainer:
             except ConfigError:
                 self.collector.close()
                 raise
+
+    def _set_epochs(self, epochs: int) -> None:
+        self.epochs = epochs
+        self.total_train_steps = epochs * self.cfg.epoch_steps if self.budget else max(1, self.cfg.total_steps // self.M)
+        self.total_steps = self.total_train_steps * self.M
+
+    def _fit_budget(self) -> None:
+        """After each epoch, fit the epoch count to the time budget (one line when it changes)."""
+        s = self.state
+        if self.budget is None or s.epoch == 0:
+            if self.budget is not None and s.budget_epochs:
+                self._set_epochs(s.budget_epochs)
+            return
+        epochs = epochs_within_budget(s.epoch, s.warmup_seconds + s.wall_time, s.wall_time / s.epoch, self.budget)
+        if epochs != s.budget_epochs:
+            left = self.budget - s.warmup_seconds - s.wall_time
+            self._message(f"time budget {self.cfg.time_budget}: {s.wall_time / s.epoch:.0f} s per epoch, "
+                          f"{max(0.0, left) / 60:.1f} min left -> {epochs} epochs in all "
+                          f"({epochs * self.cfg.epoch_steps * self.M} steps)")
+        s.budget_epochs = epochs
+        self._set_epochs(epochs)
 
     def counts(self) -> tuple[list[int], list[int]]:
         return [int(h["c"]) for h in self.state.hparams], [int(h["a"]) for h in self.state.hparams]
@@ -147,6 +172,8 @@ class Trainer:
                 while self.state.epoch < self.epochs:
                     if self.state.epoch_step == 0:
                         self.begin_epoch()
+                        if self.state.epoch >= self.epochs:
+                            break
                     while self.state.epoch_step < self.steps_in_epoch():
                         self.collect()
                         self.learn()
@@ -168,8 +195,12 @@ class Trainer:
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
+            if self.budget is not None and self.state.budget_epochs:
+                self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
         else:
+            t0 = time.monotonic()
             self.warmup()
+            self.state.warmup_seconds = time.monotonic() - t0
             self.save_checkpoint()  # epoch-0 boundary: an interrupt in epoch 1 resumes exactly
         self._epoch_start = time.monotonic() - self.state.epoch_seconds
 
@@ -177,7 +208,9 @@ class Trainer:
         return min(self.cfg.epoch_steps, self.total_train_steps - self.state.epoch * self.cfg.epoch_steps)
 
     def begin_epoch(self) -> None:
-        """Set every member's k (k-SAC schedules), gamma and target entropy for the epoch."""
+        """Fit the epoch count to a time budget; set every member's k (k-SAC schedules), gamma
+        and target entropy for the epoch."""
+        self._fit_budget()
         k = scheduled_k(self.cfg.k_schedule, self.state.epoch, self._k_values(), self.state.k_stats, self.rng)
         if k is not None:
             for h in self.state.hparams:
@@ -205,7 +238,7 @@ class Trainer:
         sample = lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size, self.torch_gen)
         c, a = self.counts()
         if cfg.critic_schedule == "loss-ratio":
-            beta = loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, cfg.total_steps)
+            beta = loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
             metrics = self.learner.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, a,
                                                          generator=self.torch_gen)
         else:
@@ -219,7 +252,7 @@ class Trainer:
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
-        if self.cb.on_step and self.cb.on_step(Progress(self.state.steps, self.cfg.total_steps,
+        if self.cb.on_step and self.cb.on_step(Progress(self.state.steps, self.total_steps,
                                                         self.state.raw_steps, self.state.epoch, self.epochs)) is True:
             self.save_checkpoint()
             ckpt.write_run_json(self.run_dir, status="stopped")
@@ -354,7 +387,7 @@ class Trainer:
     def end_epoch(self, fitness, pairs, stop_after_epoch: int | None) -> dict[str, Any]:
         """Write final.pt (when a checkpoint is due), the epoch's metrics line, the checkpoint."""
         cfg, s = self.cfg, self.state
-        due = (s.epoch + 1 >= self.epochs or (s.epoch + 1) % cfg.checkpoint_every == 0
+        due = (s.epoch + 1 >= self.epochs or (s.epoch + 1) % cfg.checkpoint_every == 0 or self.budget is not None
                or time.monotonic() - self._last_ckpt_time > cfg.checkpoint_seconds
                or (stop_after_epoch is not None and s.epoch + 1 >= stop_after_epoch))
         if due:

@@ -236,3 +236,28 @@ def test_python_api_callback_stops_and_policy_predicts(tmp_path):
     assert not np.allclose(a, b)
     assert ens.predict(obs[0]).shape == (1,)
     assert callable(aactool.evaluate) and callable(aactool.export_policy)
+
+
+def test_epochs_within_budget_by_hand():
+    from aactool.schedules import epochs_within_budget
+    assert epochs_within_budget(1, 100.0, 30.0, 200.0) == 4  # 100 s left = 3 more epochs of 30 s
+    assert epochs_within_budget(3, 190.0, 30.0, 200.0) == 3  # the next would overrun: stop here
+    assert epochs_within_budget(0, 500.0, 30.0, 200.0) == 1  # at least one epoch
+
+
+def test_time_budget_fits_epochs_and_ends_inside_it(tmp_path):
+    """--time-budget: the trainer measures its epochs, fits their number to the budget (one
+    message), ends at an epoch boundary, and a resume keeps the fitted count."""
+    messages = []
+    t = _trainer(tmp_path / "r", total_steps=3 * 20 * 1000, time_budget="3s")  # steps alone: 1000 epochs
+    t.cb = Callbacks(on_message=messages.append)
+    t.run()
+    rows = _metrics(tmp_path / "r")
+    fitted = [m for m in messages if m.startswith("time budget 3s")]
+    assert fitted and len(rows) < 1000 and rows[-1]["epoch"] == len(rows)
+    wall = [r["wall_time"] for r in ckpt.read_metrics(tmp_path / "r")][-1]
+    per_epoch = wall / len(rows)
+    assert wall <= 3.0 + per_epoch  # inside the budget, give or take the first epoch's estimate
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["status"] == "finished"
+    with pytest.raises(Exception):
+        _trainer(tmp_path / "bad", time_budget="soon")

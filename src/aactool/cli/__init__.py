@@ -67,6 +67,7 @@ def train(
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
     tensorboard: bool = typer.Option(False, "--tensorboard", help="Also log the epoch metrics to RUN/tensorboard (needs the tensorboard package)."),
+    time_budget: Optional[str] = typer.Option(None, "--time-budget", help=field_help("time_budget")),
     ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials: 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
@@ -83,7 +84,8 @@ def train(
     if resume is not None:
         cb = _callbacks(quiet)
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, ray)) or set_ or env_kwargs or seeds != 1):
+                                        k_schedule, run_dir, runs_root, ray, time_budget)) or set_ or env_kwargs
+                or seeds != 1):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
         run_path = ckpt.resolve_run(resume)
@@ -100,7 +102,7 @@ def train(
     if seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
     for key, value in (("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
-                       ("k_schedule", k_schedule),
+                       ("k_schedule", k_schedule), ("time_budget", time_budget),
                        ("seed", seed), ("device", device), ("precision", precision),
                        ("run_dir", str(run_dir) if run_dir else None),
                        ("runs_root", str(runs_root) if runs_root else None)):
@@ -166,8 +168,10 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
     _state["run_dir"] = str(run_path)
     if not quiet:
         epochs = -(-max(1, cfg.total_steps // cfg.population) // cfg.epoch_steps)
-        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {cfg.total_steps} steps = "
-                      f"{epochs} epochs of {cfg.epoch_steps} steps x population {cfg.population} -> {run_path}")
+        size = (f"a time budget of {cfg.time_budget} (epochs fitted after each one)" if cfg.time_budget
+                else f"{cfg.total_steps} steps = {epochs} epochs")
+        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {size} of {cfg.epoch_steps} "
+                      f"steps x population {cfg.population} -> {run_path}")
     cb = _callbacks(quiet)
     with cb:
         return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
@@ -220,13 +224,14 @@ class _Display:
 
     def on_step(self, p) -> None:
         now = time.monotonic()
+        open_ended = p.epochs >= 10**6  # a time budget before its first fit
+        total, epochs = (None, "?") if open_ended else (p.total_steps, p.epochs)
         if self.task is None:
-            self.task = self.progress.add_task("train", total=p.total_steps, epoch=p.epoch + 1, epochs=p.epochs,
-                                               rate="-")
+            self.task = self.progress.add_task("train", total=total, epoch=p.epoch + 1, epochs=epochs, rate="-")
             self._t0, self._s0 = now, p.steps
         el = now - self._t0
         rate = f"{(p.steps - self._s0) / el:.0f}" if el > 0 else "-"
-        self.progress.update(self.task, completed=p.steps, epoch=p.epoch + 1, epochs=p.epochs, rate=rate)
+        self.progress.update(self.task, total=total, completed=p.steps, epoch=p.epoch + 1, epochs=epochs, rate=rate)
 
     def on_message(self, text: str) -> None:
         (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
