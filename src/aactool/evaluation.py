@@ -79,7 +79,8 @@ class EnvGrid:
 
 def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.ndarray,
                  observed_ks: Sequence[int | None] | None = None, domain: str = "?",
-                 max_decisions: int = 1_000_000, k_from_action: int | None = None) -> EpisodeStats:
+                 max_decisions: int = 1_000_000, k_from_action: int | None = None,
+                 record: Callable[..., None] | None = None) -> EpisodeStats:
     """One episode per env of the grid; env (g, e) repeats actions ``ks[g]`` times and shows
     ``observed_ks[g]`` (None: the true k) in its state. ``seeds`` is ``[G, E]``.
     ``k_from_action=k_max``: the policy's last action dimension chooses k at every decision
@@ -124,6 +125,8 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                 except Exception as exc:
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc
+                if record is not None:  # one decision: (group, episode, t, k, state, env action, reward, info)
+                    record(g, e, decisions - 1, env.k, obs[g, e].copy(), env.env_action(act), info["raw_return"], info)
                 returns[g, e] += info["raw_return"]
                 obs[g, e] = o
                 if term or trunc:
@@ -262,7 +265,7 @@ class _SubGrid:
 
 
 def evaluate_groups(pop: TrainedPopulation, groups: Sequence[Group], episodes: int, seed: int,
-                    max_envs: int = MAX_ENVS) -> np.ndarray:
+                    max_envs: int = MAX_ENVS, record: Callable[..., None] | None = None) -> np.ndarray:
     """Returns ``[len(groups), episodes]`` in env units; episode ``e`` uses seed ``seed + e``
     in every group (common random numbers), all groups in one lockstep run when they fit."""
     if not groups:
@@ -282,7 +285,9 @@ def evaluate_groups(pop: TrainedPopulation, groups: Sequence[Group], episodes: i
             seeds = np.tile(np.arange(seed, seed + E, dtype=np.int64), (len(part), 1))
             stats = run_episodes(g, group_policy(pop, [p.members for p in part]), [p.k for p in part], seeds,
                                  observed_ks=[p.observed_k for p in part], domain=pop.domain_name,
-                                 k_from_action=pop.k_max if pop.learned_k else None)
+                                 k_from_action=pop.k_max if pop.learned_k else None,
+                                 record=None if record is None else
+                                 (lambda g, *rest, _s=start: record(_s + g, *rest)))
             out.append(stats.returns)
     finally:
         torch.set_num_threads(threads)
@@ -338,10 +343,53 @@ def parse_k_range(text: str | None, k_max: int) -> list[int]:
 
 
 # ----------------------------------------------------------------------------- eval
+class TrajectoryWriter:
+    """Rows of a CSV file, one per decision: episode, t, k, the state the policy saw (without
+    the k feature), the action in env units, the reward (env units, summed over the k
+    repeats) and the numeric ``info`` fields of the decision's last repeat (arrays spread over
+    columns)."""
+
+    def __init__(self):
+        self.rows: list[dict[str, Any]] = []
+
+    def __call__(self, g, e, t, k, obs, action, reward, info) -> None:
+        row: dict[str, Any] = {"episode": e, "t": t, "k": k}
+        row.update({f"obs_{i}": float(v) for i, v in enumerate(np.asarray(obs).reshape(-1)[1:])})
+        row.update({f"action_{i}": float(v) for i, v in enumerate(np.asarray(action).reshape(-1))})
+        row["reward"] = float(reward)
+        for key, value in info.items():
+            if key in ("raw_return",):
+                continue
+            arr = np.asarray(value)
+            if arr.dtype.kind in "biuf":
+                if arr.ndim == 0:
+                    row[key] = arr.item()
+                else:
+                    row.update({f"{key}_{i}": v.item() for i, v in enumerate(arr.reshape(-1))})
+        self.rows.append(row)
+
+    def write(self, path: str | Path) -> Path:
+        import csv
+        import io
+        from . import checkpoint as ckpt
+        cols: list[str] = []
+        for row in self.rows:
+            cols += [c for c in row if c not in cols]
+        rows = sorted(self.rows, key=lambda r: (r["episode"], r["t"]))
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+        ckpt.atomic_write_text(Path(path), buf.getvalue())
+        return Path(path)
+
+
 def evaluate(run: str | Path | None = None, member: str | int | None = "best", ensemble: bool = False,
              top: int | None = None, k: int | None = None, misleading_k: int | None = None,
-             episodes: int = 10, seed: int = 12345, pop: TrainedPopulation | None = None) -> dict[str, Any]:
-    """Evaluate one member or the ensemble; returns the result dict ``aac eval --json`` prints."""
+             episodes: int = 10, seed: int = 12345, pop: TrainedPopulation | None = None,
+             trajectory: str | Path | None = None) -> dict[str, Any]:
+    """Evaluate one member or the ensemble; returns the result dict ``aac eval --json`` prints.
+    ``trajectory``: also write every decision of every episode to this CSV file."""
     _check_int(episodes, "--episodes")
     _check_int(k, "--k")
     _check_int(misleading_k, "--misleading-k")
@@ -355,8 +403,12 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     if sel.dropped:
         warnings.warn(f"left members {', '.join(map(str, sel.dropped))} out of the ensemble (non-finite weights)",
                       AacWarning, stacklevel=2)
+    if trajectory is not None and not Path(trajectory).parent.exists():
+        raise UsageError(f"the directory of --trajectory {str(trajectory)!r} does not exist", "create it first")
+    writer = TrajectoryWriter() if trajectory is not None else None
     t0 = time.monotonic()
-    returns = evaluate_groups(pop, [Group(tuple(sel.members), k_eval, misleading_k)], episodes, seed)[0]
+    returns = evaluate_groups(pop, [Group(tuple(sel.members), k_eval, misleading_k)], episodes, seed,
+                              record=writer)[0]
     res = {
         "run": str(pop.path), "domain": pop.domain_name, "policy": sel.kind, "label": sel.label,
         "members": sel.members, "best_member": pop.best, "k": k_eval,
@@ -371,6 +423,8 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     }
     if sel.dropped:
         res["dropped_members"] = sel.dropped
+    if writer is not None:
+        res["trajectory"] = str(writer.write(trajectory))
     return res
 
 

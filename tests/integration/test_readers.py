@@ -275,3 +275,20 @@ def test_without_matplotlib(root, monkeypatch, capsys):
     code, out, err = aac(["sweep-k", "--episodes", "1", "--k-range", "1"], capsys)
     assert code == 0 and (run / "sweep-k.json").exists()
     assert len(err.strip().splitlines()) == 1 and "skipped sweep-k.png" in err
+
+
+def test_eval_trajectory_csv_has_every_decision_and_matches_the_returns(root, monkeypatch, capsys, tmp_path):
+    import csv
+    monkeypatch.chdir(root)
+    out = tmp_path / "traj.csv"
+    code, stdout, err = aac(["eval", "--episodes", "2", "--trajectory", str(out), "--json"], capsys)
+    assert code == 0, err
+    res = json.loads(stdout)
+    rows = list(csv.DictReader(out.open()))
+    assert {"episode", "t", "k", "obs_0", "action_0", "reward"} <= set(rows[0])
+    for e in (0, 1):  # the per-decision rewards add up to the episode's return
+        ep = [r for r in rows if r["episode"] == str(e)]
+        assert [int(r["t"]) for r in ep] == list(range(len(ep)))
+        assert sum(float(r["reward"]) for r in ep) == pytest.approx(res["returns"][e], rel=1e-9, abs=1e-6)
+    if res["domain"] == "newsvendor":  # the OR user's view: orders and demand per period
+        assert "order_quantity" in rows[0] and "demand" in rows[0]

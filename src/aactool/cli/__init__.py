@@ -306,10 +306,11 @@ def eval_(
     seed: int = typer.Option(12345, "--seed", help="Seed of the first evaluation episode."),
     json_out: bool = typer.Option(False, "--json", help="Machine-readable output."),
     plots: bool = typer.Option(False, "--plots", help="Also write the training plots into the run directory."),
+    trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every decision (state, action in env units, reward, the env's info such as orders and lost sales) to this CSV file."),
 ):
     """Evaluate one member or the ensemble of a trained run."""
     from .readers import cmd_eval
-    cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console)
+    cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory)
 
 
 @app.command("sweep-k")

@@ -63,7 +63,8 @@ def _status_note(console, res: dict[str, Any]) -> None:
                       f"{res['epoch']}[/]")
 
 
-def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console) -> None:
+def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
+             trajectory=None) -> None:
     from ..evaluation import evaluate, evaluate_seed_group
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
@@ -88,7 +89,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         from ..plots import require_matplotlib
         require_matplotlib()  # before the evaluation's work
     with shown_warnings():
-        res = evaluate(run=run, **args)
+        res = evaluate(run=run, trajectory=trajectory, **args)
     if plots:
         from ..plots import run_plots
         res["plots"] = [str(p) for p in run_plots(res["run"])]
@@ -113,7 +114,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
     console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
-    for p in res.get("plots", []):
+    for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []):
         console.print(f"wrote {p}", soft_wrap=True)
 
 
