@@ -74,8 +74,41 @@ def check_choices(obj) -> None:
 
 
 @dataclass
-class RunConfig:
-    """Everything a run needs. Field docstrings double as documentation of the YAML keys."""
+class LearnerConfig:
+    """The population learner's settings (aactool.learner.PopulationLearner). RunConfig extends
+    it, so each field is declared once and a run config is a learner config."""
+
+    hidden: int = 256
+    """Width of the two hidden layers of actor and critics."""
+    actor_lr: float = 3e-4
+    """Actor learning rate (Adam)."""
+    critic_lr: float = 3e-4
+    """Critic learning rate (Adam)."""
+    alpha_lr: float = 1e-4
+    """Temperature learning rate (Adam, betas 0.5, 0.999)."""
+    init_alpha: float = 0.1
+    """Initial SAC temperature."""
+    sr_anchor: SrAnchor = "step"
+    """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
+    target_tau: float | None = None
+    """Polyak rate for target critics; null = no target networks (AAC)."""
+    target_delay: int = 2
+    """Critic updates between target-network updates (when target_tau is set)."""
+    member_chunk: int | None = None
+    """Members per batched block; null = sized from chunk_bytes."""
+    chunk_bytes: float = 4 * 2**20
+    """Target size of one block's hidden activation when member_chunk is null (inf = no blocks);
+    ~4 MiB measured best on a 2-core AVX-512 CPU at the newsvendor and the DMC shape."""
+    device: str = "cpu"
+    """cpu | cuda (or cuda:N); a run config also takes auto."""
+    precision: Precision = "fp32"
+    """fp32, or bf16: matmuls on bf16 working copies of the weights (fp32 masters and Adam)."""
+
+
+@dataclass
+class RunConfig(LearnerConfig):
+    """Everything a run needs: the learner's fields (LearnerConfig) and the run's own. Field
+    docstrings double as documentation of the YAML keys and as --help."""
 
     domain: str = ""
     """Domain name (`aac domains`), gym:<id>, or <module>:<callable>."""
@@ -104,16 +137,6 @@ class RunConfig:
     """Largest action persistence searched."""
     buffer_size: int = 2_000_000
     """Replay capacity (transitions); oldest overwritten."""
-    hidden: int = 256
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 1e-4
-    init_alpha: float = 0.1
-    sr_anchor: SrAnchor = "step"
-    """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
-    target_tau: float | None = None
-    """Polyak rate for target critics; null = no target networks (AAC)."""
-    target_delay: int = 2
     elite_fraction: float = 0.2
     """Fraction of the population that is elite (copied) and that is replaced."""
     search_space: dict[str, dict[str, float]] = field(default_factory=dict)
@@ -136,8 +159,6 @@ class RunConfig:
     """Evaluate every member at every k = 1..k_max and take the best as fitness (k-SAC)."""
     device: str = "auto"
     """auto | cpu | cuda (or cuda:N)."""
-    precision: Precision = "fp32"
-    """fp32, or bf16: matmuls on bf16 working copies of the weights (fp32 masters and Adam)."""
     seed: int = 0
     checkpoint_every: int = 1
     """Epochs between checkpoints."""
@@ -167,9 +188,9 @@ class RunConfig:
 _FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
 _CHOICES = choices_of(RunConfig)
 _POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
-                 "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates")
+                 "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates", "member_chunk")
 _NONNEG_INT = ("warmup_steps",)
-_POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds")
+_POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds", "chunk_bytes")
 
 
 def parse_duration(text: str) -> float:
@@ -476,11 +497,12 @@ def field_help(name: str, cls=None) -> str:
     """A config field's docstring (the text under it in the class body), for ``--help``."""
     import ast
     import inspect
-    cls = cls or RunConfig
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body
-    for node, nxt in zip(body, body[1:]):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.target.id == name
-                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
-            return " ".join(str(nxt.value.value).split())
+    for klass in (cls or RunConfig).__mro__:  # a field's own class first, then its bases
+        if not dataclasses.is_dataclass(klass):
+            continue
+        body = ast.parse(inspect.getsource(klass)).body[0].body
+        for node, nxt in zip(body, body[1:]):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.target.id == name
+                    and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
+                return " ".join(str(nxt.value.value).split())
     return ""

@@ -21,43 +21,19 @@ from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 
-from .config import Precision, SrAnchor, check_choices
+from .config import LearnerConfig, check_choices  # noqa: F401  (LearnerConfig re-exported)
 from .replay import Batch  # noqa: F401  (re-exported: the learner consumes replay batches)
 from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
+ALPHA_BETAS = (0.5, 0.999)
+"""Adam betas of the temperature (the published code's)."""
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _LOG2 = math.log(2.0)
-
-
-@dataclass(frozen=True)
-class LearnerConfig:
-    hidden: int = 256
-    """Width of the two hidden layers of actor and critics."""
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 1e-4
-    alpha_betas: tuple[float, float] = (0.5, 0.999)
-    init_alpha: float = 0.1
-    sr_anchor: SrAnchor = "step"
-    """Self-regularization anchor: 'step' (snapshot at the start of each training step) or 'none'."""
-    target_tau: float | None = None
-    """Polyak rate of target critics; None = no target networks (AAC)."""
-    target_delay: int = 2
-    """Critic updates between target-network updates (when target_tau is set)."""
-    member_chunk: int | None = None
-    """Members per batched block; None = sized from chunk_bytes (see PopulationLearner._chunks)."""
-    chunk_bytes: float = 4 * 2**20
-    """Target size of one block's hidden activation when member_chunk is None (inf = no blocks).
-    ~4 MiB measured best on a 2-core AVX-512 CPU at both the newsvendor and the DMC shape."""
-    device: str = "cpu"
-    precision: Precision = "fp32"
-    """'fp32' or 'bf16' (autocast matmuls; fp32 master weights and optimizer state)."""
 
 
 def resolve_device(device: str) -> torch.device:
@@ -95,7 +71,7 @@ class PopulationLearner:
         self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
         self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
         self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)
-        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=cfg.alpha_betas)
+        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=ALPHA_BETAS)
         self.target = self.critic.clone() if cfg.target_tau is not None else None
         self.critic_updates = torch.zeros(population, dtype=torch.long, device=self.device)
         self.anchor: torch.Tensor | None = None

@@ -13,7 +13,6 @@ epochs equal E1 epochs + resume + (E - E1) epochs bit for bit on CPU, wherever t
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import signal
 import time
@@ -33,7 +32,7 @@ from .envs import make_wrapped
 from .errors import AacError, ConfigError, DivergenceError
 from .evaluation import EnvGrid, action_of_k, best_k_fitness, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
-from .learner import LearnerConfig, PopulationLearner, resolve_device
+from .learner import PopulationLearner, resolve_device
 from .replay import ReplayBuffer
 from .schedules import epochs_within_budget, loss_ratio_beta, scheduled_k
 
@@ -104,10 +103,7 @@ class Trainer:
         # learned persistence: the policy has one more action dimension, which chooses k
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
         self._check_memory()
-        # the learner's fields that the run config sets, by name (each declared once per concern)
-        lcfg = LearnerConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(LearnerConfig)
-                                if hasattr(cfg, f.name)})
-        self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, lcfg, seed=init_seed)
+        self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, cfg, seed=init_seed)  # a RunConfig is a LearnerConfig
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)
