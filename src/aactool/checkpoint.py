@@ -184,7 +184,7 @@ def trainer_state(t) -> dict[str, Any]:
     envs = t.collector.snapshot()
     if envs is None and not getattr(t, "_warned_snapshot", False):
         t._warned_snapshot = True
-        t._message(f"domain {t.domain.name!r}: its envs can be neither snapshotted nor pickled; a resumed run "
+        t._message(f"domain {t.domain.name!r}: its envs cannot be pickled; a resumed run "
                    "restarts their episodes (seeded) at the resume point")
     return {
         "format_version": FORMAT_VERSION, "domain": t.domain.name,

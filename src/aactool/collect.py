@@ -5,10 +5,10 @@ envs return (a faulty simulator is reported with the member and the step, never 
 can snapshot the envs' state for a checkpoint, so episodes run on across epochs and a resumed
 run continues them exactly.
 
-Env state is taken with the env's own ``get_snapshot()``/``set_snapshot(state)`` where the
-unwrapped env defines them (DMC: physics state and the task's random state), otherwise by
-pickling the wrapped env. An env that can do neither is restarted (seeded) on resume, with one
-warning line.
+Env state is a pickle of each wrapped env, wrappers included (gymnasium's TimeLimit and
+OrderEnforcing keep state too), which is exact for our OR, IB and DMC envs. Unpickling runs
+code, so resume only run directories you trust. An env that cannot be pickled is restarted
+(seeded) on resume, with one warning line.
 """
 from __future__ import annotations
 
@@ -111,17 +111,10 @@ class Collector:
     # -- state -------------------------------------------------------------------------
     def snapshot(self) -> torch.Tensor | None:
         """The envs' state and observations as bytes (a uint8 tensor, loadable with
-        ``weights_only``); None when an env can be neither snapshotted nor pickled."""
-        envs = []
-        for env in self.envs:
-            inner = env.unwrapped
-            if hasattr(inner, "get_snapshot") and hasattr(inner, "set_snapshot"):
-                envs.append(("snapshot", inner.get_snapshot(), env.k, env._observed_k))
-            else:
-                envs.append(("pickle", env))
+        ``weights_only``); None when an env cannot be pickled."""
         buf = io.BytesIO()
         try:
-            pickle.dump({"envs": envs, "obs": self.obs, "k_chosen": self.k_chosen,
+            pickle.dump({"envs": list(self.envs), "obs": self.obs, "k_chosen": self.k_chosen,
                          "k_decisions": self.k_decisions}, buf, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:
             return None
@@ -129,15 +122,9 @@ class Collector:
 
     def restore(self, blob: torch.Tensor) -> None:
         data = pickle.loads(blob.numpy().tobytes())
-        for i, entry in enumerate(data["envs"]):
-            if entry[0] == "snapshot":
-                _, state, k, observed = entry
-                self.envs[i].unwrapped.set_snapshot(state)
-                self.envs[i].set_k(k)
-                self.envs[i].set_observed_k(observed)
-            else:
-                self.envs[i].close()
-                self.envs[i] = entry[1]
+        for i, env in enumerate(data["envs"]):
+            self.envs[i].close()
+            self.envs[i] = env
         self.obs[:] = data["obs"]
         self.k_chosen[:] = data["k_chosen"]
         self.k_decisions[:] = data["k_decisions"]

@@ -358,6 +358,16 @@ class PopulationLearner:
         the slots (views, no gathers); the order is restored before returning."""
         c = torch.as_tensor(critic_counts, dtype=torch.long).cpu()
         a = torch.as_tensor(actor_counts, dtype=torch.long).cpu()
+        try:
+            return self._train_step(sample, c, a, generator)
+        finally:  # also on an exception: members back in their own slots, no stale anchor
+            self._end_step()
+
+    def _end_step(self) -> None:
+        self._arrange(torch.arange(self.M))
+        self.anchor = None
+
+    def _train_step(self, sample, c, a, generator):
         self._sync_working_copies()
         order, active = self._slots_of(c)
         self._arrange(order)
@@ -391,6 +401,12 @@ class PopulationLearner:
         while each member repeats critic updates on that batch until its loss falls below
         ``beta`` times its first value (at most ``max_critic_updates``). The actor updates use the
         same batch."""
+        try:
+            return self._train_step_loss_ratio(sample, beta, max_critic_updates, actor_counts, generator)
+        finally:
+            self._end_step()
+
+    def _train_step_loss_ratio(self, sample, beta, max_critic_updates, actor_counts, generator):
         self._sync_working_copies()
         self.snapshot_anchor()
         batch = sample(None)
@@ -450,7 +466,8 @@ class PopulationLearner:
             self.target[dst] = self.target[src]
         for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
             opt.copy_member(dst, src)
-
+        if self._actor_lp is not None:
+            self._sync_working_copies()  # the bf16 copies follow the masters
     def state_dict(self) -> dict[str, torch.Tensor]:
         out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,
                "gamma": self.gamma, "target_entropy": self.target_entropy,
@@ -472,3 +489,5 @@ class PopulationLearner:
         for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
                           ("alpha_opt", self.alpha_opt)):
             opt.load({k: state[f"{name}.{k}"] for k in ("exp_avg", "exp_avg_sq", "steps", "lr")})
+        if self._actor_lp is not None:
+            self._sync_working_copies()

@@ -89,8 +89,12 @@ def _trial(config: dict[str, Any]) -> None:
 
     run_dir.mkdir(parents=True, exist_ok=True)
     info = json.loads((run_dir / ckpt.RUN_JSON).read_text()) if (run_dir / ckpt.RUN_JSON).exists() else {}
-    if info.get("status") == "finished":
-        return  # a rerun of the grid skips what is done
+    if info.get("status") == "finished":  # a rerun of the grid skips what is done
+        last = ckpt.read_metrics(run_dir)[-1:]
+        tune.report({"epoch": last[0]["epoch"], "steps": last[0]["steps"], "raw_steps": last[0]["raw_steps"],
+                     "fitness_best": ckpt.metric(last[0], "fitness/best"),
+                     "fitness_median": ckpt.metric(last[0], "fitness/median")} if last else {})
+        return
     resume = (run_dir / ckpt.CHECKPOINT).exists()
     if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh
         for name in (ckpt.RUN_JSON, ckpt.METRICS):
@@ -100,7 +104,8 @@ def _trial(config: dict[str, Any]) -> None:
 
 def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_trial: float = 1,
              gpus_per_trial: float = 0, max_failures: int = 3, name: str = "grid",
-             on_result: Callable[[str, Mapping[str, Any]], None] | None = None) -> dict[str, str]:
+             on_result: Callable[[str, Mapping[str, Any]], None] | None = None,
+             rerun: str = "run the same command again") -> dict[str, str]:
     """Run every job as a Tune trial; returns ``{job name: final status}``. Raises when a trial
     failed for good (after ``max_failures`` restarts)."""
     init(address)
@@ -134,6 +139,6 @@ def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_t
             on_result(job, res.metrics)
     if failed:
         raise AacError(f"{len(failed)} of {len(jobs)} Ray trials failed: " + "; ".join(failed),
-                       "fix the cause, then run the same command again: finished runs are skipped and the "
-                       "others resume from their checkpoints")
+                       f"fix the cause, then {rerun}: finished runs are skipped and the others resume "
+                       "from their checkpoints")
     return status

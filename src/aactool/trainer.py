@@ -82,6 +82,8 @@ class TrainerState:
     epoch_seconds: float = 0.0
     """Wall time spent in the current epoch before the last checkpoint (mid-epoch resume)."""
     warmup_seconds: float = 0.0
+    elapsed: float = 0.0
+    """Wall time of the whole run (all sessions) up to the last checkpoint."""
     budget_epochs: int | None = None
     """With a time budget: the epoch count fitted to it (updated after every epoch)."""
 
@@ -110,7 +112,7 @@ class Trainer:
         self._eval_grid: EnvGrid | None = None
         self._stop_signal: int | None = None
         self._last_ckpt_time = time.monotonic()
-        self._epoch_start = time.monotonic()
+        self._epoch_start = self._session_start = time.monotonic()
         self.budget = parse_duration(cfg.time_budget) if cfg.time_budget else None
         # with a time budget the epoch count is fitted after every epoch (until then: open-ended)
         self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
@@ -132,18 +134,24 @@ class Trainer:
         self.total_train_steps = epochs * self.cfg.epoch_steps if self.budget else max(1, self.cfg.total_steps // self.M)
         self.total_steps = self.total_train_steps * self.M
 
+    def _elapsed(self) -> float:
+        """Wall time the run has spent, over all its sessions: warm-up, epochs, checkpoints."""
+        return self.state.elapsed + time.monotonic() - self._session_start
+
     def _fit_budget(self) -> None:
-        """After each epoch, fit the epoch count to the time budget (one line when it changes)."""
+        """After an epoch's evaluation and before its selection, fit the epoch count to the time
+        budget (one line when it changes): when the next epoch would overrun, this one is the
+        last, so the final population is the evaluated one, without a selection after it."""
         s = self.state
-        if self.budget is None or s.epoch == 0:
-            if self.budget is not None and s.budget_epochs:
-                self._set_epochs(s.budget_epochs)
+        if self.budget is None:
             return
-        epochs = epochs_within_budget(s.epoch, s.warmup_seconds + s.wall_time, s.wall_time / s.epoch, self.budget)
+        done = s.epoch + 1
+        spent = self._elapsed()
+        per_epoch = (spent - s.warmup_seconds) / done
+        epochs = epochs_within_budget(done, spent, per_epoch, self.budget)
         if epochs != s.budget_epochs:
-            left = self.budget - s.warmup_seconds - s.wall_time
-            self._message(f"time budget {self.cfg.time_budget}: {s.wall_time / s.epoch:.0f} s per epoch, "
-                          f"{max(0.0, left) / 60:.1f} min left -> {epochs} epochs in all "
+            self._message(f"time budget {self.cfg.time_budget}: {per_epoch:.0f} s per epoch, "
+                          f"{max(0.0, self.budget - spent) / 60:.1f} min left -> {epochs} epochs in all "
                           f"({epochs * self.cfg.epoch_steps * self.M} steps)")
         s.budget_epochs = epochs
         self._set_epochs(epochs)
@@ -168,15 +176,17 @@ class Trainer:
                 while self.state.epoch < self.epochs:
                     if self.state.epoch_step == 0:
                         self.begin_epoch()
-                        if self.state.epoch >= self.epochs:
-                            break
                     while self.state.epoch_step < self.steps_in_epoch():
                         self.collect()
                         self.learn()
                         self.after_step()
                     fitness = self.evaluate()
+                    self._fit_budget()
+                    due = self.final_due(stop_after_epoch)
+                    if due:
+                        ckpt.save_final(self, epoch=self.state.epoch + 1)  # the population as evaluated
                     pairs = self.select(fitness)
-                    record = self.end_epoch(fitness, pairs, stop_after_epoch)
+                    record = self.end_epoch(fitness, pairs, due)
                     if stop_after_epoch is not None and stop_after_epoch <= self.state.epoch < self.epochs:
                         ckpt.write_run_json(self.run_dir, status="stopped")
                         return record
@@ -188,8 +198,10 @@ class Trainer:
                 self.close()
 
     def start(self, resume: bool) -> None:
+        self._session_start = time.monotonic()
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
+            self._session_start = time.monotonic()
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.budget is not None and self.state.budget_epochs:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
@@ -204,9 +216,7 @@ class Trainer:
         return min(self.cfg.epoch_steps, self.total_train_steps - self.state.epoch * self.cfg.epoch_steps)
 
     def begin_epoch(self) -> None:
-        """Fit the epoch count to a time budget; set every member's k (k-SAC schedules), gamma
-        and target entropy for the epoch."""
-        self._fit_budget()
+        """Set every member's k (k-SAC schedules), gamma and target entropy for the epoch."""
         k = scheduled_k(self.cfg.k_schedule, self.state.epoch, self._k_values(), self.state.k_stats, self.rng)
         if k is not None:
             for h in self.state.hparams:
@@ -348,6 +358,8 @@ class Trainer:
         if not np.isfinite(fitness).any():
             raise DivergenceError(f"every member diverged (NaN/inf) in epoch {self.state.epoch + 1}; the last good "
                                   "checkpoint is kept", "lower learning rates or reward_scale, then resume")
+        self._hparams_evaluated = [dict(h) for h in self.state.hparams]
+        self.state.fitness = [float(f) for f in fitness]
         return fitness
 
     def diverged_members(self) -> np.ndarray:
@@ -363,8 +375,6 @@ class Trainer:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed
         hparams. None after the last evaluation: the final population keeps the fitness it was
         measured with (a fresh copy would carry an untested, perturbed configuration)."""
-        self._hparams_evaluated = [dict(h) for h in self.state.hparams]
-        self.state.fitness = [float(f) for f in fitness]
         if not self.cfg.evolve or self.state.epoch + 1 >= self.epochs:
             return []
         pairs = selection_pairs(fitness, self.cfg.elite_fraction, self.rng)
@@ -380,14 +390,16 @@ class Trainer:
                     self.learner.last_metrics[key][torch.as_tensor(dst)] = 0.0
         return pairs
 
-    def end_epoch(self, fitness, pairs, stop_after_epoch: int | None) -> dict[str, Any]:
-        """Write final.pt (when a checkpoint is due), the epoch's metrics line, the checkpoint."""
+    def final_due(self, stop_after_epoch: int | None) -> bool:
+        """Whether this epoch writes final.pt and a checkpoint."""
         cfg, s = self.cfg, self.state
-        due = (s.epoch + 1 >= self.epochs or (s.epoch + 1) % cfg.checkpoint_every == 0 or self.budget is not None
-               or time.monotonic() - self._last_ckpt_time > cfg.checkpoint_seconds
-               or (stop_after_epoch is not None and s.epoch + 1 >= stop_after_epoch))
-        if due:
-            ckpt.save_final(self, epoch=s.epoch + 1)  # the population as evaluated
+        return (s.epoch + 1 >= self.epochs or (s.epoch + 1) % cfg.checkpoint_every == 0 or self.budget is not None
+                or time.monotonic() - self._last_ckpt_time > cfg.checkpoint_seconds
+                or (stop_after_epoch is not None and s.epoch + 1 >= stop_after_epoch))
+
+    def end_epoch(self, fitness, pairs, due: bool) -> dict[str, Any]:
+        """Write the epoch's metrics line, then (when due) the checkpoint."""
+        cfg, s = self.cfg, self.state
         steps_done = s.epoch_step  # training steps of this epoch (for the metrics' epoch means)
         s.epoch += 1
         s.epoch_step = 0
@@ -406,12 +418,15 @@ class Trainer:
     # -- checkpoint, signals, clean-up -------------------------------------------------
     def save_checkpoint(self) -> None:
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
+        self.state.elapsed = self._elapsed()
         ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self))
         self._last_ckpt_time = time.monotonic()
 
     @contextlib.contextmanager
     def _signals(self):
         def handler(signum, frame):
+            if self._stop_signal is not None:  # a second Ctrl-C: stop now (warm-up, evaluation, a hung env)
+                raise KeyboardInterrupt
             self._stop_signal = signum
         old = {}
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -128,7 +128,7 @@ def test_unpicklable_env_falls_back_with_one_warning(tmp_path):
     t = _trainer(tmp_path / "r", domain="faulty_envs:unpicklable", total_steps=3 * 40)
     t.cb = Callbacks(on_message=messages.append)
     t.run(stop_after_epoch=1)
-    warned = [m for m in messages if "neither snapshotted nor pickled" in m]
+    warned = [m for m in messages if "cannot be pickled" in m]
     assert len(warned) == 1, messages
     assert "envs" not in ckpt.load_state(tmp_path / "r" / ckpt.CHECKPOINT, "checkpoint")
     resumed = _trainer(tmp_path / "r", domain="faulty_envs:unpicklable", total_steps=3 * 40)
@@ -261,3 +261,17 @@ def test_time_budget_fits_epochs_and_ends_inside_it(tmp_path):
     assert json.loads((tmp_path / "r" / "run.json").read_text())["status"] == "finished"
     with pytest.raises(Exception):
         _trainer(tmp_path / "bad", time_budget="soon")
+
+
+def test_final_pt_is_the_population_as_evaluated(tmp_path):
+    """final.pt of a staged run holds the hparams and fitness that epoch's evaluation measured,
+    not the population after selection (bottom members copied and perturbed)."""
+    t = _trainer(tmp_path / "r")
+    t.run(stop_after_epoch=1)
+    rec = ckpt.read_metrics(tmp_path / "r")[0]
+    assert rec["lineage"], "selection ran (someone was copied)"
+    final = ckpt.load_state(tmp_path / "r" / ckpt.FINAL, "final")
+    assert final["hparams"] == rec["hparams"]
+    assert final["fitness"] == [f if f is not None else float("-inf") for f in rec["fitness"]]
+    st = ckpt.load_state(tmp_path / "r" / ckpt.CHECKPOINT, "checkpoint")
+    assert st["state"]["hparams"] != rec["hparams"]  # the checkpoint carries the evolved population on

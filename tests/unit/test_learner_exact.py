@@ -312,3 +312,21 @@ def test_sr_sac_holds_the_td_target_and_reuses_one_batch():
     assert len(actor_obs) == 2
     torch.testing.assert_close(actor_obs[0], obs[[0, 1]])
     torch.testing.assert_close(actor_obs[1], obs[[0]])
+
+
+def test_an_exception_mid_step_leaves_members_in_their_own_slots():
+    eng = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H), seed=0)
+    inner = make_sampler(4, [], torch.Generator().manual_seed(0))
+    calls = []
+
+    def failing(idx):
+        calls.append(idx)
+        if len(calls) == 2:
+            raise RuntimeError("replay storage went away")
+        return inner(idx)
+    before_actor = eng.actor.clone()
+    with pytest.raises(RuntimeError):
+        eng.train_step(failing, [1, 3, 2, 3], [0, 0, 0, 0])  # sorted slots: members 1, 3, 2, 0
+    assert torch.equal(eng._order, torch.arange(4)) and eng.anchor is None
+    assert torch.equal(eng.actor, before_actor)  # no actor round ran; rows are the members' own
+    assert eng.critic_opt.steps.tolist() == [1.0, 1.0, 1.0, 1.0]  # the one finished round, per member

@@ -156,7 +156,8 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
     def show(name, metrics):
         console.print(f"{name}: epoch {metrics.get('epoch')}, best fitness {metrics.get('fitness_best')}")
     ray_grid.run_grid(jobs, address, storage, cpus_per_trial=float(cfg.ray.get("cpus_per_trial", 1)),
-                      gpus_per_trial=float(cfg.ray.get("gpus_per_trial", 0)), name=group.name, on_result=show)
+                      gpus_per_trial=float(cfg.ray.get("gpus_per_trial", 0)), name=group.name, on_result=show,
+                      rerun=f"run the same command with --run-dir {group}")
     ckpt.write_run_json(group, status="finished")
     ckpt.point_latest(group)
     console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
