@@ -113,6 +113,7 @@ class Trainer:
         self._stop_signal: int | None = None
         self._last_ckpt_time = time.monotonic()
         self._epoch_start = self._session_start = time.monotonic()
+        self._elapsed_before = 0.0  # the run's wall time before this session (from the checkpoint)
         self.budget = parse_duration(cfg.time_budget) if cfg.time_budget else None
         # with a time budget the epoch count is fitted after every epoch (until then: open-ended)
         self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
@@ -136,7 +137,7 @@ class Trainer:
 
     def _elapsed(self) -> float:
         """Wall time the run has spent, over all its sessions: warm-up, epochs, checkpoints."""
-        return self.state.elapsed + time.monotonic() - self._session_start
+        return self._elapsed_before + time.monotonic() - self._session_start
 
     def _fit_budget(self) -> None:
         """After an epoch's evaluation and before its selection, fit the epoch count to the time
@@ -201,7 +202,7 @@ class Trainer:
         self._session_start = time.monotonic()
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
-            self._session_start = time.monotonic()
+            self._session_start, self._elapsed_before = time.monotonic(), self.state.elapsed
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.budget is not None and self.state.budget_epochs:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder

@@ -275,3 +275,12 @@ def test_final_pt_is_the_population_as_evaluated(tmp_path):
     assert final["fitness"] == [f if f is not None else float("-inf") for f in rec["fitness"]]
     st = ckpt.load_state(tmp_path / "r" / ckpt.CHECKPOINT, "checkpoint")
     assert st["state"]["hparams"] != rec["hparams"]  # the checkpoint carries the evolved population on
+
+
+def test_run_wall_time_is_counted_once_across_checkpoints(tmp_path):
+    """The budget's clock: checkpoints store the run's elapsed time without counting it twice."""
+    t = _trainer(tmp_path / "r", checkpoint_seconds=1e-9)
+    t.run(stop_after_epoch=1)
+    st = ckpt.load_state(tmp_path / "r" / ckpt.CHECKPOINT, "checkpoint")["state"]
+    spent = st["warmup_seconds"] + st["wall_time"]
+    assert spent <= st["elapsed"] <= spent + 2.0  # plus set-up and checkpoint writes, not 20x
