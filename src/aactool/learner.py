@@ -82,7 +82,6 @@ class PopulationLearner:
         self._order = torch.arange(population)  # member held by each slot (identity between steps)
         self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
         self._critic_lp: torch.Tensor | None = None
-        self._last_sr = torch.zeros(0)
         self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
         self._critic_grad = torch.empty_like(self.critic)
 
@@ -182,40 +181,38 @@ class PopulationLearner:
         ``sr`` False skips the self-regularizer, which is exactly zero in value and gradient
         while the critics still equal the anchor (a step's first update). ``held``: a TD target
         and its a' ``(a_next [A, B, act], y [A, B])`` held fixed (SR-SAC), instead of computing
-        them from ``eps_next``. Returns loss [A]."""
+        them from ``eps_next``. Returns (loss [A], its self-regularizer term [A], zero where off)."""
         rows = slice(None) if idx is None else idx
         if sr is None:
             sr = self.anchor is not None
         use_sr = sr and self.cfg.sr_anchor == "step" and self.anchor is not None and self.target is None
         blocks = self._blocks(rows, batch.obs.shape[1], rows_per_member=4 if use_sr else 2)
         if len(blocks) == 1:
-            loss, sr_val = self._critic_update_block(rows, batch, eps_next, use_sr, held)
-        else:
-            cut = lambda t, sl: None if t is None else t[sl]
-            outs = [self._critic_update_block(r, Batch(*(t[sl] for t in batch)), cut(eps_next, sl), use_sr,
-                                              None if held is None else (held[0][sl], held[1][sl]))
-                    for r, sl in blocks]
-            loss = torch.cat([o[0] for o in outs])
-            sr_val = torch.cat([o[1] for o in outs])
-        self._last_sr = sr_val
-        return loss
+            return self._critic_update_block(rows, batch, eps_next, use_sr, held)
+        cut = lambda t, sl: None if t is None else t[sl]
+        outs = [self._critic_update_block(r, Batch(*(t[sl] for t in batch)), cut(eps_next, sl), use_sr,
+                                          None if held is None else (held[0][sl], held[1][sl]))
+                for r, sl in blocks]
+        return torch.cat([o[0] for o in outs]), torch.cat([o[1] for o in outs])
 
     @torch.no_grad()
     def td_targets(self, idx, batch: Batch, eps_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(a' [A, B, act], y [A, B])`` from the current actor and online critics."""
         rows = slice(None) if idx is None else idx
         a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs, eps_next)
-        src = self.target if self.target is not None else self._work(self.critic, self._critic_lp, slice(None))
-        q_next = self.critic_q(src[rows], batch.next_obs, a_next)
+        src = self.target[rows] if self.target is not None else self._work(self.critic, self._critic_lp, rows)
+        q_next = self.critic_q(src, batch.next_obs, a_next)
         return a_next, self.td_target(rows, batch, q_next, logp_next)
 
     def _critic_update_block(self, rows, batch: Batch, eps_next: torch.Tensor | None, use_sr: bool, held=None):
-        if held is None:
+        if held is not None:
+            a_next, y = held
+        elif not use_sr:  # the TD target from the target (or online) critics before this update
+            a_next, y = self.td_targets(rows, batch, eps_next)
+        else:
             with torch.no_grad():
                 a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs,
                                                       eps_next)
-        else:
-            a_next, y_held = held
         w = self.critic_layout.leaves(self._work(self.critic, self._critic_lp, rows))  # layer leaves [A, Nc]
         B = batch.obs.shape[1]
         if use_sr:
@@ -225,22 +222,10 @@ class PopulationLearner:
             q_sa, q_next = q_all[..., :B], q_all[..., B:]
             with torch.no_grad():
                 q_anchor = self.critic_q(self.anchor[rows], batch.next_obs, a_next)  # [A, 2, B]
-            q_next_target = q_next.detach()
-        elif held is not None:
-            q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
+                if held is None:
+                    y = self.td_target(rows, batch, q_next.detach(), logp_next)  # [A, B]
         else:
             q_sa = self.critic_q(w, batch.obs, batch.action)  # [A, 2, B]
-            with torch.no_grad():
-                if self.target is not None:
-                    src = self.target[rows]
-                else:  # the online critics, as they are before this update (= w)
-                    src = [(wt.detach(), bt.detach()) for wt, bt in w]
-                q_next_target = self.critic_q(src, batch.next_obs, a_next)
-        if held is not None:
-            y = y_held
-        else:
-            with torch.no_grad():
-                y = self.td_target(rows, batch, q_next_target, logp_next)  # [A, B]
         loss = (q_sa - y[:, None, :]).pow(2).mean(-1).sum(-1)  # [A]
         if use_sr:
             sr = (q_anchor - q_next).pow(2).mean(-1).sum(-1)  # [A]
@@ -302,14 +287,14 @@ class PopulationLearner:
 
         A training step sorts the members by their update count, so the members that take part
         in round ``r`` are a prefix of the slots: every round then reads views, not gathers.
-        In place (the optimizer's row views stay valid); the working copies follow."""
+        In place (the optimizer's row views stay valid); the working copies and the anchor follow."""
         gather = torch.empty_like(self._order)
         gather[self._order] = torch.arange(self.M)  # slot of each member, in the current order
         gather = gather[order]
         if torch.equal(gather, torch.arange(self.M)):
             return
         g = gather.to(self.device)
-        for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp) if x is not None]:
+        for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp, self.anchor) if x is not None]:
             t.copy_(t[g])
         self._order = order.clone()
 
@@ -364,22 +349,17 @@ class PopulationLearner:
             self._end_step()
 
     def _end_step(self) -> None:
-        self._arrange(torch.arange(self.M))
         self.anchor = None
+        self._arrange(torch.arange(self.M))
 
     def _train_step(self, sample, c, a, generator):
         self._sync_working_copies()
-        order, active = self._slots_of(c)
-        self._arrange(order)
-        self.snapshot_anchor()
         critic_loss = torch.zeros(self.M, device=self.device)
         sr_loss = torch.zeros(self.M, device=self.device)
-        for r, A in enumerate(active):
-            rows = slice(0, A)
-            batch = sample(self._batch_idx(A))
-            eps = self._noise(self._batch_idx(A), batch.obs.shape[1], generator)
-            critic_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
-            sr_loss[rows] = self._last_sr
+        self.snapshot_anchor()
+        for r, rows, batch, eps in self._rounds(c, sample, generator):
+            critic_loss[rows], sr_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
+        self.anchor = None  # the critic phase's; not carried through the actor phase's sort
         critic_loss, sr_loss = self._to_members(critic_loss), self._to_members(sr_loss)
         metrics = self._actor_rounds(sample, a, generator)
         metrics["critic_loss"] = critic_loss
@@ -387,6 +367,16 @@ class PopulationLearner:
             metrics["sr_loss"] = sr_loss
         self.last_metrics.update(metrics)
         return metrics
+
+    def _rounds(self, counts: torch.Tensor, sample, generator):
+        """Sort the members by ``counts``; for each round r, yield ``(r, the active prefix of
+        slots, its batch, its noise)``."""
+        order, active = self._slots_of(counts)
+        self._arrange(order)
+        for r, A in enumerate(active):
+            idx = self._batch_idx(A)
+            batch = sample(idx)
+            yield r, slice(0, A), batch, self._noise(idx, batch.obs.shape[1], generator)
 
     def _batch_idx(self, A: int) -> torch.Tensor | None:
         """Member ids of the first A slots (None when that is every member in order)."""
@@ -419,7 +409,7 @@ class PopulationLearner:
             active = None if bool(going.all()) else going.nonzero().squeeze(-1)
             rows = slice(None) if active is None else active
             sub = batch if active is None else Batch(*(t[active] for t in batch))
-            loss = self.critic_update(active, sub, None, sr=j > 0, held=(a_next[rows], y[rows]))  # pre-step loss
+            loss, _ = self.critic_update(active, sub, None, sr=j > 0, held=(a_next[rows], y[rows]))  # pre-step loss
             done_updates[rows] += 1
             critic_loss[rows] = loss
             if first is None:
@@ -436,19 +426,12 @@ class PopulationLearner:
         return metrics
 
     def _actor_rounds(self, sample, a: torch.Tensor, generator) -> dict[str, torch.Tensor]:
-        order, active = self._slots_of(a)
-        self._arrange(order)
         actor_loss = torch.zeros(self.M, device=self.device)
         logp = torch.zeros(self.M, device=self.device)
-        for A in active:
-            rows = slice(0, A)
-            batch = sample(self._batch_idx(A))
-            eps = self._noise(self._batch_idx(A), batch.obs.shape[1], generator)
+        for _, rows, batch, eps in self._rounds(a, sample, generator):
             actor_loss[rows], logp[rows] = self.actor_update(rows, batch.obs, eps)
-        out = {"actor_loss": self._to_members(actor_loss), "entropy": -self._to_members(logp),
-               "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
-        self._arrange(torch.arange(self.M))  # members back in their own slots
-        return out
+        return {"actor_loss": self._to_members(actor_loss), "entropy": -self._to_members(logp),
+                "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
 
     def _noise(self, idx, B: int, generator) -> torch.Tensor:
         A = self.M if idx is None else len(idx)
@@ -468,6 +451,7 @@ class PopulationLearner:
             opt.copy_member(dst, src)
         if self._actor_lp is not None:
             self._sync_working_copies()  # the bf16 copies follow the masters
+
     def state_dict(self) -> dict[str, torch.Tensor]:
         out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,
                "gamma": self.gamma, "target_entropy": self.target_entropy,
