@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from aactool.evaluation import EnvGrid, run_episodes
+from aactool.evaluation import EnvGrid, episode_seeds, run_episodes
 from aactool.checkpoint import load_population
 from aactool.evaluation import group_policy
 
@@ -27,11 +27,7 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def fitness(pop, grid, policy, ks, episodes: int, crn: bool, rng: np.random.Generator) -> np.ndarray:
-    M = len(ks)
-    if crn:
-        seeds = np.tile(rng.integers(0, 2**31 - 1, size=episodes), (M, 1))
-    else:
-        seeds = rng.integers(0, 2**31 - 1, size=(M, episodes))
+    seeds = episode_seeds(rng, len(ks), episodes, common=crn)
     return run_episodes(grid, policy, ks, seeds, domain=pop.domain_name).returns.mean(axis=1)
 
 

@@ -15,12 +15,15 @@ a kill at any moment leaves either the old or the new version, never a torn file
 """
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
+import math
 import os
 import re
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +31,8 @@ import numpy as np
 import torch
 import yaml
 
-from dataclasses import dataclass, field
-
-from .errors import AacError, RunDirError
 from .config import gamma_of, target_entropy_of
+from .errors import AacError, RunDirError
 from .population import MLPLayout, actor_layout
 
 FORMAT_VERSION = 1
@@ -153,7 +154,6 @@ def epoch_record(s, fitness, pairs, hparams, steps_done: int, epoch_wall: float,
                  learned_k_mean=None) -> dict[str, Any]:
     """One metrics.jsonl line: the epoch's fitness, the evaluated hparams, lineage, and the
     learner's metrics as per-member means over the epoch's training steps."""
-    import math
     finite = np.isfinite(fitness)
     best = int(np.argmax(np.where(finite, fitness, -np.inf))) if len(fitness) else 0
     rec: dict[str, Any] = {
@@ -179,7 +179,6 @@ def epoch_record(s, fitness, pairs, hparams, steps_done: int, epoch_wall: float,
 # -- trainer state -----------------------------------------------------------------------
 def trainer_state(t) -> dict[str, Any]:
     """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`)."""
-    import dataclasses
     s = t.state
     envs = t.collector.snapshot()
     if envs is None and not getattr(t, "_warned_snapshot", False):
@@ -204,7 +203,7 @@ def load_trainer(t, st: dict[str, Any]) -> None:
         if st.get(key) != mine:
             raise RunDirError(f"checkpoint was made with {key}={st.get(key)!r}, this run has {key}={mine!r}",
                               "resume with the run's own config (do not change domain or sizes)")
-    fields = {f.name for f in __import__("dataclasses").fields(t.state)}
+    fields = {f.name for f in dataclasses.fields(t.state)}
     saved = st["state"] if "state" in st else {k: st[k] for k in fields if k in st}  # format of 0.1
     for key, value in saved.items():
         if key in fields:

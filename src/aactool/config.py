@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -495,14 +496,18 @@ def finalize(cfg: RunConfig) -> RunConfig:
 
 def field_help(name: str, cls=None) -> str:
     """A config field's docstring (the text under it in the class body), for ``--help``."""
+    for klass in (cls or RunConfig).__mro__:  # a field's own class first, then its bases
+        if dataclasses.is_dataclass(klass) and name in _field_docs(klass):
+            return _field_docs(klass)[name]
+    return ""
+
+
+@functools.lru_cache(maxsize=None)
+def _field_docs(cls) -> dict[str, str]:
+    """Every field docstring of one dataclass body, parsed once (the CLI asks at start-up)."""
     import ast
     import inspect
-    for klass in (cls or RunConfig).__mro__:  # a field's own class first, then its bases
-        if not dataclasses.is_dataclass(klass):
-            continue
-        body = ast.parse(inspect.getsource(klass)).body[0].body
-        for node, nxt in zip(body, body[1:]):
-            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.target.id == name
-                    and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
-                return " ".join(str(nxt.value.value).split())
-    return ""
+    body = ast.parse(inspect.getsource(cls)).body[0].body
+    return {node.target.id: " ".join(str(nxt.value.value).split()) for node, nxt in zip(body, body[1:])
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)}

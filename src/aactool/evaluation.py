@@ -134,6 +134,14 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
     return EpisodeStats(returns)
 
 
+def episode_seeds(rng: np.random.Generator, groups: int, episodes: int, common: bool = True) -> np.ndarray:
+    """``[groups, episodes]`` episode seeds: with ``common`` (common random numbers) one row of
+    seeds shared by every group, so their returns differ by policy, not by the draw."""
+    if common:
+        return np.tile(rng.integers(0, 2**31 - 1, size=episodes), (groups, 1))
+    return rng.integers(0, 2**31 - 1, size=(groups, episodes))
+
+
 def best_k_fitness(returns: np.ndarray, members: int, ks: Sequence[int]):
     """k-SAC's fitness from returns ``[members * len(ks), E]`` (member-major): each member's best
     mean over the ks, that k, and per k the best member's mean/std (Thompson sampling's input)."""

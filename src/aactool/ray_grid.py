@@ -62,6 +62,12 @@ def init(address: str | None) -> None:
         ray.init(address=address, logging_level="ERROR", log_to_driver=False)
 
 
+def _tune_metrics(record: Mapping[str, Any]) -> dict[str, Any]:
+    """What a trial reports to Tune from one metrics.jsonl record."""
+    return {"epoch": record["epoch"], "steps": record["steps"], "raw_steps": record["raw_steps"],
+            "fitness_best": ckpt.metric(record, "fitness/best"), "fitness_median": ckpt.metric(record, "fitness/median")}
+
+
 def _trial(config: dict[str, Any]) -> None:
     """The Tune function trainable: one run, resumed from its own checkpoint after a restart."""
     import torch
@@ -81,19 +87,15 @@ def _trial(config: dict[str, Any]) -> None:
 
     def report(record: Mapping[str, Any]) -> None:
         ckpt.write_run_json(run_dir, worker_pid=os.getpid())  # which process runs the trial now
-        metrics = {"epoch": record["epoch"], "steps": record["steps"], "raw_steps": record["raw_steps"],
-                   "fitness_best": record.get("fitness/best"), "fitness_median": record.get("fitness/median")}
         with tempfile.TemporaryDirectory() as d:
             (Path(d) / POINTER).write_text(json.dumps({"run_dir": str(run_dir), "epoch": record["epoch"]}))
-            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(d))
+            tune.report(_tune_metrics(record), checkpoint=tune.Checkpoint.from_directory(d))
 
     run_dir.mkdir(parents=True, exist_ok=True)
     info = json.loads((run_dir / ckpt.RUN_JSON).read_text()) if (run_dir / ckpt.RUN_JSON).exists() else {}
     if info.get("status") == "finished":  # a rerun of the grid skips what is done
         last = ckpt.read_metrics(run_dir)[-1:]
-        tune.report({"epoch": last[0]["epoch"], "steps": last[0]["steps"], "raw_steps": last[0]["raw_steps"],
-                     "fitness_best": ckpt.metric(last[0], "fitness/best"),
-                     "fitness_median": ckpt.metric(last[0], "fitness/median")} if last else {})
+        tune.report(_tune_metrics(last[0]) if last else {})
         return
     resume = (run_dir / ckpt.CHECKPOINT).exists()
     if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh

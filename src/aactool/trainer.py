@@ -30,7 +30,7 @@ from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
 from .errors import AacError, ConfigError, DivergenceError
-from .evaluation import EnvGrid, action_of_k, best_k_fitness, run_episodes
+from .evaluation import EnvGrid, action_of_k, best_k_fitness, episode_seeds, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import PopulationLearner, resolve_device
 from .replay import ReplayBuffer
@@ -202,7 +202,7 @@ class Trainer:
         self._session_start = time.monotonic()
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
-            self._session_start, self._elapsed_before = time.monotonic(), self.state.elapsed
+            self._elapsed_before = self.state.elapsed  # the load itself counts as this session's time
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.budget is not None and self.state.budget_epochs:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
@@ -342,10 +342,7 @@ class Trainer:
         ks = ks_all * self.M if all_k else [int(h["k"]) for h in self.state.hparams]
         if self._eval_grid is None:
             self._eval_grid = EnvGrid(self._make_env, len(ks), E)
-        if self.cfg.common_eval_seeds:  # common random numbers: the same episodes for everyone
-            seeds = np.tile(self.rng.integers(0, 2**31 - 1, size=E), (len(ks), 1))
-        else:
-            seeds = self.rng.integers(0, 2**31 - 1, size=(len(ks), E))
+        seeds = episode_seeds(self.rng, len(ks), E, common=self.cfg.common_eval_seeds)
         stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name,
                              k_from_action=self.cfg.k_max if self.learned_k else None)
         if all_k:

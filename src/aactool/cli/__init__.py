@@ -119,16 +119,13 @@ def train(
         _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
         return
     if seeds > 1:
-        group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
-        group.mkdir(parents=True, exist_ok=True)
-        paths = []
-        for i in range(seeds):
-            seed_cfg, _ = api.build_config(layers[:-1] + [{**flags, "seed": cfg.seed + i,
-                                                          "run_dir": str(group / f"seed-{cfg.seed + i}")}])
+        group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
+        for i, (_, run_layers) in enumerate(runs):
+            seed_cfg, _ = api.build_config(run_layers)
             console.print(f"[bold]seed {seed_cfg.seed}[/] ({i + 1}/{seeds})")
-            paths.append(_train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet).path)
+            _train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet)
         ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
-                            runs=[p.name for p in paths], status="finished")
+                            runs=[name for name, _ in runs], status="finished")
         ckpt.point_latest(group)
         console.print(f"[green]seed group[/]: {group} ({seeds} runs)")
         return
@@ -136,17 +133,24 @@ def train(
     _print_done(_train_one(api, ckpt, cfg, run_path, quiet))
 
 
+def _seed_group(ckpt, cfg, layers, flags, seeds: int):
+    """A seed group's directory, and each seed's name and config layers (``GROUP/seed-<s>``)."""
+    group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
+    group.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for s in range(cfg.seed, cfg.seed + seeds):
+        runs.append((f"seed-{s}", layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]))
+    return group, runs
+
+
 def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) -> None:
     """``--seeds N --ray ADDRESS``: every seed a Ray Tune trial, laid out as a seed group."""
     from .. import ray_grid
-    group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
-    group.mkdir(parents=True, exist_ok=True)
+    group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
     jobs = []
-    for i in range(seeds):
-        s = cfg.seed + i
-        job_layers = layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]
-        api.build_config(job_layers)  # every trial's config is valid before Ray starts
-        jobs.append(ray_grid.Job(f"seed-{s}", job_layers, group / f"seed-{s}"))
+    for name, run_layers in runs:
+        api.build_config(run_layers)  # every trial's config is valid before Ray starts
+        jobs.append(ray_grid.Job(name, run_layers, group / name))
     storage = Path(cfg.ray.get("storage_path") or group / "ray")
     console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {seeds} seeds as Ray Tune "
                   f"trials ({address}) -> {group}")
@@ -188,9 +192,8 @@ def _print_done(run) -> None:
         import matplotlib  # noqa: F401
     except ImportError:
         return
-    from ..plots import training_plots
-    final = run.final()
-    paths = training_plots(run.path, m, act_dim=int(final["act_dim"]), name=str(final["domain"]))
+    from ..plots import run_plots
+    paths = run_plots(run.path)
     if paths:
         console.print(f"plots: {paths[0].parent}")
 
