@@ -4,10 +4,12 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 __all__ = ["__version__", "train", "resume", "Run", "Policy", "load_run", "evaluate", "sweep_k", "export_policy",
-           "Callbacks"]
+           "Callback", "Callbacks", "TensorBoardTracker", "WandbTracker", "MlflowTracker", "make_tracker"]
 
 _HOMES = {"train": "api", "resume": "api", "Run": "api", "Policy": "api", "load_run": "api",
-          "evaluate": "evaluation", "sweep_k": "evaluation", "export_policy": "export", "Callbacks": "trainer"}
+          "evaluate": "evaluation", "sweep_k": "evaluation", "export_policy": "export",
+          **{name: "callbacks" for name in ("Callback", "Callbacks", "TensorBoardTracker", "WandbTracker",
+                                            "MlflowTracker", "make_tracker")}}
 
 
 def __getattr__(name: str):

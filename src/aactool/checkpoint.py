@@ -177,6 +177,35 @@ def epoch_record(s, fitness, pairs, hparams, steps_done: int, epoch_wall: float,
 
 
 # -- trainer state -----------------------------------------------------------------------
+@dataclass
+class TrainerState:
+    """What the trainer's loop carries from step to step and epoch to epoch (saved whole)."""
+
+    epoch: int = 0
+    """Epochs completed."""
+    epoch_step: int = 0
+    """Training steps done in the current epoch (non-zero only in a mid-epoch checkpoint)."""
+    steps: int = 0
+    raw_steps: int = 0
+    wall_time: float = 0.0
+    hparams: list[dict[str, float]] = field(default_factory=list)
+    fitness: list[float] = field(default_factory=list)
+    lineage: list[int] = field(default_factory=list)
+    k_stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    eval_k: list[int] = field(default_factory=list)
+    """k-SAC: each member's best k at the last evaluation."""
+    diverged: list[bool] = field(default_factory=list)
+    metric_sums: dict[str, list[float]] = field(default_factory=dict)
+    """Per-member sums of the learner's metrics over the epoch's steps (for epoch means)."""
+    epoch_seconds: float = 0.0
+    """Wall time spent in the current epoch before the last checkpoint (mid-epoch resume)."""
+    warmup_seconds: float = 0.0
+    elapsed: float = 0.0
+    """Wall time of the whole run (all sessions) up to the last checkpoint."""
+    budget_epochs: int | None = None
+    """With a time budget: the epoch count fitted to it (updated after every epoch)."""
+
+
 def trainer_state(t) -> dict[str, Any]:
     """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`)."""
     s = t.state
@@ -271,6 +300,11 @@ def point_latest(run_dir: Path) -> None:
         os.replace(tmp, latest)
     except OSError:
         pass  # a missing 'latest' link only costs the default RUN argument
+
+
+def write_config(run_dir: Path, cfg) -> None:
+    """The resolved config (a :class:`~aactool.config.RunConfig`) as ``config.yaml``."""
+    atomic_write_text(Path(run_dir) / CONFIG, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
 
 
 def write_run_json(run_dir: Path, **fields: Any) -> None:

@@ -42,6 +42,12 @@ class DivergenceError(AacError):
     """Every member of the population diverged numerically."""
 
 
+class Interrupted(AacError):
+    """SIGINT/SIGTERM arrived; a checkpoint at the current step was written and the run can resume."""
+
+    exit_code = 130
+
+
 class AacWarning(UserWarning):
     """A soft problem the library reports through ``warnings`` (the CLI prints it in yellow):
     an extrapolated k, ensemble members left out, a skipped plot."""

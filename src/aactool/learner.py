@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -112,6 +113,27 @@ class PopulationLearner:
     def actor_mean(self, actor_flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic action tanh(mu) ``[A, B, act]``."""
         return deterministic_action(self._mlp(obs, self.actor_layout.layers(actor_flat)), self.act_dim)
+
+    def numpy_policy(self, members: np.ndarray | None = None):
+        """obs ``[G, B, O]`` (numpy) -> deterministic actions ``[G, B, act]`` (float64) of the
+        members in ``members`` (one per group; default all). Non-finite actions of a diverged
+        member become finite ones (it scores -inf anyway)."""
+        actor = self.actor if members is None else self.actor[torch.as_tensor(members)]
+
+        @torch.no_grad()
+        def policy(obs: np.ndarray) -> np.ndarray:
+            a = self.actor_mean(actor, torch.as_tensor(obs, device=self.device)).cpu().numpy().astype(np.float64)
+            return np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=-1.0)
+        return policy
+
+    def nonfinite_members(self) -> np.ndarray:
+        """Members whose parameters, log alpha or last losses are NaN/inf (bool ``[M]``)."""
+        bad = ~torch.isfinite(self.actor).all(1) | ~torch.isfinite(self.critic).all(1)
+        bad |= ~torch.isfinite(self.log_alpha).all(1)
+        for key in ("critic_loss", "actor_loss"):
+            if key in self.last_metrics:
+                bad |= ~torch.isfinite(self.last_metrics[key])
+        return bad.cpu().numpy()
 
     def critic_q(self, critic, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Both critics' Q for rows of ``critic`` (flat ``[A, Nc]`` or its layer list): ``[A, 2, B]``."""
@@ -451,6 +473,9 @@ class PopulationLearner:
             opt.copy_member(dst, src)
         if self._actor_lp is not None:
             self._sync_working_copies()  # the bf16 copies follow the masters
+        for key in ("critic_loss", "actor_loss"):  # dst's last losses were its old weights'
+            if key in self.last_metrics:
+                self.last_metrics[key][dst] = 0.0
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,

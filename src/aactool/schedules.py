@@ -1,8 +1,10 @@
 """Schedules that change a setting over a run: k-SAC's persistence schedules (Appendix B) and
-SR-SAC's loss-ratio threshold (GRAC). Pure functions of their inputs and a seeded generator."""
+SR-SAC's loss-ratio threshold (GRAC), the time budget's epoch count and the warm-up's k
+phases. Pure functions of their inputs and a seeded generator, and the budget's clock."""
 from __future__ import annotations
 
 import math
+import time
 from typing import Mapping
 
 import numpy as np
@@ -37,6 +39,38 @@ def epochs_within_budget(done: int, elapsed: float, epoch_seconds: float, budget
     then ends at this epoch boundary). At least one epoch in all."""
     left = budget - elapsed
     return max(1, done + max(0, int(left // max(epoch_seconds, 1e-9))))
+
+
+class TimeBudget:
+    """The run's wall clock over all its sessions (warm-up, epochs, checkpoints, resumes), and
+    the epoch count that fits ``seconds`` (None: no budget, the clock only)."""
+
+    def __init__(self, seconds: float | None):
+        self.seconds = seconds
+        self.before = 0.0  # the run's wall time before this session (from its checkpoint)
+        self.start = time.monotonic()
+
+    def begin_session(self, elapsed_before: float = 0.0) -> None:
+        self.start, self.before = time.monotonic(), elapsed_before
+
+    def elapsed(self) -> float:
+        return self.before + time.monotonic() - self.start
+
+    def fit(self, done: int, warmup_seconds: float) -> tuple[int, float, float]:
+        """After ``done`` epochs: (epochs in all, seconds per epoch, seconds left)."""
+        spent = self.elapsed()
+        per_epoch = (spent - warmup_seconds) / done
+        return epochs_within_budget(done, spent, per_epoch, self.seconds), per_epoch, max(0.0, self.seconds - spent)
+
+
+def warmup_phases(total: int, k_max: int, members: int, own_k: list[int] | None) -> list[tuple[list[int], int]]:
+    """Algorithm 1's warm-up as (each member's k, transitions) phases: ``total`` transitions
+    split evenly over k = 1..k_max, or, for a run whose members never change k (``own_k``
+    given), all at each member's own k: transitions at other k would be data its agent never
+    sees again."""
+    if own_k is not None:
+        return [(list(own_k), total)]
+    return [([j + 1] * members, total // k_max + (1 if j < total % k_max else 0)) for j in range(k_max)]
 
 
 def loss_ratio_beta(start: float, end: float, steps_done: int, total_steps: int) -> float:

@@ -12,86 +12,38 @@ epochs equal E1 epochs + resume + (E - E1) epochs bit for bit on CPU, wherever t
 """
 from __future__ import annotations
 
-import contextlib
 import math
-import signal
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from . import checkpoint as ckpt
+from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
+from .checkpoint import TrainerState
 from .collect import Collector
 from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
-from .errors import AacError, ConfigError, DivergenceError
+from .errors import ConfigError, DivergenceError, Interrupted
 from .evaluation import EnvGrid, action_of_k, best_k_fitness, episode_seeds, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import PopulationLearner, resolve_device
 from .replay import ReplayBuffer
-from .schedules import epochs_within_budget, loss_ratio_beta, scheduled_k
-
-
-@dataclass
-class Progress:
-    steps: int
-    total_steps: int
-    raw_steps: int
-    epoch: int
-    epochs: int
-
-
-@dataclass
-class Callbacks:
-    on_step: Callable[[Progress], bool | None] | None = None
-    """Called after every training step; returning True stops the run cleanly at that step
-    (checkpoint written, status 'stopped'; ``aac train --resume`` continues it)."""
-    on_epoch: Callable[[dict[str, Any]], None] | None = None
-    on_message: Callable[[str], None] | None = None
-
-
-class Interrupted(AacError):
-    """SIGINT/SIGTERM arrived; a checkpoint at the current step was written and the run can resume."""
-
-    exit_code = 130
-
-
-@dataclass
-class TrainerState:
-    epoch: int = 0
-    """Epochs completed."""
-    epoch_step: int = 0
-    """Training steps done in the current epoch (non-zero only in a mid-epoch checkpoint)."""
-    steps: int = 0
-    raw_steps: int = 0
-    wall_time: float = 0.0
-    hparams: list[dict[str, float]] = field(default_factory=list)
-    fitness: list[float] = field(default_factory=list)
-    lineage: list[int] = field(default_factory=list)
-    k_stats: dict[str, dict[str, float]] = field(default_factory=dict)
-    eval_k: list[int] = field(default_factory=list)
-    """k-SAC: each member's best k at the last evaluation."""
-    diverged: list[bool] = field(default_factory=list)
-    metric_sums: dict[str, list[float]] = field(default_factory=dict)
-    """Per-member sums of the learner's metrics over the epoch's steps (for epoch means)."""
-    epoch_seconds: float = 0.0
-    """Wall time spent in the current epoch before the last checkpoint (mid-epoch resume)."""
-    warmup_seconds: float = 0.0
-    elapsed: float = 0.0
-    """Wall time of the whole run (all sessions) up to the last checkpoint."""
-    budget_epochs: int | None = None
-    """With a time budget: the epoch count fitted to it (updated after every epoch)."""
+from .schedules import TimeBudget, loss_ratio_beta, scheduled_k, warmup_phases
+from .signals import StopSignals
 
 
 class Trainer:
-    def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Callbacks | None = None):
+    """One AAC (or baseline) run: ``run()`` is Algorithm 1; each phase is one method below.
+
+    ``callbacks``: a callback or a list of them (:mod:`aactool.callbacks`: trackers, progress)."""
+
+    def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None):
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
-        self.cb = callbacks or Callbacks()
+        self.cb = callbacks
         self.M = M = cfg.population
         self.space = cfg.space()
         self.fixed = dict(cfg.fixed_hparams)
@@ -110,13 +62,20 @@ class Trainer:
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)
         self._eval_grid: EnvGrid | None = None
-        self._stop_signal: int | None = None
-        self._last_ckpt_time = time.monotonic()
-        self._epoch_start = self._session_start = time.monotonic()
-        self._elapsed_before = 0.0  # the run's wall time before this session (from the checkpoint)
-        self.budget = parse_duration(cfg.time_budget) if cfg.time_budget else None
+        self.signals = StopSignals()
+        self._last_ckpt_time = self._epoch_start = time.monotonic()
+        self.clock = TimeBudget(parse_duration(cfg.time_budget) if cfg.time_budget else None)
+        self.budget = self.clock.seconds
         # with a time budget the epoch count is fitted after every epoch (until then: open-ended)
         self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
+
+    @property
+    def cb(self) -> CallbackList:
+        return self._cb
+
+    @cb.setter
+    def cb(self, callbacks: Any) -> None:
+        self._cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
 
     # -- set-up ------------------------------------------------------------------------
     def _make_env(self):
@@ -135,10 +94,6 @@ class Trainer:
         self.total_train_steps = epochs * self.cfg.epoch_steps if self.budget else max(1, self.cfg.total_steps // self.M)
         self.total_steps = self.total_train_steps * self.M
 
-    def _elapsed(self) -> float:
-        """Wall time the run has spent, over all its sessions: warm-up, epochs, checkpoints."""
-        return self._elapsed_before + time.monotonic() - self._session_start
-
     def _fit_budget(self) -> None:
         """After an epoch's evaluation and before its selection, fit the epoch count to the time
         budget (one line when it changes): when the next epoch would overrun, this one is the
@@ -146,14 +101,10 @@ class Trainer:
         s = self.state
         if self.budget is None:
             return
-        done = s.epoch + 1
-        spent = self._elapsed()
-        per_epoch = (spent - s.warmup_seconds) / done
-        epochs = epochs_within_budget(done, spent, per_epoch, self.budget)
+        epochs, per_epoch, left = self.clock.fit(s.epoch + 1, s.warmup_seconds)
         if epochs != s.budget_epochs:
-            self._message(f"time budget {self.cfg.time_budget}: {per_epoch:.0f} s per epoch, "
-                          f"{max(0.0, self.budget - spent) / 60:.1f} min left -> {epochs} epochs in all "
-                          f"({epochs * self.cfg.epoch_steps * self.M} steps)")
+            self._message(f"time budget {self.cfg.time_budget}: {per_epoch:.0f} s per epoch, {left / 60:.1f} min "
+                          f"left -> {epochs} epochs in all ({epochs * self.cfg.epoch_steps * self.M} steps)")
         s.budget_epochs = epochs
         self._set_epochs(epochs)
 
@@ -164,14 +115,14 @@ class Trainer:
         return int(self.rng.integers(0, 2**31 - 1))
 
     def _message(self, text: str) -> None:
-        if self.cb.on_message:
-            self.cb.on_message(text)
+        self.cb.on_message(text)
 
     # -- Algorithm 1 -------------------------------------------------------------------
     def run(self, resume: bool = False, stop_after_epoch: int | None = None) -> dict[str, Any]:
         """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs)."""
         record: dict[str, Any] = {}
-        with self._signals():
+        status = "failed"
+        with self.signals:
             try:
                 self.start(resume)
                 while self.state.epoch < self.epochs:
@@ -189,20 +140,28 @@ class Trainer:
                     pairs = self.select(fitness)
                     record = self.end_epoch(fitness, pairs, due)
                     if stop_after_epoch is not None and stop_after_epoch <= self.state.epoch < self.epochs:
-                        ckpt.write_run_json(self.run_dir, status="stopped")
-                        return record
-                ckpt.write_run_json(self.run_dir, status="finished")
+                        status = "stopped"
+                        break
+                else:
+                    status = "finished"
+                ckpt.write_run_json(self.run_dir, status=status)
                 return record
             except _StopRequested:
+                status = "stopped"
                 return record
+            except (Interrupted, KeyboardInterrupt):
+                status = "interrupted"
+                raise
             finally:
                 self.close()
+                self.cb.on_end(status)
 
     def start(self, resume: bool) -> None:
-        self._session_start = time.monotonic()
+        self.clock.begin_session()
+        self.cb.on_start(self.run_dir, self.cfg.to_dict(), resume)
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
-            self._elapsed_before = self.state.elapsed  # the load itself counts as this session's time
+            self.clock.before = self.state.elapsed  # the load itself counts as this session's time
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.budget is not None and self.state.budget_epochs:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
@@ -259,41 +218,31 @@ class Trainer:
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
-        if self.cb.on_step and self.cb.on_step(Progress(self.state.steps, self.total_steps,
-                                                        self.state.raw_steps, self.state.epoch, self.epochs)) is True:
+        s = self.state
+        if self.cb.on_step(Progress(s.steps, self.total_steps, s.raw_steps, s.epoch, self.epochs)):
             self.save_checkpoint()
             ckpt.write_run_json(self.run_dir, status="stopped")
             raise _StopRequested
-        if self._stop_signal is not None:
+        if self.signals.pending is not None:
             self.save_checkpoint()
-            name = signal.Signals(self._stop_signal).name
             ckpt.write_run_json(self.run_dir, status="interrupted")
-            raise Interrupted(f"{name} received at step {self.state.steps}; checkpoint written at this step",
+            raise Interrupted(f"{self.signals.name} received at step {s.steps}; checkpoint written at this step",
                               f"resume with `aac train --resume {self.run_dir}`")
         if (time.monotonic() - self._last_ckpt_time > self.cfg.checkpoint_seconds
                 and self.state.epoch_step < self.steps_in_epoch()):
             self.save_checkpoint()
 
     def warmup(self) -> None:
-        """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max (Algorithm 1).
-
-        A run whose members never change k (SAC, Rand-SAC: no evolution, no k schedule) warms up
-        at each member's own k instead: transitions at other k would be data its agent never
-        sees again."""
+        """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max (Algorithm 1);
+        at each member's own k where members never change k (SAC, Rand-SAC)."""
         total, k_max, M = self.cfg.warmup_steps, self.cfg.k_max, self.M
-        if total == 0:
-            for i in range(M):
-                self.collector.reset(i, self._seed())
-            return
         static_k = not self.cfg.evolve and self.cfg.k_schedule in ("evolved", "fixed")
-        if static_k:
-            phases = [([int(h["k"]) for h in self.state.hparams], total)]
-        else:
-            phases = [([j + 1] * M, total // k_max + (1 if j < total % k_max else 0)) for j in range(k_max)]
-        self.collector.set_k(phases[0][0])
+        phases = warmup_phases(total, k_max, M, [int(h["k"]) for h in self.state.hparams] if static_k else None)
+        if total:
+            self.collector.set_k(phases[0][0])
         for i in range(M):
             self.collector.reset(i, self._seed())
-        for ks, count in phases:
+        for ks, count in phases if total else []:
             self.collector.set_k(ks)
             while count > 0:
                 m = min(count, M)
@@ -322,16 +271,6 @@ class Trainer:
         return actions
 
     # -- evaluation and selection ------------------------------------------------------
-    @torch.no_grad()
-    def deterministic_policy(self, members: np.ndarray | None = None):
-        actor = self.learner.actor if members is None else self.learner.actor[torch.as_tensor(members)]
-
-        def policy(obs: np.ndarray) -> np.ndarray:
-            o = torch.as_tensor(obs, device=self.learner.device)
-            a = self.learner.actor_mean(actor, o).cpu().numpy().astype(np.float64)
-            return np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=-1.0)  # diverged members score -inf anyway
-        return policy
-
     def evaluate(self) -> np.ndarray:
         """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k; with
         ``eval_all_k`` (k-SAC) at every k, the best k's mean counting. Diverged members: -inf."""
@@ -343,13 +282,13 @@ class Trainer:
         if self._eval_grid is None:
             self._eval_grid = EnvGrid(self._make_env, len(ks), E)
         seeds = episode_seeds(self.rng, len(ks), E, common=self.cfg.common_eval_seeds)
-        stats = run_episodes(self._eval_grid, self.deterministic_policy(members), ks, seeds, domain=self.domain.name,
+        stats = run_episodes(self._eval_grid, self.learner.numpy_policy(members), ks, seeds, domain=self.domain.name,
                              k_from_action=self.cfg.k_max if self.learned_k else None)
         if all_k:
             fitness, self.state.eval_k, self.state.k_stats = best_k_fitness(stats.returns, self.M, ks_all)
         else:
             fitness = stats.returns.mean(axis=1)
-        fitness[self.diverged_members()] = -np.inf
+        fitness[self.learner.nonfinite_members() | np.array(self.state.diverged, dtype=bool)] = -np.inf
         for i in np.flatnonzero(np.isneginf(fitness)):
             self._message(f"member {i} diverged (NaN/inf weights or losses) in epoch {self.state.epoch + 1}; "
                           "fitness -inf")
@@ -359,15 +298,6 @@ class Trainer:
         self._hparams_evaluated = [dict(h) for h in self.state.hparams]
         self.state.fitness = [float(f) for f in fitness]
         return fitness
-
-    def diverged_members(self) -> np.ndarray:
-        """Members whose parameters or last losses are NaN/inf."""
-        L = self.learner
-        bad = ~torch.isfinite(L.actor).all(1) | ~torch.isfinite(L.critic).all(1) | ~torch.isfinite(L.log_alpha).all(1)
-        for key in ("critic_loss", "actor_loss"):
-            if key in L.last_metrics:
-                bad |= ~torch.isfinite(L.last_metrics[key])
-        return bad.cpu().numpy() | np.array(self.state.diverged, dtype=bool)
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed
@@ -383,9 +313,6 @@ class Trainer:
                 self.state.hparams[d] = perturb_hparams(self.state.hparams[s], self.space, self.rng, self.fixed)
                 self.state.lineage[d] = self.state.lineage[s]
                 self.state.diverged[d] = False
-            for key in ("critic_loss", "actor_loss"):  # a replaced member's last losses were its old weights'
-                if key in self.learner.last_metrics:
-                    self.learner.last_metrics[key][torch.as_tensor(dst)] = 0.0
         return pairs
 
     def final_due(self, stop_after_epoch: int | None) -> bool:
@@ -409,34 +336,15 @@ class Trainer:
         ckpt.append_line(self.run_dir / ckpt.METRICS, ckpt.to_json(record))
         if due:
             self.save_checkpoint()
-        if self.cb.on_epoch:
-            self.cb.on_epoch(record)
+        self.cb.on_epoch(record)
         return record
 
     # -- checkpoint, signals, clean-up -------------------------------------------------
     def save_checkpoint(self) -> None:
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
-        self.state.elapsed = self._elapsed()
+        self.state.elapsed = self.clock.elapsed()
         ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self))
         self._last_ckpt_time = time.monotonic()
-
-    @contextlib.contextmanager
-    def _signals(self):
-        def handler(signum, frame):
-            if self._stop_signal is not None:  # a second Ctrl-C: stop now (warm-up, evaluation, a hung env)
-                raise KeyboardInterrupt
-            self._stop_signal = signum
-        old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                old[sig] = signal.signal(sig, handler)
-            except ValueError:  # not the main thread
-                pass
-        try:
-            yield
-        finally:
-            for sig, h in old.items():
-                signal.signal(sig, h)
 
     def close(self) -> None:
         self.collector.close()
@@ -449,5 +357,4 @@ class _StopRequested(Exception):
     """A callback asked the run to stop (after a checkpoint at the current step)."""
 
 
-def write_config(run_dir: Path, cfg: RunConfig) -> None:
-    ckpt.atomic_write_text(Path(run_dir) / ckpt.CONFIG, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+write_config = ckpt.write_config  # re-exported

@@ -66,7 +66,8 @@ def train(
     runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
     resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
-    tensorboard: bool = typer.Option(False, "--tensorboard", help="Also log the epoch metrics to RUN/tensorboard (needs the tensorboard package)."),
+    track: Optional[List[str]] = typer.Option(None, "--track", help="Log every epoch to a tracker: tensorboard (RUN/tensorboard), wandb (WANDB_PROJECT, WANDB_MODE) or mlflow (MLFLOW_TRACKING_URI, default ./mlruns); repeatable; needs aactool[NAME]."),
+    tensorboard: bool = typer.Option(False, "--tensorboard", help="Same as --track tensorboard."),
     time_budget: Optional[str] = typer.Option(None, "--time-budget", help=field_help("time_budget")),
     ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials: 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
 ):
@@ -75,42 +76,33 @@ def train(
     from ..config import load_yaml, parse_set_flags
     from .. import checkpoint as ckpt
 
-    _state["tensorboard"] = tensorboard
-    if tensorboard:
-        try:
-            import tensorboard as _tb  # noqa: F401
-        except ImportError:
-            raise UsageError("--tensorboard needs the tensorboard package", "python -m pip install tensorboard") from None
+    from ..callbacks import make_tracker
+
+    trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
+    for name in trackers:
+        make_tracker(name)  # an unknown name or a missing package fails before any work
+    if trackers and ray is not None:
+        raise UsageError("--track does not apply to Ray trials", "drop --track; Tune logs each trial's metrics "
+                         "under its storage path (ray.storage_path)")
     if resume is not None:
-        cb = _callbacks(quiet)
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
                                         k_schedule, run_dir, runs_root, ray, time_budget)) or set_ or env_kwargs
                 or seeds != 1):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
-        run_path = ckpt.resolve_run(resume)
-        _state["run_dir"] = str(run_path)
-        with cb:
-            run = api.resume(run_path, callbacks=cb.callbacks)
+        with _callbacks(quiet, trackers) as cb:
+            run = api.resume(ckpt.resolve_run(resume), callbacks=cb.callbacks)
         _print_done(run)
         return
-    layers: list[dict[str, Any]] = []
-    if config is not None:
-        layers.append(load_yaml(config))
-    layers.append(parse_set_flags(set_))
-    flags: dict[str, Any] = {}
     if seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
-    for key, value in (("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
-                       ("k_schedule", k_schedule), ("time_budget", time_budget),
-                       ("seed", seed), ("device", device), ("precision", precision),
-                       ("run_dir", str(run_dir) if run_dir else None),
-                       ("runs_root", str(runs_root) if runs_root else None)):
-        if value is not None:
-            flags[key] = value
-    if env_kwargs:
-        flags["env_kwargs"] = _env_kwargs(env_kwargs)
-    layers.append(flags)
+    flags = {key: value for key, value in (
+        ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
+        ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
+        ("precision", precision), ("run_dir", str(run_dir) if run_dir else None),
+        ("runs_root", str(runs_root) if runs_root else None),
+        ("env_kwargs", _env_kwargs(env_kwargs) if env_kwargs else None)) if value is not None}
+    layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from ..envs import make_wrapped
@@ -123,14 +115,14 @@ def train(
         for i, (_, run_layers) in enumerate(runs):
             seed_cfg, _ = api.build_config(run_layers)
             console.print(f"[bold]seed {seed_cfg.seed}[/] ({i + 1}/{seeds})")
-            _train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet)
+            _train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet, trackers)
         ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
                             runs=[name for name, _ in runs], status="finished")
         ckpt.point_latest(group)
         console.print(f"[green]seed group[/]: {group} ({seeds} runs)")
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
-    _print_done(_train_one(api, ckpt, cfg, run_path, quiet))
+    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers))
 
 
 def _seed_group(ckpt, cfg, layers, flags, seeds: int):
@@ -167,18 +159,16 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
     console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
 
 
-def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool):
+def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str]):
     run_path.mkdir(parents=True, exist_ok=True)
     cfg.run_dir = str(run_path)
-    _state["run_dir"] = str(run_path)
     if not quiet:
         epochs = -(-max(1, cfg.total_steps // cfg.population) // cfg.epoch_steps)
         size = (f"a time budget of {cfg.time_budget} (epochs fitted after each one)" if cfg.time_budget
                 else f"{cfg.total_steps} steps = {epochs} epochs")
         console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {size} of {cfg.epoch_steps} "
                       f"steps x population {cfg.population} -> {run_path}")
-    cb = _callbacks(quiet)
-    with cb:
+    with _callbacks(quiet, trackers) as cb:
         return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
 
 
@@ -201,15 +191,16 @@ def _print_done(run) -> None:
 class _Display:
     """Rich live display: progress over steps with ETA and steps/s, a table row per epoch."""
 
-    def __init__(self, quiet: bool):
-        from ..trainer import Callbacks
+    def __init__(self, quiet: bool, trackers: list[str] = ()):
+        from ..callbacks import Callbacks, make_tracker
         self.quiet = quiet
         self.progress = None
         self.task = None
         self._t0 = None
         self._s0 = None
-        self.callbacks = Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch,
-                                   on_message=self.on_message)
+        self._header_done = False
+        self.callbacks = [Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch,
+                                    on_message=self.on_message), *(make_tracker(name) for name in trackers)]
 
     def __enter__(self):
         if not self.quiet:
@@ -245,10 +236,8 @@ class _Display:
 
     def on_epoch(self, rec: dict) -> None:
         """One row of a compact table per epoch: fitness and the best member's hparams."""
-        if _state.get("tensorboard"):
-            _tensorboard_log(rec)
         out = self.progress.console if self.progress is not None else console
-        if not getattr(self, "_header_done", False):
+        if not self._header_done:
             out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)[/]")
             out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(self._COLUMNS, self._WIDTHS)) + "[/]")
             self._header_done = True
@@ -266,32 +255,8 @@ class _Display:
         out.print(line)
 
 
-_writers: dict[str, Any] = {}
-
-
-def _tensorboard_log(rec: dict) -> None:
-    """Same metrics as metrics.jsonl, as TensorBoard scalars keyed by steps."""
-    from torch.utils.tensorboard import SummaryWriter
-    run_dir = _state["run_dir"]
-    w = _writers.get(run_dir) or _writers.setdefault(run_dir, SummaryWriter(str(Path(run_dir) / "tensorboard")))
-    step = rec["steps"]
-    for key in ("fitness/best", "fitness/median"):
-        if rec.get(key) is not None:
-            w.add_scalar(key, rec[key], step)
-    b = rec["best_member"]
-    for hp, v in rec["hparams"][b].items():
-        w.add_scalar(f"hparams/{hp}", v, step)  # the best member's
-    w.add_scalar("hparams/gamma", rec["gamma"][b], step)
-    for key in ("loss/critic", "loss/actor", "loss/sr", "alpha", "entropy"):  # population means
-        vals = [v for v in (rec.get(key) or []) if v is not None]
-        if vals:
-            w.add_scalar(key, sum(vals) / len(vals), step)
-    w.add_scalar("raw_steps", rec["raw_steps"], step)
-    w.flush()
-
-
-def _callbacks(quiet: bool) -> _Display:
-    return _Display(quiet)
+def _callbacks(quiet: bool, trackers: list[str] = ()) -> _Display:
+    return _Display(quiet, trackers)
 
 
 # ----------------------------------------------------------------------------- readers
