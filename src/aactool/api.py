@@ -122,6 +122,15 @@ class Policy:
             a = self.module(torch.as_tensor(np.asarray(obs, dtype=np.float32)), self.k if k is None else int(k))
         return a.numpy()
 
+    def next_k(self, obs, k: int | None = None):
+        """How many times to repeat the action for ``obs``: the policy's own choice for a
+        learned-k run, else the k it acts at."""
+        import numpy as np
+        import torch
+        with torch.no_grad():
+            return self.module.next_k(torch.as_tensor(np.asarray(obs, dtype=np.float32)),
+                                      self.k if k is None else int(k)).numpy()
+
     def __repr__(self) -> str:
         return f"Policy({self.card['label']} of {self.card['domain']}, k={self.k})"
 

@@ -1,21 +1,30 @@
-"""A deployable policy: the (ensemble of) actors as ONE self-contained TorchScript file.
+"""A deployable policy: the (ensemble of) actors as ONE self-contained file, in ONNX (the
+default: ONNX Runtime in C++, C#, Java, Python), ``torch.export`` (``.pt2``) or TorchScript.
 
-:class:`EnsemblePolicy` holds the stacked actor weights of the chosen members as buffers and
-maps a RAW env observation (``[obs_dim - 1]`` or ``[B, obs_dim - 1]``) and a persistence ``k``
-to the action in the env's own units:
+:class:`EnsemblePolicy` holds the stacked actor weights of the chosen members and maps a RAW
+env observation (``[obs_dim - 1]`` or ``[B, obs_dim - 1]``) and a persistence ``k`` to the
+action in the env's own units:
 
     x      = [k, *obs]                                   (the persistence-aware state)
     a_i    = tanh(mu_i(x))                               (member i's deterministic action)
     a      = mean_i a_i                                  (the ensemble action, in [-1, 1])
     action = low + (a + 1) / 2 * (high - low)            (env units, float64)
 
-The file loads with plain ``torch.jit.load`` - no aactool needed - and carries its model
-card (``model_card.json``) as an extra file. The caller repeats each action ``k`` times.
+A learned-k run's actors have one more action coordinate, which chooses the next k:
+``k_next = 1 + round((a_last + 1) / 2 * (k_max - 1))``; its exports also return ``k_next``.
+
+The ONNX and ``.pt2`` files take k as an explicit input: ``(obs [B, O] float32, k [B]
+float32) -> action [B, A] float64`` (and ``k_next [B] int64`` for learned k). Every format
+carries its model card inside (ONNX ``metadata_props['model_card']``, an extra file
+``model_card.json`` otherwise) and beside it (``.json``). The caller repeats each action k times.
 """
 from __future__ import annotations
 
 import io
 import json
+import logging
+import os
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -28,34 +37,46 @@ from torch import nn
 from . import checkpoint as ckpt
 from .checkpoint import TrainedPopulation, _num, load_population
 from .errors import AacWarning, UsageError
-from .population import MLPLayout, deterministic_action
+from .population import MLPLayout
 
 MODEL_CARD = "model_card.json"
+FORMATS = {"onnx": ".onnx", "pt2": ".pt2", "torchscript": ".pt"}
 
 
 class EnsemblePolicy(nn.Module):
-    """Mean deterministic action of ``N`` stacked actors, rescaled to the env's bounds."""
+    """Mean deterministic action of ``N`` stacked actors (any depth), rescaled to the env's bounds."""
 
     def __init__(self, actor: torch.Tensor, layout: MLPLayout, act_dim: int, low, high,
-                 k_tuned: int, k_max: int):
+                 k_tuned: int, k_max: int, learned_k: bool = False):
         super().__init__()
-        layers = layout.layers(actor.detach().to(torch.float32))
-        if len(layers) != 3:
-            raise ValueError(f"expected an actor with 2 hidden layers, got {len(layers) - 1}")
-        (w0, b0), (w1, b1), (w2, b2) = layers
-        self.register_buffer("w0", w0.clone().contiguous())
-        self.register_buffer("b0", b0.clone().contiguous())
-        self.register_buffer("w1", w1.clone().contiguous())
-        self.register_buffer("b1", b1.clone().contiguous())
-        self.register_buffer("w2", w2.clone().contiguous())
-        self.register_buffer("b2", b2.clone().contiguous())
-        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float64).reshape(act_dim).clone())
-        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float64).reshape(act_dim).clone())
-        self.members: int = int(w0.shape[0])
-        self.obs_dim: int = int(w0.shape[1]) - 1  # raw observation, without the k feature
-        self.act_dim: int = int(act_dim)
+        self.register_buffer("actor", actor.detach().to(torch.float32).clone().contiguous())  # [N, P]
+        self.sizes = [int(x) for x in layout.sizes]
+        self.members: int = int(actor.shape[0])
+        self.obs_dim: int = self.sizes[0] - 1  # raw observation, without the k feature
+        self.act_dim: int = int(act_dim)  # the policy's, with the k coordinate for learned k
+        self.learned_k: bool = bool(learned_k)
+        env_dim = self.act_dim - int(learned_k)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float64).reshape(env_dim).clone())
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float64).reshape(env_dim).clone())
+        self.env_act_dim: int = env_dim
         self.k_tuned: int = int(k_tuned)
         self.k_max: int = int(k_max)
+
+    def _mean_action(self, x: torch.Tensor) -> torch.Tensor:
+        """``x = [k, *obs]`` ``[B, obs_dim + 1]`` -> mean of tanh(mu_i(x)) ``[B, act_dim]``."""
+        N, B = self.members, x.shape[0]
+        h = x.unsqueeze(0).expand(N, B, self.sizes[0])
+        off, last = 0, len(self.sizes) - 2
+        for j in range(len(self.sizes) - 1):
+            i, o = self.sizes[j], self.sizes[j + 1]
+            w = self.actor[:, off:off + i * o].reshape(N, i, o)
+            off += i * o
+            b = self.actor[:, off:off + o].reshape(N, 1, o)
+            off += o
+            h = torch.baddbmm(b, h, w)
+            if j < last:
+                h = torch.relu(h)
+        return torch.tanh(h[:, :, :self.act_dim]).mean(0)
 
     def _k_column(self, k: Optional[Union[int, float, torch.Tensor]], batch: int) -> torch.Tensor:
         if k is None:
@@ -70,33 +91,65 @@ class EnsemblePolicy(nn.Module):
             raise ValueError("the persistence k must be >= 1")
         return kt.reshape(-1, 1).expand(batch, 1)
 
-    @torch.jit.export
-    def normalized_action(self, obs: torch.Tensor,
-                          k: Optional[Union[int, float, torch.Tensor]] = None) -> torch.Tensor:
-        """Ensemble action in the policy's own [-1, 1] units (float32)."""
-        single = obs.dim() == 1
+    def _state(self, obs: torch.Tensor, k: Optional[Union[int, float, torch.Tensor]]) -> torch.Tensor:
         x = obs.to(torch.float32)
-        if single:
+        if x.dim() == 1:
             x = x.unsqueeze(0)
         if x.dim() != 2 or x.shape[1] != self.obs_dim:
             raise ValueError("obs must have shape [obs_dim] or [B, obs_dim] (the raw env observation, "
                              "without k); see the model card for obs_dim")
-        B = x.shape[0]
-        x = torch.cat([self._k_column(k, B), x], dim=1)  # [B, obs_dim + 1]
-        h = x.unsqueeze(0).expand(self.members, B, self.obs_dim + 1)  # [N, B, in]
-        h = torch.relu(torch.baddbmm(self.b0, h, self.w0))
-        h = torch.relu(torch.baddbmm(self.b1, h, self.w1))
-        out = torch.baddbmm(self.b2, h, self.w2)  # [N, B, 2*act]
-        a = deterministic_action(out, self.act_dim).mean(0)  # [B, act]
-        if single:
-            a = a.squeeze(0)
-        return a
+        return torch.cat([self._k_column(k, x.shape[0]), x], dim=1)  # [B, obs_dim + 1]
+
+    def _to_env(self, a: torch.Tensor) -> torch.Tensor:
+        a = a[:, :self.env_act_dim].to(torch.float64).clamp(-1.0, 1.0)
+        return self.low + (a + 1.0) * 0.5 * (self.high - self.low)
+
+    def _next_k(self, a: torch.Tensor, k_col: torch.Tensor) -> torch.Tensor:
+        if not self.learned_k:
+            return k_col.reshape(-1).to(torch.int64)
+        c = a[:, self.act_dim - 1].clamp(-1.0, 1.0)
+        return (1.0 + torch.round((c + 1.0) * 0.5 * float(self.k_max - 1))).to(torch.int64)
+
+    @torch.jit.export
+    def normalized_action(self, obs: torch.Tensor,
+                          k: Optional[Union[int, float, torch.Tensor]] = None) -> torch.Tensor:
+        """Ensemble action in the policy's own [-1, 1] units (float32; env coordinates only)."""
+        a = self._mean_action(self._state(obs, k))[:, :self.env_act_dim]
+        return a.squeeze(0) if obs.dim() == 1 else a
+
+    @torch.jit.export
+    def next_k(self, obs: torch.Tensor, k: Optional[Union[int, float, torch.Tensor]] = None) -> torch.Tensor:
+        """The k to repeat the action for: the policy's choice (learned k) or the k given."""
+        x = self._state(obs, k)
+        out = self._next_k(self._mean_action(x), x[:, 0])
+        return out.squeeze(0) if obs.dim() == 1 else out
 
     def forward(self, obs: torch.Tensor,
                 k: Optional[Union[int, float, torch.Tensor]] = None) -> torch.Tensor:
         """Action in env units (float64); ``k`` defaults to the k the policy was tuned for."""
-        a = self.normalized_action(obs, k).to(torch.float64).clamp(-1.0, 1.0)
-        return self.low + (a + 1.0) * 0.5 * (self.high - self.low)
+        a = self._to_env(self._mean_action(self._state(obs, k)))
+        return a.squeeze(0) if obs.dim() == 1 else a
+
+
+class ExplicitK(nn.Module):
+    """The graph exported to ONNX and ``.pt2``: ``(obs [B, O] float32, k [B] float32) ->
+    action [B, A] float64`` (and ``k_next [B] int64`` for learned k), without optional inputs."""
+
+    def __init__(self, policy: EnsemblePolicy):
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, obs: torch.Tensor, k: torch.Tensor):
+        k_col = k.to(torch.float32).reshape(-1, 1)
+        a = self.policy._mean_action(torch.cat([k_col, obs.to(torch.float32)], dim=1))
+        action = self.policy._to_env(a)
+        if self.policy.learned_k:
+            return action, self.policy._next_k(a, k_col)
+        return action
+
+
+def _example(policy: EnsemblePolicy, batch: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.zeros(batch, policy.obs_dim), torch.full([batch], float(policy.k_tuned))
 
 
 def script(policy: EnsemblePolicy) -> torch.jit.ScriptModule:
@@ -105,8 +158,7 @@ def script(policy: EnsemblePolicy) -> torch.jit.ScriptModule:
         return torch.jit.script(policy)
 
 
-def save(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
-    """The TorchScript file's bytes, with the model card embedded as ``model_card.json``."""
+def _torchscript_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
     scripted = script(policy)
     buf = io.BytesIO()
     with warnings.catch_warnings():
@@ -115,12 +167,64 @@ def save(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
-def load(path) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
-    """Load an exported policy and its embedded model card (plain torch does the same)."""
+def _exported_program(policy: EnsemblePolicy):
+    batch = torch.export.Dim("batch", min=1)
+    return torch.export.export(ExplicitK(policy).eval(), _example(policy),
+                               dynamic_shapes={"obs": {0: batch}, "k": {0: batch}})
+
+
+def _pt2_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
+    buf = io.BytesIO()
+    torch.export.save(_exported_program(policy), buf, extra_files={MODEL_CARD: json.dumps(card, indent=2)})
+    return buf.getvalue()
+
+
+def _onnx_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
+    try:
+        import onnx
+        import onnxscript  # noqa: F401  (torch's ONNX exporter needs it)
+    except ImportError:
+        raise UsageError("--format onnx needs the onnx and onnxscript packages",
+                         "python -m pip install 'aactool[onnx]', or use --format pt2 / torchscript") from None
+    outputs = ["action", "k_next"] if policy.learned_k else ["action"]
+    quiet = logging.getLogger("torch.onnx")
+    level, quiet.level = quiet.level, logging.ERROR  # "torchvision is not installed" lines
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        path = os.path.join(tmp, "policy.onnx")
+        prog = torch.onnx.export(ExplicitK(policy).eval(), _example(policy), dynamo=True, verbose=False,
+                                 input_names=["obs", "k"], output_names=outputs,
+                                 dynamic_shapes={"obs": {0: "batch"}, "k": {0: "batch"}})
+        prog.save(path, external_data=False)
+        model = onnx.load(path)
+    quiet.setLevel(level)
+    onnx.helper.set_model_props(model, {"model_card": json.dumps(card), "producer": "aactool"})
+    onnx.checker.check_model(model)
+    return model.SerializeToString()
+
+
+def save(policy: EnsemblePolicy, card: dict[str, Any], format: str = "torchscript") -> bytes:
+    """The exported file's bytes in ``format`` (onnx, pt2, torchscript), the model card inside."""
+    return {"onnx": _onnx_bytes, "pt2": _pt2_bytes, "torchscript": _torchscript_bytes}[format](policy, card)
+
+
+def load(path) -> tuple[Any, dict[str, Any]]:
+    """Load an exported policy and its embedded model card: a TorchScript module, or the
+    ``.pt2`` program's module (``(obs, k)`` explicit), or for ONNX an onnxruntime session."""
+    path = str(path)
+    if path.endswith(".onnx"):
+        import onnxruntime as ort
+
+        sess = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+        return sess, json.loads(sess.get_modelmeta().custom_metadata_map.get("model_card", "{}"))
+    if path.endswith(".pt2"):
+        extra = {MODEL_CARD: ""}
+        prog = torch.export.load(path, extra_files=extra)
+        return prog.module(), json.loads(extra[MODEL_CARD] or "{}")
     extra = {MODEL_CARD: ""}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+        module = torch.jit.load(path, map_location="cpu", _extra_files=extra)
     raw = extra[MODEL_CARD]
     return module, json.loads(raw.decode() if isinstance(raw, bytes) else raw or "{}")
 
@@ -139,7 +243,8 @@ def build_policy(pop: TrainedPopulation, sel):
         env.close()
     k_tuned = pop.own_k(sel.k_member)
     idx = torch.as_tensor(sel.members, dtype=torch.long)
-    policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max)
+    policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
+                            learned_k=pop.learned_k)
     policy.eval()
     bound = lambda xs: [_num(x) for x in xs]  # noqa: E731  (null = unbounded)
     card = {
@@ -152,23 +257,52 @@ def build_policy(pop: TrainedPopulation, sel):
         "observation": {"dim": pop.obs_dim - 1, "low": bound(obs_low), "high": bound(obs_high),
                         "note": "the raw env observation; the policy prepends k itself (network input [k, *obs])"},
         "persistence": {"argument": "k (int, float or tensor of one k per row; default k_tuned)",
-                        "trained_range": [1, pop.k_max],
-                        "meaning": "repeat each returned action k times in the env"},
-        "action": {"dim": pop.act_dim, "low": bound(low), "high": bound(high), "units": "env", "dtype": "float64",
+                        "trained_range": [1, pop.k_max], "learned": pop.learned_k,
+                        "meaning": "repeat each returned action k times in the env" if not pop.learned_k else
+                                   "the policy chooses k: repeat the action k_next times, and pass k_next as the "
+                                   "next decision's k"},
+        "action": {"dim": pop.act_dim - int(pop.learned_k), "low": bound(low), "high": bound(high), "units": "env",
+                   "dtype": "float64",
                    "how": "mean over members of tanh(mu_i([k, *obs])) in [-1, 1], rescaled to [low, high]"},
         "fitness": {str(i): _num(pop.fitness[i]) for i in sel.members},
         "hparams": [pop.member_card(i) for i in sel.members],
-        "usage": "import torch; policy = torch.jit.load(PATH); action = policy(obs, k)  "
-                 "# obs: [obs_dim] or [B, obs_dim]; repeat action k times; "
-                 "policy.normalized_action(obs, k) gives [-1, 1] units",
     }
     return policy, card
 
 
+_USAGE = {
+    "onnx": "import onnxruntime as ort; s = ort.InferenceSession(PATH); "
+            "outs = s.run(None, {'obs': obs.astype('float32'), 'k': k.astype('float32')})  "
+            "# obs [B, obs_dim], k [B] -> action [B, act_dim] float64 (and k_next [B] int64 for learned k); "
+            "card: s.get_modelmeta().custom_metadata_map['model_card']",
+    "pt2": "import torch; policy = torch.export.load(PATH).module(); outs = policy(obs, k)  "
+           "# obs [B, obs_dim] float32, k [B] float32 -> action [B, act_dim] float64 (and k_next for learned k)",
+    "torchscript": "import torch; policy = torch.jit.load(PATH); action = policy(obs, k)  "
+                   "# obs: [obs_dim] or [B, obs_dim]; repeat action k times; policy.next_k(obs, k) gives the k "
+                   "to repeat it (the policy's choice for learned k); policy.normalized_action(obs, k): [-1, 1]",
+}
+
+
+def resolve_format(out: Path, format: str | None) -> str:
+    """The export format: ``format``, else the one ``out``'s suffix names, else onnx."""
+    by_suffix = {v: k for k, v in FORMATS.items()} | {".ts": "torchscript", ".torchscript": "torchscript"}
+    if format is None:
+        return by_suffix.get(out.suffix.lower(), "onnx")
+    if format not in FORMATS:
+        raise UsageError(f"unknown --format {format!r}", f"use one of: {', '.join(FORMATS)}")
+    if out.suffix.lower() in by_suffix and by_suffix[out.suffix.lower()] != format:
+        raise UsageError(f"--out {str(out)!r} has the suffix of {by_suffix[out.suffix.lower()]}, not of "
+                         f"--format {format}", f"name it e.g. policy{FORMATS[format]}")
+    return format
+
+
 def export_policy(out: str | Path, run: str | Path | None = None, top: int | None = None,
-                  member: int | None = None, pop: TrainedPopulation | None = None) -> dict[str, Any]:
-    """Write the TorchScript policy to ``out`` and the model card to ``out`` with ``.json``."""
+                  member: int | None = None, pop: TrainedPopulation | None = None,
+                  format: str | None = None) -> dict[str, Any]:
+    """Write the policy to ``out`` (``format``: onnx, pt2 or torchscript; default by ``out``'s
+    suffix, else onnx) and the model card to ``out`` with ``.json``."""
     out = Path(out)
+    format = resolve_format(out, format)
     if out.suffix.lower() == ".json":
         raise UsageError(f"--out {str(out)!r} ends in .json, the model card's suffix",
                          "name the policy file e.g. policy.pt (the card goes to policy.json)")
@@ -177,9 +311,6 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
     if not out.parent.exists():
         raise UsageError(f"the directory of --out {str(out)!r} does not exist", "create it first")
     pop = pop or load_population(run)
-    if pop.learned_k:
-        raise UsageError(f"run {pop.path} learned its persistence as an action; exporting such a policy is not "
-                         "supported yet", "evaluate it with `aac eval`")
     if member is not None and top is not None:
         raise UsageError("--member and --top exclude each other",
                          "use --member i for one member, or --top N for the N fittest")
@@ -190,9 +321,9 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
                       stacklevel=2)
     policy, card = build_policy(pop, sel)
     card_path = out.with_suffix(".json")
-    card["file"] = out.name
-    data = save(policy, card)
+    card["file"], card["export_format"], card["usage"] = out.name, format, _USAGE[format]
+    data = save(policy, card, format)
     ckpt.atomic_write_bytes(out, data)
     ckpt.atomic_write_text(card_path, json.dumps(card, indent=2, allow_nan=False))
     return {"policy_file": str(out), "model_card": str(card_path), "bytes": len(data), "card": card,
-            "dropped_members": sel.dropped}
+            "dropped_members": sel.dropped, "format": format}

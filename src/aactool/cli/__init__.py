@@ -300,13 +300,17 @@ def sweep_k(
 @app.command()
 def ensemble(
     run: Optional[Path] = typer.Argument(None, help=_RUN_HELP),
-    out: Path = typer.Option(Path("policy.pt"), "--out", "-o", help="Output file (TorchScript; loads with plain torch)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file (default policy.onnx, .pt2 or .pt by --format)."),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="onnx (ONNX Runtime; needs aactool[onnx]), pt2 (torch.export) or torchscript; default: by --out's suffix, else onnx."),
     top: Optional[int] = typer.Option(None, "--top", help="Ensemble only the N fittest members."),
     member: Optional[int] = typer.Option(None, "--member", help="Export a single member instead."),
 ):
-    """Export the ensemble as a self-contained TorchScript file plus a JSON model card."""
+    """Export the ensemble as one self-contained file ((obs, k) -> action in env units) plus a JSON model card."""
+    from ..export import FORMATS
     from .readers import cmd_ensemble
-    cmd_ensemble(run, out, top, member, console)
+    if out is None:
+        out = Path("policy" + FORMATS.get(format or "onnx", ".onnx"))
+    cmd_ensemble(run, out, top, member, console, format)
 
 
 # ----------------------------------------------------------------------------- domains

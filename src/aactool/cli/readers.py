@@ -180,16 +180,15 @@ def _print_sweep(console, res: dict[str, Any]) -> None:
         console.print(mt)
 
 
-def cmd_ensemble(run, out, top, member, console) -> None:
+def cmd_ensemble(run, out, top, member, console, format=None) -> None:
     from ..export import export_policy
     with shown_warnings():
-        res = export_policy(out, run=run, top=top, member=member)
+        res = export_policy(out, run=run, top=top, member=member, format=format)
     card = res["card"]
     what = (f"member {card['members'][0]}" if card["policy"] == "member"
             else f"{card['label']} (members {', '.join(map(str, card['members']))})")
-    console.print(f"wrote {res['policy_file']} (TorchScript, {what}, {res['bytes'] / 1e6:.2f} MB) "
+    console.print(f"wrote {res['policy_file']} ({res['format']}, {what}, {res['bytes'] / 1e6:.2f} MB) "
                   f"and its model card {res['model_card']}", soft_wrap=True)
-    console.print(f"use: policy = torch.jit.load({res['policy_file']!r}); action = policy(obs, k={card['k_tuned']})"
-                  f"  # raw obs [{card['observation']['dim']}] or [B, {card['observation']['dim']}] -> action in "
-                  f"env units [{card['action']['dim']}]; repeat it k times (tuned k={card['k_tuned']})",
-                  soft_wrap=True)
+    k_note = ("the policy chooses k: repeat each action k_next times" if card["persistence"]["learned"]
+              else f"repeat each action k times (tuned k={card['k_tuned']})")
+    console.print(f"use: {card['usage'].replace('PATH', repr(res['policy_file']))}; {k_note}", soft_wrap=True)
