@@ -13,6 +13,9 @@ install:
 	# upstream reference packages, used only by the conformance tests
 	$(PIP) install scipy pandas networkx matplotlib
 	$(PIP) install --no-deps or-gym==0.5.0 industrial-benchmark-python==2.0 gym==0.26.2 cloudpickle gym-notices
+	# Debian's Chromium for the HTML report's browser test (skipped where it cannot be installed)
+	-command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
 test:
 	$(PYTHON) -m pytest -q

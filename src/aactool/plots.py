@@ -251,6 +251,42 @@ def sweep_plot(sweep: dict[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
+def lineage_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "") -> Path:
+    """Who copied whom: a river of member slots over epochs, coloured by founding member. A
+    slot replaced by selection at an epoch's end continues from its source's line (a diagonal)."""
+    fig = _figure(figsize=(8, 4.5))
+    ax = fig.subplots()
+    P = max(len(r["fitness"]) for r in metrics)
+    cmap = _colormap(P)
+    founder = list(range(P))
+    for j, rec in enumerate(metrics):
+        x0, x1 = j, j + 1  # epoch j + 1 runs from x0 to x1; its copies happen at x1
+        for i in range(P):
+            ax.plot([x0, x1], [i, i], color=cmap(founder[i]), linewidth=2.2, solid_capstyle="butt")
+        copies = {c["dst"]: c["src"] for c in rec.get("lineage", [])}
+        if j + 1 < len(metrics):
+            for dst, src in copies.items():
+                ax.plot([x1, x1 + 0.35], [src, dst], color=cmap(founder[src]), linewidth=1.2, alpha=0.9)
+        founder = [founder[copies[i]] if i in copies else founder[i] for i in range(P)]
+        best = rec.get("best_member")
+        if best is not None:
+            ax.plot([x1], [best], marker="*", color="black", markersize=7, zorder=3,
+                    label="best member" if j == 0 else None)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("member slot")
+    ax.set_yticks(range(P) if P <= 20 else range(0, P, max(1, P // 10)))
+    ax.set_title(title or "lineage: slots coloured by founding member, copies as diagonals")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.2, axis="x")
+    return _save(fig, path)
+
+
+def _colormap(n: int):
+    from matplotlib import colormaps
+    base = colormaps["tab20" if n > 10 else "tab10"]
+    return lambda i: base(i % base.N)
+
+
 def run_plots(run_dir) -> list[Path]:
     """The training plots of a run directory, written into it (needs matplotlib)."""
     from . import checkpoint as ckpt

@@ -313,6 +313,22 @@ def ensemble(
     cmd_ensemble(run, out, top, member, console, format)
 
 
+@app.command()
+def report(
+    run: Optional[Path] = typer.Argument(None, help=_RUN_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="HTML file to write (default RUN/report.html)."),
+    episodes: int = typer.Option(5, "--episodes", help="Episodes per policy and k for the sweep and the evaluation."),
+    seed: int = typer.Option(12345, "--seed", help="First evaluation seed."),
+    no_eval: bool = typer.Option(False, "--no-eval", help="Leave out the sweep over k and the evaluation (no episodes run)."),
+):
+    """One self-contained HTML report of a run: config, curves, hparams, lineage, sweep-k, ensemble."""
+    from ..report import build_report
+    from .readers import shown_warnings
+    with shown_warnings():
+        path = build_report(run, out, episodes=episodes, seed=seed, evaluate=not no_eval)
+    console.print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB); open it in a browser")
+
+
 # ----------------------------------------------------------------------------- domains
 @domains_app.callback()
 def domains_list(ctx: typer.Context):

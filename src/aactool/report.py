@@ -1,0 +1,139 @@
+"""``aac report RUN``: one self-contained HTML file (no server, no scripts, images inlined) with
+the run's config and wall time, fitness curves, the population's hyperparameters, the lineage,
+the sweep over k and the ensemble's evaluation."""
+from __future__ import annotations
+
+import base64
+import html
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from . import checkpoint as ckpt
+from . import plots
+from .errors import AacWarning, RunDirError
+
+_CSS = """
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 2rem auto; max-width: 1000px;
+       color: #222; line-height: 1.45; padding: 0 1rem; }
+h1 { font-size: 1.6rem; margin-bottom: .2rem; } h2 { border-bottom: 1px solid #ddd; padding-bottom: .2rem; }
+.sub { color: #666; margin-top: 0; } figure { margin: 1rem 0; } figure img { max-width: 100%; }
+figcaption { color: #555; font-size: .9rem; }
+table { border-collapse: collapse; margin: .5rem 0 1rem; font-size: .9rem; }
+th, td { border: 1px solid #ddd; padding: .25rem .6rem; text-align: right; }
+th { background: #f5f5f5; } td.l, th.l { text-align: left; }
+.cols { columns: 2; column-gap: 2rem; } .cols table { break-inside: avoid; }
+.note { background: #fff8e1; border-left: 4px solid #f0b400; padding: .4rem .8rem; }
+"""
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def _table(header: list[str] | None, rows: list[list[Any]], left: int = 1) -> str:
+    th = "".join(f'<th class="{"l" if j < left else ""}">{html.escape(h)}</th>' for j, h in enumerate(header or []))
+    body = "".join("<tr>" + "".join(f'<td class="{"l" if j < left else ""}">{_fmt(c)}</td>' for j, c in enumerate(r))
+                   + "</tr>" for r in rows)
+    head = f"<thead><tr>{th}</tr></thead>" if header else ""
+    return f"<table>{head}<tbody>{body}</tbody></table>"
+
+
+def _figure(make: Callable[[Path], Path], caption: str, tmp: Path, name: str) -> str:
+    path = make(tmp / f"{name}.png")
+    data = base64.b64encode(path.read_bytes()).decode()
+    return (f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _config_section(run_dir: Path, metrics: list[dict[str, Any]]) -> str:
+    from .callbacks import flat_config
+    cfg = yaml.safe_load((run_dir / ckpt.CONFIG).read_text()) or {}
+    info = ckpt.read_run_json(run_dir)
+    last = metrics[-1]
+    wall = last.get("wall_time", 0.0)
+    facts = [["domain", cfg.get("domain")], ["algorithm", cfg.get("algo")], ["status", info.get("status")],
+             ["epochs", last["epoch"]], ["steps (population)", last["steps"]], ["raw env steps", last["raw_steps"]],
+             ["wall time of the epochs", f"{wall / 60:.1f} min ({wall:.0f} s)"],
+             ["population", cfg.get("population")], ["seed", cfg.get("seed")]]
+    rows = [[k, v] for k, v in flat_config(cfg).items()]
+    half = (len(rows) + 1) // 2
+    return ("<h2>Run</h2>" + _table(None, facts, left=2)
+            + "<h2>Config</h2><div class='cols'>" + _table(["key", "value"], rows[:half], left=2)
+            + _table(["key", "value"], rows[half:], left=2) + "</div>")
+
+
+def _evaluation_section(pop, episodes: int, seed: int) -> str:
+    from .evaluation import evaluate
+    rows = []
+    for label, kwargs in (("best member", {"member": "best"}), ("ensemble", {"member": None, "ensemble": True})):
+        r = evaluate(pop=pop, episodes=episodes, seed=seed, **kwargs)
+        rows.append([f"{label}: {r['label']}", r["k"], r["mean"], r["std"], r["min"], r["max"], r["episodes"]])
+    return ("<h2>Evaluation</h2><p>Deterministic policies at their tuned k, on seeds "
+            f"{seed}..{seed + episodes - 1} (env units).</p>"
+            + _table(["policy", "k", "mean", "std", "min", "max", "episodes"], rows))
+
+
+def _sweep_section(pop, episodes: int, seed: int, tmp: Path) -> str:
+    from .evaluation import sweep_k
+    if pop.learned_k:
+        return "<h2>Return vs k</h2><p class='note'>This run learned its persistence as an action; it has no sweep over k.</p>"
+    sweep = sweep_k(pop=pop, episodes=episodes, seed=seed)
+    ks = sweep["k_range"]
+    rows = []
+    for p in sweep["policies"]:
+        for misleading in (False, True):
+            res = {r["k"]: r for r in p["results"] if r["misleading"] == misleading}
+            rows.append([p["label"] + (" (state shows k=1)" if misleading else "")]
+                        + [f"{res[k]['mean']:.4g} ± {res[k]['std']:.2g}" for k in ks])
+    return ("<h2>Return vs k</h2><p>Mean ± std over "
+            f"{episodes} episodes; a misleading row repeats each action k times while the state shows k=1.</p>"
+            + _table(["policy"] + [f"k={k}" for k in ks], rows)
+            + _figure(lambda p: plots.sweep_plot(sweep, p), "return vs k (dashed: misleading k)", tmp, "sweep"))
+
+
+def build_report(run: str | Path | None = None, out: str | Path | None = None, episodes: int = 5,
+                 seed: int = 12345, evaluate: bool = True) -> Path:
+    """Write the run's HTML report (default ``RUN/report.html``) and return its path.
+    ``evaluate=False`` leaves out the two sections that run episodes (sweep-k, evaluation)."""
+    from .evaluation import _check_int, _check_seed
+    _check_int(episodes, "--episodes")
+    _check_seed(seed)
+    plots.require_matplotlib()
+    pop = ckpt.load_population(run)
+    metrics = ckpt.read_metrics(pop.path)
+    if not metrics:
+        raise RunDirError(f"run {pop.path} has no metrics yet", "train at least one epoch first")
+    out = Path(out) if out is not None else pop.path / "report.html"
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp_name, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AacWarning)
+        tmp = Path(tmp_name)
+        parts = [_config_section(pop.path, metrics),
+                 "<h2>Fitness</h2>" + _figure(lambda p: plots.fitness_plot(metrics, p), "every member's fitness "
+                                              "per epoch, with the best and the median", tmp, "fitness"),
+                 "<h2>Hyperparameters</h2>"
+                 + _figure(lambda p: plots.best_hparams_plot(metrics, p, pop.act_dim), "the best member's "
+                           "hyperparameters per epoch (dashed: SAC defaults)", tmp, "best_hparams")
+                 + _figure(lambda p: plots.population_hparams_plot(metrics, p, pop.act_dim), "the population's "
+                           "hyperparameters per epoch", tmp, "population_hparams"),
+                 "<h2>Lineage</h2>" + _figure(lambda p: plots.lineage_plot(metrics, p), "member slots coloured by "
+                                              "founding member; a diagonal is a copy at selection", tmp, "lineage")]
+        if evaluate:
+            parts += [_sweep_section(pop, episodes, seed, tmp), _evaluation_section(pop, episodes, seed)]
+    notes = "".join(f"<p class='note'>{html.escape(str(w.message))}</p>" for w in caught
+                    if issubclass(w.category, AacWarning))
+    title = f"aactool report: {pop.domain_name}"
+    doc = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+           f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"
+           f"<p class='sub'>{html.escape(str(pop.path))} · epoch {pop.epoch} · made "
+           f"{time.strftime('%Y-%m-%d %H:%M')} in {time.monotonic() - t0:.0f} s</p>{notes}{''.join(parts)}"
+           "</body></html>")
+    ckpt.atomic_write_text(out, doc)
+    return out

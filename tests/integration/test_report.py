@@ -1,0 +1,71 @@
+"""``aac report``: one self-contained HTML file, rendered in a real headless Chromium (Debian's
+package; ``make install`` installs it where apt-get runs as root)."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import aactool
+from aactool.report import build_report
+
+TINY = {
+    "domain": "gym:Pendulum-v1", "population": 4, "total_steps": 4 * 80, "epoch_steps": 20,
+    "warmup_steps": 60, "hidden": 24, "eval_episodes": 1, "batch_size": 32, "k_max": 3, "elite_fraction": 0.25,
+    "search_space": {"c": {"max": 2}, "a": {"max": 2}}, "device": "cpu", "seed": 5,
+}
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("report")
+    run = aactool.train({**TINY, "run_dir": str(root / "run")})
+    return build_report(run.path, episodes=1)
+
+
+def test_report_is_self_contained_with_every_section(report):
+    text = report.read_text()
+    for section in ("Run", "Config", "Fitness", "Hyperparameters", "Lineage", "Return vs k", "Evaluation"):
+        assert f"<h2>{section}</h2>" in text
+    imgs = re.findall(r'<img [^>]*src="([^"]+)"', text)
+    assert len(imgs) == 5 and all(src.startswith("data:image/png;base64,") for src in imgs)
+    assert "<script" not in text and "http://" not in text and "https://" not in text  # no server, no network
+    assert "ensemble of 4" in text and "k=3" in text  # the evaluation and the sweep's table
+
+
+def test_report_without_evaluation_runs_no_episodes(report, tmp_path):
+    out = build_report(report.parent, out=tmp_path / "r.html", evaluate=False)
+    text = out.read_text()
+    assert "<h2>Lineage</h2>" in text and "<h2>Evaluation</h2>" not in text
+
+
+def _chromium(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([CHROMIUM, *_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr",
+                           "--log-level=0", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (make install adds it as root)")
+def test_report_renders_in_headless_chromium(report, tmp_path):
+    # every figure decodes (naturalWidth > 0): a copy of the page with a probe script, read back from the DOM
+    probe = tmp_path / "probe.html"
+    probe.write_text(report.read_text().replace(
+        "</body>", "<script>addEventListener('load', () => document.body.setAttribute('data-imgs', "
+                   "[...document.images].map(i => i.naturalWidth).join(',')))</script></body>"))
+    dom = _chromium(tmp_path, "--dump-dom", probe.as_uri())
+    widths = [int(w) for w in re.search(r'data-imgs="([^"]*)"', dom.stdout).group(1).split(",")]
+    assert len(widths) == 5 and min(widths) > 300
+    # the page itself: a screenshot, and no console message of any kind (errors included)
+    shot = tmp_path / "shot.png"
+    res = _chromium(tmp_path, "--window-size=1100,3000", "--hide-scrollbars", f"--screenshot={shot}", report.as_uri())
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "CONSOLE" not in res.stderr and "Uncaught" not in res.stderr
+    from matplotlib.image import imread
+    pixels = imread(shot)
+    assert pixels.shape[:2] == (3000, 1100)
+    assert pixels.std() > 0.05  # not a blank page: text, tables and plots
