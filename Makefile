@@ -6,16 +6,18 @@ PIP = $(PYTHON) -m pip
 
 install:
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e ".[dev,ray,tensorboard,wandb,mlflow,onnx]"
+	$(PIP) install -e ".[dev,ray,tensorboard,wandb,mlflow,onnx,video]"
 	# the versions the DMC plugin was tested with (the plugin itself allows newer)
 	$(PIP) install dm-control==1.0.52 mujoco==4.0.1
 	$(PIP) install -e domains/aac-orgym -e domains/aac-industrial-benchmark -e domains/aac-dmc
 	# upstream reference packages, used only by the conformance tests
 	$(PIP) install scipy pandas networkx matplotlib
 	$(PIP) install --no-deps or-gym==0.5.0 industrial-benchmark-python==2.0 gym==0.26.2 cloudpickle gym-notices
-	# Debian's Chromium for the HTML report's browser test (skipped where it cannot be installed)
-	-command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+	# Debian's Chromium (the HTML report's browser test) and Mesa's EGL (offscreen MuJoCo for
+	# `aac eval --video`); their tests are skipped where these cannot be installed
+	-{ command -v chromium && ldconfig -p | grep -q libEGL_mesa; } >/dev/null || \
+		{ [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium libegl1 libegl-mesa0 >/dev/null; }
 
 test:
 	$(PYTHON) -m pytest -q

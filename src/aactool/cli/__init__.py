@@ -276,10 +276,13 @@ def eval_(
     json_out: bool = typer.Option(False, "--json", help="Machine-readable output."),
     plots: bool = typer.Option(False, "--plots", help="Also write the training plots into the run directory."),
     trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every decision (state, action in env units, reward, the env's info such as orders and lost sales) to this CSV file."),
+    video: Optional[Path] = typer.Option(None, "--video", help="Also render episodes to MP4 files in this directory (DMC: offscreen EGL/OSMesa; needs aactool[video])."),
+    video_episodes: int = typer.Option(1, "--video-episodes", help="How many of the seeded episodes --video renders."),
 ):
     """Evaluate one member or the ensemble of a trained run."""
     from .readers import cmd_eval
-    cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory)
+    cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory,
+             video=video, video_episodes=video_episodes)
 
 
 @app.command("sweep-k")

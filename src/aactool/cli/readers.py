@@ -64,11 +64,20 @@ def _status_note(console, res: dict[str, Any]) -> None:
 
 
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
-             trajectory=None) -> None:
+             trajectory=None, video=None, video_episodes=1) -> None:
     from ..evaluation import evaluate, evaluate_seed_group
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
+    if video is not None and (group is not None or misleading_k is not None):
+        raise UsageError("--video renders one run's policy at its true k",
+                         "pass a single run (not a seed group) and drop --misleading-k")
+    if video is not None:
+        from ..video import record_video
+        vid = record_video(video, run=run, member=member, ensemble=ensemble, top=top, k=k,
+                           episodes=video_episodes, seed=seed)
+        console.print(f"wrote {len(vid['videos'])} video(s) of {vid['label']} at k={vid['k']} ({vid['fps']} fps): "
+                      + ", ".join(vid["videos"]), soft_wrap=True)
     if group is not None:
         with shown_warnings():
             res = evaluate_seed_group(group, **args)

@@ -44,14 +44,15 @@ class _DropKnownNoise(logging.Filter):
 _noise_filter = _DropKnownNoise()
 
 
-def _suite() -> Any:
-    """Import ``dm_control.suite`` once, with rendering off unless the user chose a backend."""
+def _suite(render: bool = False) -> Any:
+    """Import ``dm_control.suite`` once, with rendering off unless the user chose a backend
+    (or the first env built asks for frames: then headless EGL)."""
     global _suite_module
     if _suite_module is None:
-        # Rendering is not needed. "disable" never touches OpenGL (no GLFW/DISPLAY warning, no
-        # failure where EGL/OSMesa are missing). Set only here, not at plugin load, so that
+        # Training needs no rendering. "disable" never touches OpenGL (no GLFW/DISPLAY warning,
+        # no failure where EGL/OSMesa are missing). Set only here, not at plugin load, so that
         # merely listing domains never changes rendering for other MuJoCo users.
-        os.environ.setdefault("MUJOCO_GL", "disable")
+        os.environ.setdefault("MUJOCO_GL", "egl" if render else "disable")
         try:
             from dm_control import suite
         except ImportError as exc:
@@ -125,13 +126,17 @@ def _seed_words(seed: int) -> int | list[int]:
 class DMCEnv(gym.Env):
     """One dm_control suite task as a ``gymnasium.Env`` (see the module docstring)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"]}
 
     def __init__(self, domain_name: str, task_name: str, *,
                  task_kwargs: dict[str, Any] | None = None,
                  environment_kwargs: dict[str, Any] | None = None,
-                 visualize_reward: bool = False):
-        suite = _suite()
+                 visualize_reward: bool = False, render_mode: str | None = None,
+                 render_size: tuple[int, int] = (240, 320), camera_id: int = 0):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' (or None)")
+        suite = _suite(render=render_mode is not None)
+        self.render_mode, self.render_size, self.camera_id = render_mode, tuple(render_size), int(camera_id)
         self.domain_name, self.task_name = _check_task(domain_name, task_name)
         if (self.domain_name, self.task_name) in _NEEDS_GL and _rendering_disabled():
             raise ValueError(
@@ -165,6 +170,7 @@ class DMCEnv(gym.Env):
         self.action_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32),
                                            dtype=np.float32)
         self._act_low, self._act_high = low.copy(), high.copy()
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
         self._obs_buf = np.empty(start, np.float32)
         self._needs_reset = True
 
@@ -220,6 +226,22 @@ class DMCEnv(gym.Env):
             else:
                 truncated = True
         return self._flatten(ts.observation), reward, terminated, truncated, {"discount": discount}
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: the camera's frame ``[H, W, 3]`` uint8 (MuJoCo's offscreen renderer)."""
+        if self.render_mode is None:
+            return None
+        if _rendering_disabled():
+            raise RuntimeError(f"dmc {self.domain_name}/{self.task_name}: rendering is off "
+                               f"(MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}); " + _GL_HINT)
+        h, w = self.render_size
+        try:
+            return self._env.physics.render(height=h, width=w, camera_id=self.camera_id)
+        except Exception as exc:  # noqa: BLE001  (no GL context: EGL/OSMesa missing)
+            raise RuntimeError(f"dmc {self.domain_name}/{self.task_name}: offscreen rendering failed "
+                               f"with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} ({type(exc).__name__}: {exc}); "
+                               "install Debian's libegl1 and libegl-mesa0 (EGL) or libosmesa6 (OSMesa), "
+                               "then " + _GL_HINT) from exc
 
     def close(self) -> None:
         env = getattr(self, "_env", None)
