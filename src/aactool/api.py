@@ -98,7 +98,13 @@ def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) ->
             raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
                               "resume a run with its own config")
         ckpt.write_run_json(run_dir, status="running")
-    trainer = Trainer(cfg, domain, run_dir, callbacks)
+    if int(cfg.ray.get("shards", 1)) > 1:  # one population over several Ray actors
+        from . import ray_grid
+        from .sharded import ShardedTrainer
+        ray_grid.init(cfg.ray.get("address"))
+        trainer = ShardedTrainer(cfg, domain, run_dir, callbacks)
+    else:
+        trainer = Trainer(cfg, domain, run_dir, callbacks)
     trainer.run(resume=resume)
     return Run(run_dir)
 

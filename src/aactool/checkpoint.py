@@ -206,10 +206,14 @@ class TrainerState:
     """With a time budget: the epoch count fitted to it (updated after every epoch)."""
 
 
-def trainer_state(t) -> dict[str, Any]:
-    """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`)."""
+_OWN = object()
+
+
+def trainer_state(t, learner=None, buffer=None, streams=None, envs=_OWN) -> dict[str, Any]:
+    """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`; a sharded
+    trainer passes the member state it gathered from its shards)."""
     s = t.state
-    envs = t.collector.snapshot()
+    envs = t.collector.snapshot() if envs is _OWN else envs
     if envs is None and not getattr(t, "_warned_snapshot", False):
         t._warned_snapshot = True
         t._message(f"domain {t.domain.name!r}: its envs cannot be pickled; a resumed run "
@@ -219,8 +223,9 @@ def trainer_state(t) -> dict[str, Any]:
         "obs_dim": t.obs_dim, "act_dim": t.act_dim, "k_max": t.cfg.k_max, "population": t.M,
         "epoch": s.epoch, "epoch_step": s.epoch_step, "steps": s.steps,  # where the run stands, at a glance
         "state": dataclasses.asdict(s),
-        "learner": t.learner.state_dict(), "buffer": t.buffer.state_dict(),
-        "rng": t.rng.bit_generator.state, "torch_gen": t.torch_gen.get_state(),
+        "learner": learner if learner is not None else t.learner.state_dict(),
+        "buffer": buffer if buffer is not None else t.buffer.state_dict(),
+        "rng": t.rng.bit_generator.state, "streams": streams if streams is not None else t.streams.state_dict(),
         **({"envs": envs} if envs is not None else {}),
     }
 
@@ -239,16 +244,12 @@ def load_trainer(t, st: dict[str, Any]) -> None:
             setattr(t.state, key, value)
     if "diverged" in st and "state" not in st:
         t.state.diverged = [bool(d) for d in st["diverged"]]
-    t.learner.load_state_dict(st["learner"])
-    t.buffer.load_state_dict(st["buffer"])
+    if "streams" not in st:
+        raise RunDirError("checkpoint is from aactool before per-member random streams; it cannot resume exactly",
+                          "train it again, or finish it with the aactool version that started it")
     t.rng.bit_generator.state = st["rng"]
-    t.torch_gen.set_state(st["torch_gen"])
-    if "envs" in st:
-        t.collector.restore(st["envs"])
-    else:  # no env state (an unpicklable env, or a 0.1 checkpoint): restart the episodes, seeded
-        t.collector.set_k([int(h["k"]) for h in t.state.hparams])
-        for i in range(t.M):
-            t.collector.reset(i, t._seed())
+    # no env state (an unpicklable env, or a 0.1 checkpoint): the episodes restart, seeded
+    t.load_members(st["learner"], st["buffer"], st["streams"], st.get("envs"))
 
 
 def save_final(t, epoch: int) -> None:

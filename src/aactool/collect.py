@@ -86,10 +86,10 @@ class Collector:
                            _KEEP)
         return obs, rew, term, trunc, info
 
-    def step(self, actions: np.ndarray, where: str, reset_seed: Callable[[], int],
+    def step(self, actions: np.ndarray, where: str, reset_seed: Callable[[int], int],
              members: int | None = None):
-        """Members ``0..members-1`` (default all) act once; ended episodes are reset with seeds
-        from ``reset_seed``. Returns the transitions ``(obs, action, rewards, n_steps,
+        """Members ``0..members-1`` (default all) act once; member i's ended episode is reset
+        with the seed ``reset_seed(i)``. Returns the transitions ``(obs, action, rewards, n_steps,
         terminated, next_obs)`` and the raw simulator steps they took."""
         M = self.members if members is None else members
         next_obs = self.obs[:M].copy()
@@ -105,7 +105,7 @@ class Collector:
         transitions = (self.obs[:M].copy(), actions[:M], rewards, n, term, next_obs)
         self.obs[:M] = next_obs
         for i in done:
-            self.reset(i, reset_seed())
+            self.reset(i, reset_seed(i))
         return transitions, int(n.sum())
 
     # -- state -------------------------------------------------------------------------
@@ -129,6 +129,38 @@ class Collector:
         self.k_chosen[:] = data["k_chosen"]
         self.k_decisions[:] = data["k_decisions"]
 
+    def reset_k_stats(self) -> None:
+        self.k_chosen[:] = 0
+        self.k_decisions[:] = 0
+
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+@torch.no_grad()
+def policy_actions(learner, obs: np.ndarray, streams) -> tuple[np.ndarray, np.ndarray]:
+    """Every member's exploration action for its state ``obs [M, O]`` (noise from its own
+    stream), and which members' actions were non-finite: those act uniformly at random (from
+    their streams), so a diverged member does not poison the shared buffer until replaced."""
+    o = torch.as_tensor(obs, device=learner.device).unsqueeze(1)  # [M, 1, O]
+    eps = streams.randn(None, (1, learner.act_dim)).to(learner.device)
+    a, _ = learner.actor_sample(learner.actor, o, eps)
+    actions = a.squeeze(1).cpu().numpy().astype(np.float64)  # [M, act]
+    bad = ~np.isfinite(actions).all(axis=1)
+    if bad.any():
+        actions[bad] = streams.uniform(np.flatnonzero(bad), -1, 1, learner.act_dim)
+    return actions, bad
+
+
+def learn_step(learner, buffer, streams, cfg, critic_counts, actor_counts, beta: float | None):
+    """One training step of ``learner``'s members, on batches from ``buffer`` drawn from each
+    member's own stream: fixed critic counts, or (``beta`` given) SR-SAC's loss-ratio schedule."""
+    M = learner.M
+
+    def sample(idx):
+        return buffer.sample(M if idx is None else len(idx), cfg.batch_size, streams,
+                             None if idx is None else idx.tolist())
+    if beta is not None:
+        return learner.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, actor_counts, generator=streams)
+    return learner.train_step(sample, critic_counts, actor_counts, generator=streams)

@@ -172,7 +172,8 @@ class RunConfig(LearnerConfig):
     run_dir: str | None = None
     ray: dict[str, Any] = field(default_factory=dict)
     """Ray grids (`--ray`): cpus_per_trial (default 1), gpus_per_trial (default 0, fractions
-    share a GPU), storage_path (Tune's own files; default GROUP/ray)."""
+    share a GPU), storage_path (Tune's own files; default GROUP/ray). A sharded population
+    (`--shards S --ray ADDR`): shards, address, cpus_per_shard (1), gpus_per_shard (0)."""
 
     def space(self) -> dict[str, HParamRange]:
         base = default_search_space(int(self.k_max or 1))
@@ -449,17 +450,23 @@ def resolve_config(layers: list[Mapping[str, Any]], domain_defaults: Mapping[str
     return finalize(cfg)
 
 
-RAY_KEYS = {"cpus_per_trial": 1.0, "gpus_per_trial": 0.0, "storage_path": None}
+RAY_KEYS = {"cpus_per_trial": 1.0, "gpus_per_trial": 0.0, "storage_path": None,
+            "shards": 1, "address": None, "cpus_per_shard": 1.0, "gpus_per_shard": 0.0}
 
 
 def _validate_ray(ray: Mapping[str, Any]) -> None:
     for key, value in ray.items():
         if key not in RAY_KEYS:
             raise ConfigError(f"unknown config field 'ray.{key}'", _suggest(key, RAY_KEYS))
-        if key == "storage_path":
+        if key in ("storage_path", "address"):
             if not isinstance(value, str) or not value:
-                raise ConfigError(f"config field 'ray.storage_path' must be a path, got {value!r}",
-                                  "e.g. --set ray.storage_path=/shared/ray")
+                raise ConfigError(f"config field 'ray.{key}' must be a {'path' if key == 'storage_path' else 'string'}, "
+                                  f"got {value!r}", "e.g. --set ray.storage_path=/shared/ray" if key == "storage_path"
+                                  else "e.g. --set ray.address=local")
+        elif key == "shards":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"config field 'ray.shards' must be an integer >= 1, got {value!r}",
+                                  "e.g. --shards 2")
         elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
             raise ConfigError(f"config field 'ray.{key}' must be a number >= 0, got {value!r}",
                               f"e.g. --set ray.{key}=1")
@@ -485,6 +492,9 @@ def finalize(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"k_schedule {cfg.k_schedule!r} is a k-SAC schedule and needs evolve: false",
                           "use --algo k-sac, or k_schedule: evolved for AAC")
     _validate_ray(cfg.ray)
+    if cfg.ray.get("shards", 1) > cfg.population:
+        raise ConfigError(f"ray.shards = {cfg.ray['shards']} exceeds the population ({cfg.population})",
+                          "use at most one shard per member")
     min_pop = 1 if not cfg.evolve else 2
     if cfg.population < min_pop:
         raise ConfigError(f"population {cfg.population} is too small for evolution", "use population >= 2 or evolve: false")

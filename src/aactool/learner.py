@@ -28,6 +28,7 @@ import torch.nn.functional as F
 
 from .config import LearnerConfig, check_choices  # noqa: F401  (LearnerConfig re-exported)
 from .replay import Batch  # noqa: F401  (re-exported: the learner consumes replay batches)
+from .streams import MemberStreams
 from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
@@ -58,7 +59,9 @@ class PopulationLearner:
     """All members' SAC updates as stacked, batched tensor work."""
 
     def __init__(self, population: int, obs_dim: int, act_dim: int, cfg: LearnerConfig | None = None,
-                 seed: int = 0):
+                 seed: int = 0, init_generators: list[torch.Generator] | None = None):
+        """``init_generators``: one generator per member for its network init (the trainer's
+        per-member streams); without them every member is drawn from one generator of ``seed``."""
         self.cfg = cfg = cfg or LearnerConfig()
         check_choices(cfg)  # the same Literal choices the run config validates
         self.M, self.obs_dim, self.act_dim = population, obs_dim, act_dim
@@ -67,8 +70,16 @@ class PopulationLearner:
         h = cfg.hidden
         self.actor_layout = actor_layout(obs_dim, act_dim, h)
         self.critic_layout = critic_layout(obs_dim, act_dim, h)
-        self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
-        self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
+        if init_generators is not None:
+            if len(init_generators) != population:
+                raise ValueError(f"{len(init_generators)} init generators for {population} members")
+            rows = [(self.actor_layout.init(1, g, self.device), self.critic_layout.init(1, g, self.device))
+                    for g in init_generators]
+            self.actor = torch.cat([a for a, _ in rows])  # [P, Na]
+            self.critic = torch.cat([c for _, c in rows])  # [P, Nc]
+        else:
+            self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
+            self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
         self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
         self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
         self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)
@@ -456,6 +467,10 @@ class PopulationLearner:
                 "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
 
     def _noise(self, idx, B: int, generator) -> torch.Tensor:
+        """``[A, B, act]`` normals for the members ``idx`` (None: all, in order): from each
+        member's own stream (:class:`~aactool.streams.MemberStreams`) or one shared generator."""
+        if isinstance(generator, MemberStreams):
+            return generator.randn(None if idx is None else idx.tolist(), (B, self.act_dim)).to(self.device)
         A = self.M if idx is None else len(idx)
         return torch.randn(A, B, self.act_dim, generator=generator, device="cpu").to(self.device)
 
@@ -477,7 +492,30 @@ class PopulationLearner:
             if key in self.last_metrics:
                 self.last_metrics[key][dst] = 0.0
 
-    def state_dict(self) -> dict[str, torch.Tensor]:
+    _HPARAM_KEYS = ("gamma", "target_entropy")  # set every epoch; not part of a member's copy
+
+    def member_state(self, rows) -> dict[str, torch.Tensor]:
+        """Members ``rows``' state (weights, Adam moments, log alpha, targets, counters) on the
+        CPU, for :meth:`load_member_state` in another learner (a shard's)."""
+        idx = torch.as_tensor(rows, dtype=torch.long, device=self.device)
+        return {k: v[idx].detach().cpu().clone() for k, v in self._state_tensors().items()
+                if k not in self._HPARAM_KEYS}
+
+    @torch.no_grad()
+    def load_member_state(self, rows, state: dict[str, torch.Tensor]) -> None:
+        """Write :meth:`member_state` into members ``rows`` (as :meth:`copy_member` does locally)."""
+        idx = torch.as_tensor(rows, dtype=torch.long, device=self.device)
+        live = self._state_tensors()
+        for k, v in state.items():
+            live[k][idx] = v.to(live[k].device, live[k].dtype)
+        if self._actor_lp is not None:
+            self._sync_working_copies()
+        for key in ("critic_loss", "actor_loss"):
+            if key in self.last_metrics:
+                self.last_metrics[key][idx] = 0.0
+
+    def _state_tensors(self) -> dict[str, torch.Tensor]:
+        """The live per-member tensors (dim 0 = member), by state_dict key."""
         out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,
                "gamma": self.gamma, "target_entropy": self.target_entropy,
                "critic_updates": self.critic_updates}
@@ -487,7 +525,10 @@ class PopulationLearner:
                           ("alpha_opt", self.alpha_opt)):
             for k, v in opt.state().items():
                 out[f"{name}.{k}"] = v
-        return {k: v.detach().cpu().clone() for k, v in out.items()}
+        return out
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {k: v.detach().cpu().clone() for k, v in self._state_tensors().items()}
 
     @torch.no_grad()
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:

@@ -74,7 +74,10 @@ class ReplayBuffer:
         idx = (self.pos + np.arange(n)) % self.capacity
         idx_t = torch.as_tensor(idx, device=self.device)
         for name, value in zip(self.FIELDS, (obs, action, reward, n_steps, terminated, next_obs)):
-            t = torch.as_tensor(np.asarray(value), dtype=torch.float32, device=self.device)
+            arr = np.asarray(value, dtype=np.float32)
+            if not arr.flags.writeable:  # e.g. a sharded run's transitions, read from Ray's object store
+                arr = arr.copy()
+            t = torch.as_tensor(arr, device=self.device)
             store = getattr(self, name)
             if name == "reward" and t.shape[-1] != self.reward_len:
                 raise ValueError(f"reward arrays must have length {self.reward_len}, got {t.shape[-1]}")
@@ -82,11 +85,17 @@ class ReplayBuffer:
         self.pos = int((self.pos + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
-    def sample(self, members: int, batch_size: int, generator: torch.Generator) -> Batch:
-        """An independent batch per member in one call: tensors ``[members, batch_size, ...]``."""
+    def sample(self, members: int, batch_size: int, generator, rows=None) -> Batch:
+        """An independent batch per member in one call: tensors ``[members, batch_size, ...]``.
+        ``generator``: one torch generator for all rows, or per-member streams
+        (:class:`~aactool.streams.MemberStreams`; ``rows``: the members, default ``0..members-1``)."""
         if self.size == 0:
             raise RuntimeError("cannot sample from an empty replay buffer")
-        idx = torch.randint(0, self.size, (members * batch_size,), generator=generator).to(self.device)
+        if hasattr(generator, "randint"):  # per-member streams
+            idx = generator.randint(self.size, range(members) if rows is None else rows, batch_size).reshape(-1)
+        else:
+            idx = torch.randint(0, self.size, (members * batch_size,), generator=generator)
+        idx = idx.to(self.device)
         shape = (members, batch_size)
         return Batch(*(getattr(self, f)[idx].reshape(shape + getattr(self, f).shape[1:]) for f in self.FIELDS))
 

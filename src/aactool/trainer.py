@@ -23,7 +23,7 @@ import torch
 from . import checkpoint as ckpt
 from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
 from .checkpoint import TrainerState
-from .collect import Collector
+from .collect import Collector, learn_step, policy_actions
 from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
@@ -34,6 +34,7 @@ from .learner import PopulationLearner, resolve_device
 from .replay import ReplayBuffer
 from .schedules import TimeBudget, loss_ratio_beta, scheduled_k, warmup_phases
 from .signals import StopSignals
+from .streams import MemberStreams, init_generators
 
 
 class Trainer:
@@ -47,18 +48,11 @@ class Trainer:
         self.M = M = cfg.population
         self.space = cfg.space()
         self.fixed = dict(cfg.fixed_hparams)
-        # independent streams from one seed: hparams/evolution/env seeds, replay/noise, network init
-        ss_np, ss_torch, ss_init = np.random.SeedSequence(cfg.seed).spawn(3)
-        self.rng = np.random.default_rng(ss_np)
-        self.torch_gen = torch.Generator().manual_seed(int(ss_torch.generate_state(1, np.uint64)[0] >> 1))
-        init_seed = int(ss_init.generate_state(1, np.uint64)[0] >> 1)
+        # the run's stream (hparams, evolution, evaluation seeds) and each member's own streams
+        # (env seeds, replay, noise, init): a member draws the same numbers wherever it is held
+        self.rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(1)[0])
         self.learned_k = cfg.k_schedule == "learned"
-        self.collector = Collector(self._make_env, M, domain.name, cfg.k_max, self.learned_k)
-        # learned persistence: the policy has one more action dimension, which chooses k
-        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
-        self._check_memory()
-        self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, cfg, seed=init_seed)  # a RunConfig is a LearnerConfig
-        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+        self._build_members()
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)
         self._eval_grid: EnvGrid | None = None
@@ -78,6 +72,30 @@ class Trainer:
         self._cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
 
     # -- set-up ------------------------------------------------------------------------
+    def _build_members(self) -> None:
+        """The members' envs, learner, replay buffer and random streams (here: in this process)."""
+        cfg, M = self.cfg, self.M
+        self.streams = MemberStreams(cfg.seed, range(M))
+        self.collector = Collector(self._make_env, M, self.domain.name, cfg.k_max, self.learned_k)
+        # learned persistence: the policy has one more action dimension, which chooses k
+        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
+        self._check_memory()
+        self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
+                                         init_generators=init_generators(cfg.seed, range(M)))
+        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+
+    def load_members(self, learner: dict, buffer: dict, streams: dict, envs) -> None:
+        """A checkpoint's member state (``envs`` None: restart the episodes, seeded)."""
+        self.learner.load_state_dict(learner)
+        self.buffer.load_state_dict(buffer)
+        self.streams.load_state_dict(streams)
+        if envs is not None:
+            self.collector.restore(envs)
+        else:
+            self.collector.set_k([int(h["k"]) for h in self.state.hparams])
+            for i in range(self.M):
+                self.collector.reset(i, self.streams.seed(i))
+
     def _make_env(self):
         return make_wrapped(self.domain, self.cfg.env_kwargs, self.cfg.k_max, k=1, reward_scale=self.cfg.reward_scale)
 
@@ -110,9 +128,6 @@ class Trainer:
 
     def counts(self) -> tuple[list[int], list[int]]:
         return [int(h["c"]) for h in self.state.hparams], [int(h["a"]) for h in self.state.hparams]
-
-    def _seed(self) -> int:
-        return int(self.rng.integers(0, 2**31 - 1))
 
     def _message(self, text: str) -> None:
         self.cb.on_message(text)
@@ -184,8 +199,7 @@ class Trainer:
         hp = self.state.hparams
         self.learner.set_hparams([gamma_of(h["g"]) for h in hp], [target_entropy_of(h["h"], self.act_dim) for h in hp])
         self.collector.set_k([int(h["k"]) for h in hp])
-        self.collector.k_chosen[:] = 0
-        self.collector.k_decisions[:] = 0
+        self.collector.reset_k_stats()
         self.state.metric_sums = {}
         self._epoch_start = time.monotonic()
 
@@ -194,27 +208,31 @@ class Trainer:
 
     def collect(self) -> None:
         """Every member takes one action in its own env with its own k; into the shared buffer."""
-        transitions, raw = self.collector.step(self._policy_actions(), f"step {self.state.steps}", self._seed)
+        actions, bad = policy_actions(self.learner, self.collector.obs, self.streams)
+        self._note_nonfinite(bad)
+        transitions, raw = self.collector.step(actions, f"step {self.state.steps}", self.streams.seed)
         self.buffer.add(*transitions)
         self.state.raw_steps += raw
 
     def learn(self) -> None:
         """One training step of the whole population (c_i critic, a_i actor updates each)."""
-        cfg = self.cfg
-        sample = lambda idx: self.buffer.sample(self.M if idx is None else len(idx), cfg.batch_size, self.torch_gen)
-        c, a = self.counts()
-        if cfg.critic_schedule == "loss-ratio":
-            beta = loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
-            metrics = self.learner.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, a,
-                                                         generator=self.torch_gen)
-        else:
-            metrics = self.learner.train_step(sample, c, a, generator=self.torch_gen)
+        metrics = self._learn_members(*self.counts(), self._beta())
         sums = self.state.metric_sums
         for key, v in metrics.items():
-            vals = v.detach().double().cpu().numpy()
+            vals = np.asarray(v.detach().double().cpu().numpy() if isinstance(v, torch.Tensor) else v, np.float64)
             sums[key] = [float(x) for x in np.asarray(sums.get(key, np.zeros(self.M))) + vals]
         self.state.steps += self.M
         self.state.epoch_step += 1
+
+    def _beta(self) -> float | None:
+        """SR-SAC's loss-ratio threshold for this step (None: fixed critic counts)."""
+        cfg = self.cfg
+        if cfg.critic_schedule != "loss-ratio":
+            return None
+        return loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
+
+    def _learn_members(self, c: list[int], a: list[int], beta: float | None):
+        return learn_step(self.learner, self.buffer, self.streams, self.cfg, c, a, beta)
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
@@ -241,34 +259,26 @@ class Trainer:
         if total:
             self.collector.set_k(phases[0][0])
         for i in range(M):
-            self.collector.reset(i, self._seed())
+            self.collector.reset(i, self.streams.seed(i))
         for ks, count in phases if total else []:
             self.collector.set_k(ks)
             while count > 0:
                 m = min(count, M)
-                actions = self.rng.uniform(-1, 1, size=(M, self.act_dim))
+                actions = self.streams.uniform(None, -1, 1, self.act_dim)  # every member draws, m act
                 if self.learned_k:  # the stored action names the k it used
                     actions[:, -1] = [action_of_k(k, k_max) for k in ks]
-                transitions, raw = self.collector.step(actions, "warm-up", self._seed, members=m)
+                transitions, raw = self.collector.step(actions, "warm-up", self.streams.seed, members=m)
                 self.buffer.add(*transitions)
                 self.state.raw_steps += raw
                 count -= m
 
-    @torch.no_grad()
-    def _policy_actions(self) -> np.ndarray:
-        obs = torch.as_tensor(self.collector.obs, device=self.learner.device).unsqueeze(1)  # [M, 1, O]
-        eps = torch.randn(self.M, 1, self.act_dim, generator=self.torch_gen).to(self.learner.device)
-        a, _ = self.learner.actor_sample(self.learner.actor, obs, eps)
-        actions = a.squeeze(1).cpu().numpy().astype(np.float64)  # [M, act]
-        bad = ~np.isfinite(actions).all(axis=1)
+    def _note_nonfinite(self, bad: np.ndarray) -> None:
+        """Members whose action was non-finite are diverged (they act randomly until replaced)."""
         if bad.any():
-            # a diverged member must not poison the shared buffer: it acts randomly until replaced
             for i in np.flatnonzero(bad & ~np.array(self.state.diverged)):
                 self._message(f"member {i} diverged (non-finite action) at step {self.state.steps}; "
                               "it will be replaced by an elite copy at the end of the epoch")
             self.state.diverged = [bool(x) for x in np.array(self.state.diverged) | bad]
-            actions[bad] = self.rng.uniform(-1, 1, size=(int(bad.sum()), self.act_dim))
-        return actions
 
     # -- evaluation and selection ------------------------------------------------------
     def evaluate(self) -> np.ndarray:
@@ -279,15 +289,12 @@ class Trainer:
         ks_all = list(range(1, self.cfg.k_max + 1))
         members = np.repeat(np.arange(self.M), len(ks_all)) if all_k else None  # group -> member
         ks = ks_all * self.M if all_k else [int(h["k"]) for h in self.state.hparams]
-        if self._eval_grid is None:
-            self._eval_grid = EnvGrid(self._make_env, len(ks), E)
         seeds = episode_seeds(self.rng, len(ks), E, common=self.cfg.common_eval_seeds)
-        stats = run_episodes(self._eval_grid, self.learner.numpy_policy(members), ks, seeds, domain=self.domain.name,
-                             k_from_action=self.cfg.k_max if self.learned_k else None)
+        returns = self._episode_returns(ks, seeds, members)
         if all_k:
-            fitness, self.state.eval_k, self.state.k_stats = best_k_fitness(stats.returns, self.M, ks_all)
+            fitness, self.state.eval_k, self.state.k_stats = best_k_fitness(returns, self.M, ks_all)
         else:
-            fitness = stats.returns.mean(axis=1)
+            fitness = returns.mean(axis=1)
         fitness[self.learner.nonfinite_members() | np.array(self.state.diverged, dtype=bool)] = -np.inf
         for i in np.flatnonzero(np.isneginf(fitness)):
             self._message(f"member {i} diverged (NaN/inf weights or losses) in epoch {self.state.epoch + 1}; "
@@ -298,6 +305,13 @@ class Trainer:
         self._hparams_evaluated = [dict(h) for h in self.state.hparams]
         self.state.fitness = [float(f) for f in fitness]
         return fitness
+
+    def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:
+        """Returns ``[G, E]`` of group g (member ``members[g]``, default g) at ``ks[g]``."""
+        if self._eval_grid is None:
+            self._eval_grid = EnvGrid(self._make_env, len(ks), seeds.shape[1])
+        return run_episodes(self._eval_grid, self.learner.numpy_policy(members), ks, seeds, domain=self.domain.name,
+                            k_from_action=self.cfg.k_max if self.learned_k else None).returns
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed

@@ -69,7 +69,8 @@ def train(
     track: Optional[List[str]] = typer.Option(None, "--track", help="Log every epoch to a tracker: tensorboard (RUN/tensorboard), wandb (WANDB_PROJECT, WANDB_MODE) or mlflow (MLFLOW_TRACKING_URI, default ./mlruns); repeatable; needs aactool[NAME]."),
     tensorboard: bool = typer.Option(False, "--tensorboard", help="Same as --track tensorboard."),
     time_budget: Optional[str] = typer.Option(None, "--time-budget", help=field_help("time_budget")),
-    ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials: 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
+    ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials (or, with --shards, the population's shards as Ray actors): 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
+    shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -81,12 +82,15 @@ def train(
     trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
     for name in trackers:
         make_tracker(name)  # an unknown name or a missing package fails before any work
-    if trackers and ray is not None:
+    if shards is not None and (ray is None or seeds != 1):
+        raise UsageError(f"--shards {shards} splits one run over Ray actors; it needs --ray and a single seed",
+                         "add --ray local (or --ray auto / HOST:PORT) and drop --seeds")
+    if trackers and ray is not None and shards is None:
         raise UsageError("--track does not apply to Ray trials", "drop --track; Tune logs each trial's metrics "
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, ray, time_budget)) or set_ or env_kwargs
+                                        k_schedule, run_dir, runs_root, ray, time_budget, shards)) or set_ or env_kwargs
                 or seeds != 1):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
                              "drop the other flags, or start a new run")
@@ -102,12 +106,14 @@ def train(
         ("precision", precision), ("run_dir", str(run_dir) if run_dir else None),
         ("runs_root", str(runs_root) if runs_root else None),
         ("env_kwargs", _env_kwargs(env_kwargs) if env_kwargs else None)) if value is not None}
+    if shards is not None:
+        flags["ray"] = {"shards": shards, "address": ray}
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from ..envs import make_wrapped
     make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
-    if ray is not None:
+    if ray is not None and shards is None:
         _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
         return
     if seeds > 1:

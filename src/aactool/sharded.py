@@ -1,0 +1,411 @@
+"""One population over many devices: ``aac train --shards S --ray ADDRESS``.
+
+The members are split into S contiguous slices, each owned by a Ray actor (:class:`Shard`)
+with its own envs, its own :class:`~aactool.learner.PopulationLearner` on its own device and
+its own replica of the replay buffer. The driver (:class:`ShardedTrainer`) is the ordinary
+:class:`~aactool.trainer.Trainer` loop; only the member-side work goes to the shards:
+
+* each training step, every shard acts for its members; the driver gathers the transitions in
+  member order, puts them once into Ray's object store (``ray.put``) and every shard appends
+  that same object to its replica, so all replicas hold the same data in the same order; then
+  every shard learns its members;
+* at an epoch's end, the shards evaluate their members on the seeds the driver draws, the
+  driver computes selection with the same pure function, and member state (weights, Adam
+  moments, log alpha) moves between shards through the object store.
+
+Every member draws from its own random streams (:mod:`aactool.streams`), and the driver's own
+draws (hparams, evolution, evaluation seeds) are the single-process trainer's, so a sharded run
+equals the single-process run to float tolerance for any S. Checkpoints have the single-process
+format (the driver assembles them), so ``aac train --resume`` continues a sharded run with the
+same or another shard count, or on one process.
+"""
+from __future__ import annotations
+
+import io
+import os
+import pickle
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from .collect import Collector, learn_step, policy_actions
+from .config import RunConfig
+from .errors import AacError
+from .evaluation import EnvGrid, action_of_k, run_episodes
+from .trainer import Trainer
+
+
+class ShardFault(AacError):
+    """A shard actor died or failed; the run's last checkpoint is kept."""
+
+
+def _slices(M: int, S: int) -> list[tuple[int, int]]:
+    """S contiguous member ranges, sizes differing by at most one."""
+    base, extra = divmod(M, S)
+    out, lo = [], 0
+    for s in range(S):
+        hi = lo + base + (1 if s < extra else 0)
+        out.append((lo, hi))
+        lo = hi
+    return out
+
+
+class Shard:
+    """Members ``lo..hi-1`` of one run: their envs, learner, streams and a buffer replica."""
+
+    def __init__(self, cfg_dict: dict[str, Any], lo: int, hi: int, device: str, threads: int):
+        from .domains import resolve
+        from .envs import make_wrapped
+        from .learner import PopulationLearner
+        from .replay import ReplayBuffer
+        from .streams import MemberStreams, init_generators
+
+        torch.set_num_threads(max(1, threads))
+        cfg = RunConfig(**{**cfg_dict, "device": device})
+        self.cfg, self.lo, self.hi, self.m = cfg, lo, hi, hi - lo
+        domain = resolve(cfg.domain)
+        self.domain_name = domain.name
+        self._make_env = lambda: make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
+        self.learned_k = cfg.k_schedule == "learned"
+        self.collector = Collector(self._make_env, self.m, domain.name, cfg.k_max, self.learned_k)
+        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
+        self.streams = MemberStreams(cfg.seed, range(lo, hi))
+        self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,
+                                         init_generators=init_generators(cfg.seed, range(lo, hi)))
+        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+        self.grid: EnvGrid | None = None
+
+    def info(self) -> dict[str, Any]:
+        return {"pid": os.getpid(), "obs_dim": self.obs_dim, "act_dim": self.act_dim, "lo": self.lo, "hi": self.hi}
+
+    # -- collection ----------------------------------------------------------------------
+    def set_k(self, ks: Sequence[int]) -> None:
+        self.collector.set_k(ks)
+
+    def reset_k_stats(self) -> None:
+        self.collector.reset_k_stats()
+
+    def k_chosen_mean(self) -> list[float | None]:
+        return self.collector.k_chosen_mean()
+
+    def reset_all(self) -> None:
+        for j in range(self.m):
+            self.collector.reset(j, self.streams.seed(j))
+
+    def reset_member(self, j: int, seed: int | None) -> None:
+        self.collector.reset(j, self.streams.seed(j) if seed is None else seed)
+
+    def warmup_step(self, ks: Sequence[int], acting: int):
+        """Every member draws a uniform action; the first ``acting`` (global ids) act."""
+        actions = self.streams.uniform(None, -1, 1, self.act_dim)
+        if self.learned_k:
+            actions[:, -1] = [action_of_k(k, self.cfg.k_max) for k in ks]
+        n = max(0, min(self.m, acting - self.lo))
+        if n == 0:
+            return None, 0
+        return self.collector.step(actions, "warm-up", self.streams.seed, members=n)
+
+    def collect(self, where: str):
+        actions, bad = policy_actions(self.learner, self.collector.obs, self.streams)
+        transitions, raw = self.collector.step(actions, where, self.streams.seed)
+        return transitions, raw, bad
+
+    def add(self, transitions) -> None:
+        self.buffer.add(*transitions)
+
+    # -- learning ------------------------------------------------------------------------
+    def set_hparams(self, gamma: Sequence[float], target_entropy: Sequence[float]) -> None:
+        self.learner.set_hparams(gamma, target_entropy)
+
+    def add_and_learn(self, transitions, c: Sequence[int], a: Sequence[int], beta: float | None):
+        self.buffer.add(*transitions)
+        metrics = learn_step(self.learner, self.buffer, self.streams, self.cfg, c, a, beta)
+        return {k: v.detach().double().cpu().numpy() for k, v in metrics.items()}
+
+    # -- evaluation and member state -----------------------------------------------------
+    def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:
+        if self.grid is None or self.grid.G != len(ks):
+            if self.grid is not None:
+                self.grid.close()
+            self.grid = EnvGrid(self._make_env, len(ks), seeds.shape[1])
+        policy = self.learner.numpy_policy(None if members is None else np.asarray(members))
+        return run_episodes(self.grid, policy, list(ks), seeds, domain=self.domain_name,
+                            k_from_action=self.cfg.k_max if self.learned_k else None).returns
+
+    def nonfinite(self) -> np.ndarray:
+        return self.learner.nonfinite_members()
+
+    def member_state(self, rows: Sequence[int]) -> dict[str, torch.Tensor]:
+        return self.learner.member_state(list(rows))
+
+    def load_member_state(self, rows: Sequence[int], state: dict[str, torch.Tensor]) -> None:
+        self.learner.load_member_state(list(rows), state)
+
+    def copy_local(self, dst: Sequence[int], src: Sequence[int]) -> None:
+        self.learner.copy_member(list(dst), list(src))
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        L = self.learner
+        return {"actor": L.actor.detach().cpu(), "critic": L.critic.detach().cpu(),
+                "log_alpha": L.log_alpha.detach().cpu()}
+
+    # -- checkpoint ----------------------------------------------------------------------
+    def state(self, with_buffer: bool) -> dict[str, Any]:
+        return {"learner": self.learner.state_dict(), "streams": self.streams.state_dict(),
+                "envs": self.collector.snapshot(), **({"buffer": self.buffer.state_dict()} if with_buffer else {})}
+
+    def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None) -> None:
+        self.learner.load_state_dict(learner)
+        self.streams.load_state_dict(streams)
+        self.buffer.load_state_dict(buffer)
+        if envs is not None:
+            self.collector.restore(envs)
+
+    def close(self) -> None:
+        self.collector.close()
+        if self.grid is not None:
+            self.grid.close()
+
+
+# -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
+class _Fleet:
+    """The shard actors, their member ranges, and fault translation."""
+
+    def __init__(self, actors: list, slices: list[tuple[int, int]], run_dir: Path):
+        self.actors, self.slices, self.run_dir = actors, slices, run_dir
+
+    def get(self, refs):
+        import ray
+        try:
+            return ray.get(refs)
+        except (ray.exceptions.RayActorError, ray.exceptions.ActorDiedError) as exc:
+            raise ShardFault(f"a shard actor died ({type(exc).__name__}); the last checkpoint is kept",
+                             f"resume with `aac train --resume {self.run_dir}`") from None
+        except ray.exceptions.RayTaskError as exc:
+            cause = exc.cause if isinstance(getattr(exc, "cause", None), BaseException) else None
+            if isinstance(cause, AacError):
+                raise cause from None
+            raise ShardFault(f"a shard failed: {str(exc).splitlines()[0]}",
+                             f"resume with `aac train --resume {self.run_dir}`") from None
+
+    def all(self, method: str, *args, per_shard=None):
+        """Call ``method`` on every shard (``per_shard(s, lo, hi)`` -> its args) and wait."""
+        refs = []
+        for s, (actor, (lo, hi)) in enumerate(zip(self.actors, self.slices)):
+            a = per_shard(s, lo, hi) if per_shard is not None else args
+            refs.append(getattr(actor, method).remote(*a))
+        return self.get(refs)
+
+    def where(self, i: int) -> tuple[int, int]:
+        for s, (lo, hi) in enumerate(self.slices):
+            if lo <= i < hi:
+                return s, i - lo
+        raise IndexError(i)
+
+
+class _Collector:
+    def __init__(self, fleet: _Fleet, obs_dim: int, act_dim: int):
+        self.fleet, self.obs_dim, self.act_dim = fleet, obs_dim, act_dim
+
+    def set_k(self, ks: Sequence[int]) -> None:
+        ks = [int(k) for k in ks]
+        self.fleet.all("set_k", per_shard=lambda s, lo, hi: (ks[lo:hi],))
+
+    def reset_k_stats(self) -> None:
+        self.fleet.all("reset_k_stats")
+
+    def k_chosen_mean(self) -> list[float | None]:
+        return [v for part in self.fleet.all("k_chosen_mean") for v in part]
+
+    def reset(self, i: int, seed: int | None) -> None:
+        s, j = self.fleet.where(i)
+        self.fleet.get(self.fleet.actors[s].reset_member.remote(j, seed))
+
+    def snapshot(self) -> torch.Tensor | None:  # (checkpoint.trainer_state calls it; see ShardedTrainer)
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+class _Learner:
+    def __init__(self, fleet: _Fleet, M: int, act_dim: int, layout):
+        self.fleet, self.M, self.act_dim, self.actor_layout = fleet, M, act_dim, layout
+        self.device = torch.device("cpu")
+
+    def set_hparams(self, gamma, target_entropy) -> None:
+        g, h = list(map(float, gamma)), list(map(float, target_entropy))
+        self.fleet.all("set_hparams", per_shard=lambda s, lo, hi: (g[lo:hi], h[lo:hi]))
+
+    def nonfinite_members(self) -> np.ndarray:
+        return np.concatenate(self.fleet.all("nonfinite"))
+
+    def copy_member(self, dst: Sequence[int], src: Sequence[int]) -> None:
+        """Copy members ``src`` onto ``dst`` across shards: every source's state is read (into
+        the object store) before any destination is written."""
+        by_pair: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for d, s in zip(dst, src):
+            (ds, dj), (ss, sj) = self.fleet.where(int(d)), self.fleet.where(int(s))
+            by_pair.setdefault((ss, ds), []).append((sj, dj))
+        local = {k: v for k, v in by_pair.items() if k[0] == k[1]}
+        remote = {k: v for k, v in by_pair.items() if k[0] != k[1]}
+        actors = self.fleet.actors
+        states = {k: actors[k[0]].member_state.remote([sj for sj, _ in rows]) for k, rows in remote.items()}
+        self.fleet.get(list(states.values()))  # all read before any write
+        refs = [actors[ds].load_member_state.remote([dj for _, dj in rows], states[(ss, ds)])
+                for (ss, ds), rows in remote.items()]
+        refs += [actors[s].copy_local.remote([dj for _, dj in rows], [sj for sj, _ in rows])
+                 for (s, _), rows in local.items()]
+        self.fleet.get(refs)
+
+    def _tensors(self, key: str) -> torch.Tensor:
+        return torch.cat([t[key] for t in self.fleet.all("tensors")])
+
+    actor = property(lambda self: self._tensors("actor"))
+    critic = property(lambda self: self._tensors("critic"))
+    log_alpha = property(lambda self: self._tensors("log_alpha"))
+
+
+class _Unused:
+    """Stand-in for the state the shards hold (checkpoints go through ShardedTrainer)."""
+
+    def __init__(self, what: str):
+        self.what = what
+
+    def __getattr__(self, name):
+        raise AttributeError(f"a sharded run keeps its {self.what} in the shards ({name})")
+
+
+def _merge_envs(blobs: list[torch.Tensor | None]) -> torch.Tensor | None:
+    """The shards' collector snapshots as one single-process snapshot (members in order)."""
+    if any(b is None for b in blobs):
+        return None
+    parts = [pickle.loads(b.numpy().tobytes()) for b in blobs]
+    merged = {"envs": [e for p in parts for e in p["envs"]],
+              "obs": np.concatenate([p["obs"] for p in parts]),
+              "k_chosen": np.concatenate([p["k_chosen"] for p in parts]),
+              "k_decisions": np.concatenate([p["k_decisions"] for p in parts])}
+    buf = io.BytesIO()
+    pickle.dump(merged, buf, protocol=pickle.HIGHEST_PROTOCOL)
+    return torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8)
+
+
+def _split_envs(blob: torch.Tensor, slices) -> list[torch.Tensor]:
+    data = pickle.loads(blob.numpy().tobytes())
+    out = []
+    for lo, hi in slices:
+        buf = io.BytesIO()
+        pickle.dump({k: v[lo:hi] for k, v in data.items()}, buf, protocol=pickle.HIGHEST_PROTOCOL)
+        out.append(torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8))
+    return out
+
+
+class ShardedTrainer(Trainer):
+    """The Trainer's loop with its members held by ``ray.shards`` Ray actors."""
+
+    def _build_members(self) -> None:
+        import ray
+
+        from .population import actor_layout
+        cfg, M = self.cfg, self.M
+        S = int(cfg.ray.get("shards", 1))
+        gpus, cpus = float(cfg.ray.get("gpus_per_shard", 0)), float(cfg.ray.get("cpus_per_shard", 1))
+        device = "cuda" if gpus > 0 else "cpu"
+        slices = _slices(M, S)
+        remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
+        cfg_dict = cfg.to_dict()
+        actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
+        self.fleet = _Fleet(actors, slices, self.run_dir)
+        infos = self.fleet.get([a.info.remote() for a in actors])
+        self.shard_pids = [i["pid"] for i in infos]
+        self.obs_dim, self.act_dim = infos[0]["obs_dim"], infos[0]["act_dim"]
+        self.collector = _Collector(self.fleet, self.obs_dim, self.act_dim)
+        self.learner = _Learner(self.fleet, M, self.act_dim, actor_layout(self.obs_dim, self.act_dim, cfg.hidden))
+        self.buffer = _Unused("replay buffer")
+        self.streams = _Unused("random streams")
+
+    # -- the member-side phases --------------------------------------------------------
+    def warmup(self) -> None:
+        import ray
+        from .schedules import warmup_phases
+        total, k_max, M = self.cfg.warmup_steps, self.cfg.k_max, self.M
+        static_k = not self.cfg.evolve and self.cfg.k_schedule in ("evolved", "fixed")
+        phases = warmup_phases(total, k_max, M, [int(h["k"]) for h in self.state.hparams] if static_k else None)
+        if total:
+            self.collector.set_k(phases[0][0])
+        self.fleet.all("reset_all")
+        for ks, count in phases if total else []:
+            self.collector.set_k(ks)
+            while count > 0:
+                m = min(count, M)
+                parts = self.fleet.all("warmup_step", per_shard=lambda s, lo, hi: (ks[lo:hi], m))
+                ref = ray.put(_concat([p for p, _ in parts if p is not None]))
+                self.fleet.all("add", ref)
+                self.state.raw_steps += sum(raw for _, raw in parts)
+                count -= m
+
+    def collect(self) -> None:
+        """Every shard acts for its members; the step's transitions go to the object store once."""
+        import ray
+        parts = self.fleet.all("collect", f"step {self.state.steps}")
+        self._note_nonfinite(np.concatenate([bad for _, _, bad in parts]))
+        self._pending = ray.put(_concat([t for t, _, _ in parts]))
+        self.state.raw_steps += sum(raw for _, raw, _ in parts)
+
+    def _learn_members(self, c: list[int], a: list[int], beta: float | None):
+        ref, self._pending = self._pending, None
+        parts = self.fleet.all("add_and_learn", per_shard=lambda s, lo, hi: (ref, c[lo:hi], a[lo:hi], beta))
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:
+        groups = np.arange(len(ks)) if members is None else np.asarray(members)  # group -> member
+
+        def args(s, lo, hi):
+            g = np.flatnonzero((groups >= lo) & (groups < hi))
+            return [ks[i] for i in g], seeds[g], (None if members is None else groups[g] - lo)
+        return np.concatenate(self.fleet.all("episode_returns", per_shard=args))
+
+    # -- checkpoints in the single-process format --------------------------------------
+    def save_checkpoint(self) -> None:
+        from . import checkpoint as ckpt
+        import time
+        parts = self.fleet.all("state", per_shard=lambda s, lo, hi: (s == 0,))
+        learner = {k: torch.cat([p["learner"][k] for p in parts]) for k in parts[0]["learner"]}
+        streams = {"ids": [i for p in parts for i in p["streams"]["ids"]],
+                   "torch": [g for p in parts for g in p["streams"]["torch"]],
+                   "np": [g for p in parts for g in p["streams"]["np"]]}
+        self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
+        self.state.elapsed = self.clock.elapsed()
+        st = ckpt.trainer_state(self, learner=learner, buffer=parts[0]["buffer"], streams=streams,
+                                envs=_merge_envs([p["envs"] for p in parts]))
+        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, st)
+        self._last_ckpt_time = time.monotonic()
+
+    def load_members(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None) -> None:
+        """Split a (single-process format) checkpoint's member state over the shards."""
+        blobs = _split_envs(envs, self.fleet.slices) if envs is not None else [None] * len(self.fleet.slices)
+
+        def args(s, lo, hi):
+            st = {"ids": streams["ids"][lo:hi], "torch": streams["torch"][lo:hi], "np": streams["np"][lo:hi]}
+            return {k: v[lo:hi] for k, v in learner.items()}, st, buffer, blobs[s]
+        self.fleet.all("load", per_shard=args)
+
+    def close(self) -> None:
+        import ray
+        fleet = getattr(self, "fleet", None)
+        if fleet is None:
+            return
+        for a in fleet.actors:
+            try:
+                ray.get(a.close.remote(), timeout=30)
+            except Exception:  # noqa: BLE001  (a dead shard: nothing to close)
+                pass
+            ray.kill(a)
+        self.fleet = None
+
+
+def _concat(parts: list) -> tuple:
+    """Transitions of consecutive member ranges as one tuple of arrays (member order)."""
+    return tuple(np.concatenate([p[f] for p in parts]) for f in range(len(parts[0])))
