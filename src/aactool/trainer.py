@@ -79,7 +79,12 @@ class Trainer:
         self.collector = Collector(self._make_env, M, self.domain.name, cfg.k_max, self.learned_k)
         # learned persistence: the policy has one more action dimension, which chooses k
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
-        self._check_memory()
+        if resolve_device(cfg.device).type == "cpu":
+            try:
+                ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
+            except ConfigError:
+                self.collector.close()
+                raise
         self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
                                          init_generators=init_generators(cfg.seed, range(M)))
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
@@ -98,14 +103,6 @@ class Trainer:
 
     def _make_env(self):
         return make_wrapped(self.domain, self.cfg.env_kwargs, self.cfg.k_max, k=1, reward_scale=self.cfg.reward_scale)
-
-    def _check_memory(self) -> None:
-        if resolve_device(self.cfg.device).type == "cpu":
-            try:
-                ReplayBuffer.check_fits(self.cfg.buffer_size, self.obs_dim, self.act_dim, self.cfg.k_max)
-            except ConfigError:
-                self.collector.close()
-                raise
 
     def _set_epochs(self, epochs: int) -> None:
         self.epochs = epochs

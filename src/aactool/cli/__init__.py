@@ -105,15 +105,19 @@ def train(
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
         ("precision", precision), ("run_dir", str(run_dir) if run_dir else None),
         ("runs_root", str(runs_root) if runs_root else None),
-        ("env_kwargs", _env_kwargs(env_kwargs) if env_kwargs else None)) if value is not None}
-    if shards is not None:
-        flags["ray"] = {"shards": shards, "address": ray}
+        ("env_kwargs", _env_kwargs(env_kwargs) if env_kwargs else None),
+        ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
+    _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers)
+
+
+def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers) -> None:
+    """A new run (or seed group, sequential or on Ray) from merged config layers."""
     cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from ..envs import make_wrapped
     make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
-    if ray is not None and shards is None:
+    if ray is not None:
         _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
         return
     if seeds > 1:

@@ -83,16 +83,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
             res = evaluate_seed_group(group, **args)
         if json_out:
             _print_json(console, res)
-            return
-        from rich.table import Table
-        table = Table(title=f"aac eval: {res['per_seed'][0]['label']} over {res['seeds']} seeds", title_justify="left")
-        for col in ("run", "k", "mean", "std", "IQM"):
-            table.add_column(col, justify="right", no_wrap=True)
-        for r in res["per_seed"]:
-            table.add_row(Path(r["run"]).name, str(r["k"]), _fmt(r["mean"]), _fmt(r["std"]), _fmt(r["iqm"]))
-        console.print(table)
-        console.print(f"across seeds: {_fmt(res['mean'])} ± {_fmt(res['std'])} (mean ± std of the per-seed means, "
-                      "env units)")
+        else:
+            _print_seed_group(console, res)
         return
     if plots:
         from ..plots import require_matplotlib
@@ -125,6 +117,18 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
     for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []):
         console.print(f"wrote {p}", soft_wrap=True)
+
+
+def _print_seed_group(console, res) -> None:
+    from rich.table import Table
+    table = Table(title=f"aac eval: {res['per_seed'][0]['label']} over {res['seeds']} seeds", title_justify="left")
+    for col in ("run", "k", "mean", "std", "IQM"):
+        table.add_column(col, justify="right", no_wrap=True)
+    for r in res["per_seed"]:
+        table.add_row(Path(r["run"]).name, str(r["k"]), _fmt(r["mean"]), _fmt(r["std"]), _fmt(r["iqm"]))
+    console.print(table)
+    console.print(f"across seeds: {_fmt(res['mean'])} ± {_fmt(res['std'])} (mean ± std of the per-seed means, "
+                  "env units)")
 
 
 def cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console) -> None:
