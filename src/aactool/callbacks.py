@@ -10,6 +10,7 @@ interrupt or error (``on_end``).
 from __future__ import annotations
 
 import math
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
@@ -29,8 +30,9 @@ class Progress:
 class Callback:
     """Subclass and override what you need; every method is optional."""
 
-    def on_start(self, run_dir: Path, config: Mapping[str, Any], resume: bool) -> None:
-        """Before warm-up (or after a resume's load): the run directory and the resolved config."""
+    def on_start(self, run_dir: Path, config: Mapping[str, Any], resume: bool, start_step: int) -> None:
+        """Before warm-up, or after a resume's load: the run directory, the resolved config, and
+        the step the run continues from (its checkpoint's; epochs after it are logged again)."""
 
     def on_step(self, progress: Progress) -> bool | None:
         """After every training step; returning True stops the run cleanly at that step
@@ -71,9 +73,9 @@ class CallbackList:
             if fn is not None:
                 yield fn
 
-    def on_start(self, run_dir: Path, config: Mapping[str, Any], resume: bool) -> None:
+    def on_start(self, run_dir: Path, config: Mapping[str, Any], resume: bool, start_step: int = 0) -> None:
         for fn in self._each("on_start"):
-            fn(run_dir, config, resume)
+            fn(run_dir, config, resume, start_step)
 
     def on_step(self, progress: Progress) -> bool:
         stop = False
@@ -175,11 +177,13 @@ class TensorBoardTracker(Callback):
         self.log_dir = log_dir
         self.writer = None
 
-    def on_start(self, run_dir, config, resume):
+    def on_start(self, run_dir, config, resume, start_step=0):
         from torch.utils.tensorboard import SummaryWriter
         from torch.utils.tensorboard.summary import hparams
 
-        self.writer = SummaryWriter(str(self.log_dir or Path(run_dir) / "tensorboard"))
+        # on a resume, points logged after the checkpoint are dropped (they are logged again)
+        self.writer = SummaryWriter(str(self.log_dir or Path(run_dir) / "tensorboard"),
+                                    purge_step=start_step + 1 if resume else None)
         if not resume:
             flat = flat_config(config)
             self.writer.add_text("config", "\n".join(f"    {k}: {v}" for k, v in flat.items()), 0)
@@ -199,19 +203,23 @@ class TensorBoardTracker(Callback):
 
 class WandbTracker(Callback):
     """A Weights & Biases run (``mode='offline'`` writes it under ``RUN/wandb`` for a later
-    ``wandb sync``); ``project`` and ``mode`` default to W&B's own ``WANDB_PROJECT``/``WANDB_MODE``."""
+    ``wandb sync``); ``project`` and ``mode`` default to W&B's own ``WANDB_PROJECT``/``WANDB_MODE``.
+    A resumed run continues the same W&B run (its id is kept in ``RUN/wandb_run_id``)."""
 
     def __init__(self, project: str | None = None, mode: str | None = None, **init_kwargs: Any):
         self.wandb = _require("wandb", "wandb")
         self.project, self.mode, self.init_kwargs = project, mode, init_kwargs
         self.run = None
 
-    def on_start(self, run_dir, config, resume):
-        kwargs = dict(project=self.project or "aactool", dir=str(run_dir), name=Path(run_dir).name,
-                      config=flat_config(config), **self.init_kwargs)
+    def on_start(self, run_dir, config, resume, start_step=0):
+        id_file = Path(run_dir) / "wandb_run_id"
+        run_id = id_file.read_text().strip() if resume and id_file.exists() else uuid.uuid4().hex[:8]
+        kwargs = dict(project=self.project or "aactool", dir=str(run_dir), name=Path(run_dir).name, id=run_id,
+                      resume="allow", config=flat_config(config), **self.init_kwargs)
         if self.mode:
             kwargs["mode"] = self.mode
         self.run = self.wandb.init(**kwargs)
+        id_file.write_text(run_id)
 
     def on_epoch(self, record):
         self.run.log(epoch_scalars(record), step=record["steps"])
@@ -235,7 +243,7 @@ class MlflowTracker(Callback):
         self.tracking_uri, self.experiment = tracking_uri, experiment
         self.client = self.run_id = None
 
-    def on_start(self, run_dir, config, resume):
+    def on_start(self, run_dir, config, resume, start_step=0):
         from mlflow.entities import Param
         from mlflow.tracking import MlflowClient
 

@@ -28,7 +28,9 @@ _KEEP = "fix the environment; the last checkpoint is kept"
 
 class Collector:
     def __init__(self, make_env: Callable[[], PersistenceWrapper], members: int, domain: str, k_max: int,
-                 learned_k: bool = False):
+                 learned_k: bool = False, first_member: int = 0):
+        """``first_member``: the global id of member 0 here (a shard's), for messages."""
+        self.first = first_member
         self.envs = [make_env() for _ in range(members)]
         self.members, self.domain, self.k_max, self.learned_k = members, domain, k_max, learned_k
         self.obs_dim = self.envs[0].observation_space.shape[0]
@@ -53,18 +55,18 @@ class Collector:
         try:
             obs, _ = self.envs[i].reset(seed=seed)
         except Exception as exc:
-            raise EnvFault(f"domain {self.domain!r}: member {i}'s env raised on reset: "
+            raise EnvFault(f"domain {self.domain!r}: member {i + self.first}'s env raised on reset: "
                            f"{type(exc).__name__}: {exc}", _KEEP) from exc
         self.obs[i] = self._check_obs(obs, i, "reset")
 
     def _check_obs(self, obs, i: int, where: str) -> np.ndarray:
         obs = np.asarray(obs)
         if obs.shape != (self.obs_dim,):
-            raise EnvFault(f"domain {self.domain!r}: member {i}'s env returned an observation of shape "
+            raise EnvFault(f"domain {self.domain!r}: member {i + self.first}'s env returned an observation of shape "
                            f"{obs.shape} at {where}, expected {(self.obs_dim - 1,)} (+1 for k)",
                            "the env must keep its observation shape")
         if not np.all(np.isfinite(obs)):
-            raise EnvFault(f"domain {self.domain!r}: member {i}'s env returned a non-finite observation "
+            raise EnvFault(f"domain {self.domain!r}: member {i + self.first}'s env returned a non-finite observation "
                            f"at {where}", _KEEP)
         return obs
 
@@ -78,11 +80,11 @@ class Collector:
         try:
             obs, rew, term, trunc, info = self.envs[i].step(action)
         except Exception as exc:
-            raise EnvFault(f"domain {self.domain!r}: member {i}'s env raised at {where}: "
+            raise EnvFault(f"domain {self.domain!r}: member {i + self.first}'s env raised at {where}: "
                            f"{type(exc).__name__}: {exc}", _KEEP) from exc
         obs = self._check_obs(obs, i, where)
         if not np.all(np.isfinite(rew)):
-            raise EnvFault(f"domain {self.domain!r}: member {i}'s env returned a non-finite reward at {where}",
+            raise EnvFault(f"domain {self.domain!r}: member {i + self.first}'s env returned a non-finite reward at {where}",
                            _KEEP)
         return obs, rew, term, trunc, info
 

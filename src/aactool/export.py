@@ -107,7 +107,7 @@ class EnsemblePolicy(nn.Module):
     def _next_k(self, a: torch.Tensor, k_col: torch.Tensor) -> torch.Tensor:
         if not self.learned_k:
             return k_col.reshape(-1).to(torch.int64)
-        c = a[:, self.act_dim - 1].clamp(-1.0, 1.0)
+        c = a[:, self.act_dim - 1].to(torch.float64).clamp(-1.0, 1.0)  # float64, as evaluation.k_of_action
         return (1.0 + torch.round((c + 1.0) * 0.5 * float(self.k_max - 1))).to(torch.int64)
 
     @torch.jit.export
@@ -188,16 +188,19 @@ def _onnx_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
                          "python -m pip install 'aactool[onnx]', or use --format pt2 / torchscript") from None
     outputs = ["action", "k_next"] if policy.learned_k else ["action"]
     quiet = logging.getLogger("torch.onnx")
-    level, quiet.level = quiet.level, logging.ERROR  # "torchvision is not installed" lines
-    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        path = os.path.join(tmp, "policy.onnx")
-        prog = torch.onnx.export(ExplicitK(policy).eval(), _example(policy), dynamo=True, verbose=False,
-                                 input_names=["obs", "k"], output_names=outputs,
-                                 dynamic_shapes={"obs": {0: "batch"}, "k": {0: "batch"}})
-        prog.save(path, external_data=False)
-        model = onnx.load(path)
-    quiet.setLevel(level)
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # "torchvision is not installed" lines
+    try:
+        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            path = os.path.join(tmp, "policy.onnx")
+            prog = torch.onnx.export(ExplicitK(policy).eval(), _example(policy), dynamo=True, verbose=False,
+                                     input_names=["obs", "k"], output_names=outputs,
+                                     dynamic_shapes={"obs": {0: "batch"}, "k": {0: "batch"}})
+            prog.save(path, external_data=False)
+            model = onnx.load(path)
+    finally:
+        quiet.setLevel(level)
     onnx.helper.set_model_props(model, {"model_card": json.dumps(card), "producer": "aactool"})
     onnx.checker.check_model(model)
     return model.SerializeToString()

@@ -129,6 +129,9 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
             parts += [_sweep_section(pop, episodes, seed, tmp), _evaluation_section(pop, episodes, seed)]
     notes = "".join(f"<p class='note'>{html.escape(str(w.message))}</p>" for w in caught
                     if issubclass(w.category, AacWarning))
+    for w in caught:  # other warnings go on to the caller's filters
+        if not issubclass(w.category, AacWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     title = f"aactool report: {pop.domain_name}"
     doc = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
            f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"

@@ -15,9 +15,11 @@ its own replica of the replay buffer. The driver (:class:`ShardedTrainer`) is th
 
 Every member draws from its own random streams (:mod:`aactool.streams`), and the driver's own
 draws (hparams, evolution, evaluation seeds) are the single-process trainer's, so a sharded run
-equals the single-process run to float tolerance for any S. Checkpoints have the single-process
-format (the driver assembles them), so ``aac train --resume`` continues a sharded run with the
-same or another shard count, or on one process.
+draws the same random numbers as the single-process run for any S. With the same torch thread
+count per member it has matched it bit for bit in our tests; otherwise the GEMMs' float
+reduction order differs, and training amplifies that as between any two thread counts.
+Checkpoints have the single-process format (the driver assembles them): ``aac train --resume``
+continues a sharded run, and its checkpoint also loads with another ``ray.shards``.
 """
 from __future__ import annotations
 
@@ -69,7 +71,7 @@ class Shard:
         self.domain_name = domain.name
         self._make_env = lambda: make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
         self.learned_k = cfg.k_schedule == "learned"
-        self.collector = Collector(self._make_env, self.m, domain.name, cfg.k_max, self.learned_k)
+        self.collector = Collector(self._make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
         self.streams = MemberStreams(cfg.seed, range(lo, hi))
         self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,
@@ -146,22 +148,26 @@ class Shard:
     def copy_local(self, dst: Sequence[int], src: Sequence[int]) -> None:
         self.learner.copy_member(list(dst), list(src))
 
-    def tensors(self) -> dict[str, torch.Tensor]:
-        L = self.learner
-        return {"actor": L.actor.detach().cpu(), "critic": L.critic.detach().cpu(),
-                "log_alpha": L.log_alpha.detach().cpu()}
+    def tensor(self, name: str) -> torch.Tensor:
+        """The learner's ``actor``, ``critic`` or ``log_alpha`` rows (for final.pt)."""
+        return getattr(self.learner, name).detach().cpu()
 
     # -- checkpoint ----------------------------------------------------------------------
     def state(self, with_buffer: bool) -> dict[str, Any]:
         return {"learner": self.learner.state_dict(), "streams": self.streams.state_dict(),
                 "envs": self.collector.snapshot(), **({"buffer": self.buffer.state_dict()} if with_buffer else {})}
 
-    def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None) -> None:
+    def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
+        """A checkpoint's slice; without env state the episodes restart at the members' ``ks``,
+        seeded from their streams (as the single-process trainer does)."""
         self.learner.load_state_dict(learner)
         self.streams.load_state_dict(streams)
         self.buffer.load_state_dict(buffer)
         if envs is not None:
             self.collector.restore(envs)
+        else:
+            self.collector.set_k(ks)
+            self.reset_all()
 
     def close(self) -> None:
         self.collector.close()
@@ -261,7 +267,7 @@ class _Learner:
         self.fleet.get(refs)
 
     def _tensors(self, key: str) -> torch.Tensor:
-        return torch.cat([t[key] for t in self.fleet.all("tensors")])
+        return torch.cat(self.fleet.all("tensor", key))
 
     actor = property(lambda self: self._tensors("actor"))
     critic = property(lambda self: self._tensors("critic"))
@@ -317,8 +323,18 @@ class ShardedTrainer(Trainer):
         remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         cfg_dict = cfg.to_dict()
         actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
+        try:
+            infos = ray.get([a.info.remote() for a in actors])
+        except Exception as exc:  # noqa: BLE001  (a shard could not start: no checkpoint to speak of)
+            for a in actors:
+                ray.kill(a)
+            cause = getattr(exc, "cause", None) or exc
+            if isinstance(cause, AacError):
+                raise cause from None
+            lines = [line for line in str(cause).splitlines() if line.strip()]
+            raise ShardFault(f"a shard actor failed to start: {lines[-1] if lines else type(exc).__name__}",
+                             "check the config and that the domain's package is installed on every Ray node") from None
         self.fleet = _Fleet(actors, slices, self.run_dir)
-        infos = self.fleet.get([a.info.remote() for a in actors])
         self.shard_pids = [i["pid"] for i in infos]
         self.obs_dim, self.act_dim = infos[0]["obs_dim"], infos[0]["act_dim"]
         self.collector = _Collector(self.fleet, self.obs_dim, self.act_dim)
@@ -385,11 +401,14 @@ class ShardedTrainer(Trainer):
 
     def load_members(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None) -> None:
         """Split a (single-process format) checkpoint's member state over the shards."""
+        import ray
         blobs = _split_envs(envs, self.fleet.slices) if envs is not None else [None] * len(self.fleet.slices)
+        buffer_ref = ray.put(buffer)  # once, for every replica
+        ks = [int(h["k"]) for h in self.state.hparams]
 
         def args(s, lo, hi):
             st = {"ids": streams["ids"][lo:hi], "torch": streams["torch"][lo:hi], "np": streams["np"][lo:hi]}
-            return {k: v[lo:hi] for k, v in learner.items()}, st, buffer, blobs[s]
+            return {k: v[lo:hi] for k, v in learner.items()}, st, buffer_ref, blobs[s], ks[lo:hi]
         self.fleet.all("load", per_shard=args)
 
     def close(self) -> None:

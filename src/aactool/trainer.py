@@ -165,19 +165,26 @@ class Trainer:
                 status = "interrupted"
                 raise
             finally:
-                self.close()
-                self.cb.on_end(status)
+                try:
+                    self.close()
+                finally:
+                    try:
+                        self.cb.on_end(status)
+                    except Exception:
+                        if status in ("finished", "stopped"):  # else the run's own error is on its way
+                            raise
 
     def start(self, resume: bool) -> None:
         self.clock.begin_session()
-        self.cb.on_start(self.run_dir, self.cfg.to_dict(), resume)
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
             self.clock.before = self.state.elapsed  # the load itself counts as this session's time
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.budget is not None and self.state.budget_epochs:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
+            self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, self.state.steps)
         else:
+            self.cb.on_start(self.run_dir, self.cfg.to_dict(), False, 0)
             t0 = time.monotonic()
             self.warmup()
             self.state.warmup_seconds = time.monotonic() - t0

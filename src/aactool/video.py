@@ -49,7 +49,7 @@ def _writer(path: Path, fps: int):
     return imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8)
 
 
-def _render_env(pop: TrainedPopulation, frames: list):
+def _render_env(pop: TrainedPopulation, put: Callable[[np.ndarray], None]):
     from .envs import PersistenceWrapper, check_spaces
     domain = pop.domain()
     try:
@@ -62,7 +62,7 @@ def _render_env(pop: TrainedPopulation, frames: list):
         inner.close()
         raise DomainError(f"domain {pop.domain_name!r} does not render rgb_array frames",
                           "videos need an env with render_modes ['rgb_array']")
-    return PersistenceWrapper(_Frames(inner, frames.append), k_max=pop.k_max, k=1, reward_scale=pop.reward_scale), \
+    return PersistenceWrapper(_Frames(inner, put), k_max=pop.k_max, k=1, reward_scale=pop.reward_scale), \
         int((inner.metadata or {}).get("render_fps", 30))
 
 
@@ -71,7 +71,7 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
                  seed: int = 12345, pop: TrainedPopulation | None = None) -> dict[str, Any]:
     """Write ``episodes`` MP4s of the selected policy to ``out_dir`` (``episode-<seed>.mp4``)."""
     from .evaluation import _check_int, _check_seed, group_policy, k_of_action, select
-    _check_int(episodes, "--episodes")
+    _check_int(episodes, "--video-episodes")
     _check_int(k, "--k")
     _check_seed(seed)
     out_dir = Path(out_dir)
@@ -81,13 +81,20 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
     sel = select(pop, member, ensemble, top)
     k_eval = int(k) if k is not None else pop.own_k(sel.k_member)
     policy = group_policy(pop, [sel.members])
-    frames: list[np.ndarray] = []
-    env, fps = _render_env(pop, frames)
+    sink: list = [None]  # the open episode's MP4 writer: frames go to the encoder as they come
+    counts: list[int] = []
+
+    def put(frame: np.ndarray) -> None:
+        sink[0].append_data(np.asarray(frame, np.uint8))
+        counts[-1] += 1
+    env, fps = _render_env(pop, put)
     files, returns = [], []
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         for e in range(episodes):
-            frames.clear()
+            path = out_dir / f"episode-{seed + e}.mp4"
+            sink[0] = _writer(path, fps)
+            counts.append(0)
             env.set_k(k_eval)
             obs, _ = env.reset(seed=seed + e)
             ret, done = 0.0, False
@@ -99,16 +106,13 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
                 obs, _, term, trunc, info = env.step(act)
                 ret += info["raw_return"]
                 done = term or trunc
-            path = out_dir / f"episode-{seed + e}.mp4"
-            writer = _writer(path, fps)
-            try:
-                for f in frames:
-                    writer.append_data(np.asarray(f, np.uint8))
-            finally:
-                writer.close()
+            sink[0].close()
+            sink[0] = None
             files.append(str(path))
             returns.append(ret)
     finally:
+        if sink[0] is not None:
+            sink[0].close()
         env.close()
     return {"run": str(pop.path), "policy": sel.kind, "label": sel.label, "k": k_eval, "fps": fps,
-            "videos": files, "returns": returns, "frames": len(frames)}
+            "videos": files, "returns": returns, "frames": counts}

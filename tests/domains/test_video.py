@@ -4,6 +4,7 @@ The CLI runs in a subprocess: MuJoCo fixes its GL backend at the first dm_contro
 the rest of the suite imports it with rendering off."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -41,11 +42,12 @@ def _egl_works() -> bool:
 @pytest.mark.skipif(not _egl_works(), reason="no EGL (Debian's libegl1 + libegl-mesa0) for offscreen MuJoCo")
 def test_eval_video_writes_an_mp4_per_episode(dmc_run, tmp_path):
     res = _aac("eval", str(dmc_run), "--episodes", "1", "--video", str(tmp_path / "v"), "--video-episodes", "2",
-               gl=None)  # unset: the plugin picks EGL for a render env
+               "--json", gl=None)  # unset: the plugin picks EGL for a render env
     assert res.returncode == 0, res.stdout + res.stderr
     import imageio.v2 as imageio
     files = sorted((tmp_path / "v").glob("episode-*.mp4"))
     assert [f.name for f in files] == ["episode-12345.mp4", "episode-12346.mp4"]
+    assert json.loads(res.stdout)["videos"] == [str(f) for f in files]  # --json stays one JSON document
     frames = np.stack([f for f in imageio.get_reader(str(files[0]))])  # (list() trips on its infinite len)
     # 50 control steps at the member's k, every raw step a frame, plus the reset's
     assert frames.shape == (51, 240, 320, 3)

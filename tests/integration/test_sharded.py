@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +18,7 @@ import aactool  # noqa: E402
 from aactool import checkpoint as ckpt  # noqa: E402
 from aactool.api import build_config  # noqa: E402
 from aactool.sharded import ShardedTrainer, ShardFault, _slices  # noqa: E402
-from aactool.trainer import Callbacks, write_config  # noqa: E402
+from aactool.trainer import Callbacks, Trainer, write_config  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -25,9 +27,14 @@ TINY = {"domain": "gym:Pendulum-v1", "population": 5, "total_steps": 5 * 40, "ep
         "search_space": {"c": {"max": 3}, "a": {"max": 2}}, "device": "cpu", "seed": 11}
 
 
+HERE = Path(__file__).resolve().parent  # faulty_envs: an env that cannot be pickled
+
+
 @pytest.fixture(scope="module", autouse=True)
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    sys.path.insert(0, str(HERE))
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}})
     yield
     ray.shutdown()
 
@@ -82,3 +89,24 @@ def test_a_dead_shard_fails_clearly_and_the_run_resumes(single, tmp_path):
     assert len(_metrics(run_dir)) == 1  # epoch 1 landed; its checkpoint is kept
     aactool.resume(run_dir)  # new shard actors, from the epoch-1 checkpoint
     _same_run(single, _metrics(run_dir))
+
+
+def _staged(run_dir, over):
+    """Epoch 1, then a resume in a fresh trainer (its shards rebuilt from the checkpoint)."""
+    cfg, domain = build_config([{**TINY, **over}])
+    run_dir.mkdir()
+    write_config(run_dir, cfg)
+    ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
+    cls = ShardedTrainer if cfg.ray.get("shards", 1) > 1 else Trainer
+    cls(cfg, domain, run_dir).run(stop_after_epoch=1)
+    cls(cfg, domain, run_dir).run(resume=True)
+    return _metrics(run_dir)
+
+
+def test_unpicklable_envs_restart_their_episodes_on_a_sharded_resume(tmp_path):
+    """Without an env snapshot the shards restart every member's episode at its own k, seeded
+    from its own stream, exactly as the single-process trainer does."""
+    over = {"domain": "faulty_envs:unpicklable"}
+    one = _staged(tmp_path / "one", over)
+    two = _staged(tmp_path / "two", {**over, "ray": {"shards": 2}})
+    _same_run(one, two)

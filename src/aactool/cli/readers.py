@@ -72,12 +72,11 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     if video is not None and (group is not None or misleading_k is not None):
         raise UsageError("--video renders one run's policy at its true k",
                          "pass a single run (not a seed group) and drop --misleading-k")
-    if video is not None:
+    vid = None
+    if video is not None:  # first: a missing GL backend fails before the evaluation's work
         from ..video import record_video
         vid = record_video(video, run=run, member=member, ensemble=ensemble, top=top, k=k,
                            episodes=video_episodes, seed=seed)
-        console.print(f"wrote {len(vid['videos'])} video(s) of {vid['label']} at k={vid['k']} ({vid['fps']} fps): "
-                      + ", ".join(vid["videos"]), soft_wrap=True)
     if group is not None:
         with shown_warnings():
             res = evaluate_seed_group(group, **args)
@@ -94,6 +93,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     if plots:
         from ..plots import run_plots
         res["plots"] = [str(p) for p in run_plots(res["run"])]
+    if vid is not None:
+        res["videos"] = vid["videos"]
     if json_out:
         _print_json(console, res)
         return
@@ -115,7 +116,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
     console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
-    for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []):
+    for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", []):
         console.print(f"wrote {p}", soft_wrap=True)
 
 
