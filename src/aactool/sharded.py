@@ -384,20 +384,15 @@ class ShardedTrainer(Trainer):
         return np.concatenate(self.fleet.all("episode_returns", per_shard=args))
 
     # -- checkpoints in the single-process format --------------------------------------
-    def save_checkpoint(self) -> None:
-        from . import checkpoint as ckpt
-        import time
+    def _member_state(self) -> dict[str, Any]:
+        """The shards' state, assembled in the single-process checkpoint's format."""
         parts = self.fleet.all("state", per_shard=lambda s, lo, hi: (s == 0,))
         learner = {k: torch.cat([p["learner"][k] for p in parts]) for k in parts[0]["learner"]}
         streams = {"ids": [i for p in parts for i in p["streams"]["ids"]],
                    "torch": [g for p in parts for g in p["streams"]["torch"]],
                    "np": [g for p in parts for g in p["streams"]["np"]]}
-        self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
-        self.state.elapsed = self.clock.elapsed()
-        st = ckpt.trainer_state(self, learner=learner, buffer=parts[0]["buffer"], streams=streams,
-                                envs=_merge_envs([p["envs"] for p in parts]))
-        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, st)
-        self._last_ckpt_time = time.monotonic()
+        return {"learner": learner, "buffer": parts[0]["buffer"], "streams": streams,
+                "envs": _merge_envs([p["envs"] for p in parts])}
 
     def load_members(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None) -> None:
         """Split a (single-process format) checkpoint's member state over the shards."""

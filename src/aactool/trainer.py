@@ -361,8 +361,12 @@ class Trainer:
     def save_checkpoint(self) -> None:
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
         self.state.elapsed = self.clock.elapsed()
-        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self))
+        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self, **self._member_state()))
         self._last_ckpt_time = time.monotonic()
+
+    def _member_state(self) -> dict[str, Any]:
+        """Member state gathered from elsewhere for the checkpoint (none here: it reads ours)."""
+        return {}
 
     def close(self) -> None:
         self.collector.close()
