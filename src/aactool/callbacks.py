@@ -63,6 +63,8 @@ class CallbackList:
     def __init__(self, callbacks: Any = None):
         if callbacks is None:
             callbacks = []
+        elif isinstance(callbacks, CallbackList):
+            callbacks = callbacks.items
         elif not isinstance(callbacks, (list, tuple)):
             callbacks = [callbacks]
         self.items = list(callbacks)

@@ -21,7 +21,7 @@ import torch
 
 from .envs import PersistenceWrapper
 from .errors import EnvFault
-from .evaluation import k_of_action
+from .evaluation import action_of_k, k_of_action
 
 _KEEP = "fix the environment; the last checkpoint is kept"
 
@@ -153,6 +153,17 @@ def policy_actions(learner, obs: np.ndarray, streams) -> tuple[np.ndarray, np.nd
     if bad.any():
         actions[bad] = streams.uniform(np.flatnonzero(bad), -1, 1, learner.act_dim)
     return actions, bad
+
+
+def warmup_step(collector: Collector, streams, ks, acting: int, first: int = 0):
+    """One warm-up step: every member draws a uniform action (so its stream does not depend on
+    who acts), and those with global id below ``acting`` act (members ``first``.. are here).
+    A learned-k action names the k it used."""
+    actions = streams.uniform(None, -1, 1, collector.act_dim)
+    if collector.learned_k:
+        actions[:, -1] = [action_of_k(k, collector.k_max) for k in ks]
+    n = max(0, min(collector.members, acting - first))
+    return collector.step(actions, "warm-up", streams.seed, members=n) if n else (None, 0)
 
 
 def learn_step(learner, buffer, streams, cfg, critic_counts, actor_counts, beta: float | None):

@@ -32,10 +32,10 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from .collect import Collector, learn_step, policy_actions
+from .collect import Collector, learn_step, policy_actions, warmup_step
 from .config import RunConfig
 from .errors import AacError
-from .evaluation import EnvGrid, action_of_k, run_episodes
+from .evaluation import EnvGrid, run_episodes
 from .trainer import Trainer
 
 
@@ -100,14 +100,7 @@ class Shard:
         self.collector.reset(j, self.streams.seed(j) if seed is None else seed)
 
     def warmup_step(self, ks: Sequence[int], acting: int):
-        """Every member draws a uniform action; the first ``acting`` (global ids) act."""
-        actions = self.streams.uniform(None, -1, 1, self.act_dim)
-        if self.learned_k:
-            actions[:, -1] = [action_of_k(k, self.cfg.k_max) for k in ks]
-        n = max(0, min(self.m, acting - self.lo))
-        if n == 0:
-            return None, 0
-        return self.collector.step(actions, "warm-up", self.streams.seed, members=n)
+        return warmup_step(self.collector, self.streams, ks, acting, first=self.lo)
 
     def collect(self, where: str):
         actions, bad = policy_actions(self.learner, self.collector.obs, self.streams)
@@ -343,24 +336,14 @@ class ShardedTrainer(Trainer):
         self.streams = _Unused("random streams")
 
     # -- the member-side phases --------------------------------------------------------
-    def warmup(self) -> None:
-        import ray
-        from .schedules import warmup_phases
-        total, k_max, M = self.cfg.warmup_steps, self.cfg.k_max, self.M
-        static_k = not self.cfg.evolve and self.cfg.k_schedule in ("evolved", "fixed")
-        phases = warmup_phases(total, k_max, M, [int(h["k"]) for h in self.state.hparams] if static_k else None)
-        if total:
-            self.collector.set_k(phases[0][0])
+    def _reset_members(self) -> None:
         self.fleet.all("reset_all")
-        for ks, count in phases if total else []:
-            self.collector.set_k(ks)
-            while count > 0:
-                m = min(count, M)
-                parts = self.fleet.all("warmup_step", per_shard=lambda s, lo, hi: (ks[lo:hi], m))
-                ref = ray.put(_concat([p for p, _ in parts if p is not None]))
-                self.fleet.all("add", ref)
-                self.state.raw_steps += sum(raw for _, raw in parts)
-                count -= m
+
+    def _warmup_step(self, ks: list[int], acting: int) -> int:
+        import ray
+        parts = self.fleet.all("warmup_step", per_shard=lambda s, lo, hi: (ks[lo:hi], acting))
+        self.fleet.all("add", ray.put(_concat([p for p, _ in parts if p is not None])))
+        return sum(raw for _, raw in parts)
 
     def collect(self) -> None:
         """Every shard acts for its members; the step's transitions go to the object store once."""

@@ -1,14 +1,10 @@
 """The AAC loop (Algorithm 1): warm-up, then per training step collect -> learn, and at each
-epoch end evaluate -> select -> checkpoint.
+epoch end evaluate -> select -> checkpoint. ``total_steps`` counts transitions of the whole
+population (the paper's accounting): a training step adds ``population`` steps.
 
-Step accounting follows the paper: ``total_steps`` counts transitions collected by the whole
-population, so a training step (every member collects one transition, then the population
-learns) adds ``population`` steps. Raw simulator steps (each repeat counted) are tracked too.
-
-Episodes run on across epochs, as in the paper. Checkpoints are written at every epoch end and
-every ``checkpoint_seconds`` inside an epoch (at a training-step boundary), with every RNG, the
-collection envs' state and the epoch's metric sums, so a resumed run continues exactly: E
-epochs equal E1 epochs + resume + (E - E1) epochs bit for bit on CPU, wherever the cut fell.
+Episodes run on across epochs. Checkpoints (every epoch end, and every ``checkpoint_seconds``
+at a step boundary) hold every RNG, the envs' state and the epoch's metric sums, so a resumed
+run continues bit for bit on CPU, wherever the cut fell.
 """
 from __future__ import annotations
 
@@ -23,12 +19,12 @@ import torch
 from . import checkpoint as ckpt
 from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
 from .checkpoint import TrainerState
-from .collect import Collector, learn_step, policy_actions
+from .collect import Collector, learn_step, policy_actions, warmup_step
 from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
 from .envs import make_wrapped
 from .errors import ConfigError, DivergenceError, Interrupted
-from .evaluation import EnvGrid, action_of_k, best_k_fitness, episode_seeds, run_episodes
+from .evaluation import EnvGrid, best_k_fitness, episode_seeds, run_episodes
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
 from .learner import PopulationLearner, resolve_device
 from .replay import ReplayBuffer
@@ -44,7 +40,7 @@ class Trainer:
 
     def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None):
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
-        self.cb = callbacks
+        self.cb = CallbackList(callbacks)
         self.M = M = cfg.population
         self.space = cfg.space()
         self.fixed = dict(cfg.fixed_hparams)
@@ -62,14 +58,6 @@ class Trainer:
         self.budget = self.clock.seconds
         # with a time budget the epoch count is fitted after every epoch (until then: open-ended)
         self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
-
-    @property
-    def cb(self) -> CallbackList:
-        return self._cb
-
-    @cb.setter
-    def cb(self, callbacks: Any) -> None:
-        self._cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
 
     # -- set-up ------------------------------------------------------------------------
     def _build_members(self) -> None:
@@ -134,6 +122,7 @@ class Trainer:
         """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs)."""
         record: dict[str, Any] = {}
         status = "failed"
+        self.cb = CallbackList(self.cb)  # also a callback (list) set on the trainer after __init__
         with self.signals:
             try:
                 self.start(resume)
@@ -257,24 +246,26 @@ class Trainer:
     def warmup(self) -> None:
         """``warmup_steps`` uniform-random transitions split evenly over k = 1..k_max (Algorithm 1);
         at each member's own k where members never change k (SAC, Rand-SAC)."""
-        total, k_max, M = self.cfg.warmup_steps, self.cfg.k_max, self.M
+        total, M = self.cfg.warmup_steps, self.M
         static_k = not self.cfg.evolve and self.cfg.k_schedule in ("evolved", "fixed")
-        phases = warmup_phases(total, k_max, M, [int(h["k"]) for h in self.state.hparams] if static_k else None)
-        if total:
+        own_k = [int(h["k"]) for h in self.state.hparams] if static_k else None
+        phases = warmup_phases(total, self.cfg.k_max, M, own_k) if total else []
+        if phases:
             self.collector.set_k(phases[0][0])
-        for i in range(M):
-            self.collector.reset(i, self.streams.seed(i))
-        for ks, count in phases if total else []:
+        self._reset_members()
+        for ks, count in phases:
             self.collector.set_k(ks)
-            while count > 0:
-                m = min(count, M)
-                actions = self.streams.uniform(None, -1, 1, self.act_dim)  # every member draws, m act
-                if self.learned_k:  # the stored action names the k it used
-                    actions[:, -1] = [action_of_k(k, k_max) for k in ks]
-                transitions, raw = self.collector.step(actions, "warm-up", self.streams.seed, members=m)
-                self.buffer.add(*transitions)
-                self.state.raw_steps += raw
-                count -= m
+            for done in range(0, count, M):
+                self.state.raw_steps += self._warmup_step(ks, min(M, count - done))
+
+    def _reset_members(self) -> None:
+        for i in range(self.M):
+            self.collector.reset(i, self.streams.seed(i))
+
+    def _warmup_step(self, ks: list[int], acting: int) -> int:
+        transitions, raw = warmup_step(self.collector, self.streams, ks, acting)
+        self.buffer.add(*transitions)
+        return raw
 
     def _note_nonfinite(self, bad: np.ndarray) -> None:
         """Members whose action was non-finite are diverged (they act randomly until replaced)."""
