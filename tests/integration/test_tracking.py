@@ -151,3 +151,19 @@ def test_cli_track_tensorboard_and_unknown_tracker(tmp_path):
     assert [s for s, _ in scalars["fitness/best"]] == [r["steps"] for r in _records(tmp_path / "r")]
     with pytest.raises(UsageError, match="unknown tracker 'neptune'"):
         aactool.make_tracker("neptune")
+
+
+def test_a_failing_tracker_does_not_hide_the_runs_own_error(tmp_path):
+    class BadClose(aactool.Callback):
+        def on_end(self, status):
+            self.status = status
+            raise RuntimeError("tracker could not close")
+
+    def crash(p):
+        raise ValueError("the run's own error")
+    bad = BadClose()
+    with pytest.raises(ValueError, match="the run's own error"):
+        aactool.train({**TINY, "run_dir": str(tmp_path / "r")}, callbacks=[aactool.Callbacks(on_step=crash), bad])
+    assert bad.status == "failed"
+    with pytest.raises(RuntimeError, match="tracker could not close"):  # nothing else failed: it is reported
+        aactool.train({**TINY, "run_dir": str(tmp_path / "r2")}, callbacks=[BadClose()])
