@@ -206,7 +206,9 @@ class TensorBoardTracker(Callback):
 class WandbTracker(Callback):
     """A Weights & Biases run (``mode='offline'`` writes it under ``RUN/wandb`` for a later
     ``wandb sync``); ``project`` and ``mode`` default to W&B's own ``WANDB_PROJECT``/``WANDB_MODE``.
-    A resumed run continues the same W&B run (its id is kept in ``RUN/wandb_run_id``)."""
+    A resumed run continues the same W&B run (its id is kept in ``RUN/wandb_run_id``); W&B
+    drops points at steps it has already seen, so epochs logged after the checkpoint a run
+    resumes from keep their first values there."""
 
     def __init__(self, project: str | None = None, mode: str | None = None, **init_kwargs: Any):
         self.wandb = _require("wandb", "wandb")
@@ -216,8 +218,8 @@ class WandbTracker(Callback):
     def on_start(self, run_dir, config, resume, start_step=0):
         id_file = Path(run_dir) / "wandb_run_id"
         run_id = id_file.read_text().strip() if resume and id_file.exists() else uuid.uuid4().hex[:8]
-        kwargs = dict(project=self.project or "aactool", dir=str(run_dir), name=Path(run_dir).name, id=run_id,
-                      resume="allow", config=flat_config(config), **self.init_kwargs)
+        kwargs = {**dict(project=self.project or "aactool", dir=str(run_dir), name=Path(run_dir).name, id=run_id,
+                         resume="allow", config=flat_config(config)), **self.init_kwargs}
         if self.mode:
             kwargs["mode"] = self.mode
         self.run = self.wandb.init(**kwargs)

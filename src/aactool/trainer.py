@@ -40,7 +40,7 @@ class Trainer:
 
     def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None):
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
-        self.cb = CallbackList(callbacks)
+        self.cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
         self.M = M = cfg.population
         self.space = cfg.space()
         self.fixed = dict(cfg.fixed_hparams)
@@ -122,7 +122,8 @@ class Trainer:
         """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs)."""
         record: dict[str, Any] = {}
         status = "failed"
-        self.cb = CallbackList(self.cb)  # also a callback (list) set on the trainer after __init__
+        if not isinstance(self.cb, CallbackList):  # a callback (list) set on the trainer after __init__
+            self.cb = CallbackList(self.cb)
         with self.signals:
             try:
                 self.start(resume)
@@ -154,14 +155,17 @@ class Trainer:
                 status = "interrupted"
                 raise
             finally:
-                try:
-                    self.close()
-                finally:
-                    try:
-                        self.cb.on_end(status)
-                    except Exception:
-                        if status in ("finished", "stopped"):  # else the run's own error is on its way
-                            raise
+                self._finish(status)
+
+    def _finish(self, status: str) -> None:
+        """Close the envs, then the callbacks; their errors surface only when the run itself
+        has none on its way (a finished or stopped run)."""
+        for step in (self.close, lambda: self.cb.on_end(status)):
+            try:
+                step()
+            except Exception:
+                if status in ("finished", "stopped"):
+                    raise
 
     def start(self, resume: bool) -> None:
         self.clock.begin_session()

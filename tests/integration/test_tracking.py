@@ -167,3 +167,21 @@ def test_a_failing_tracker_does_not_hide_the_runs_own_error(tmp_path):
     assert bad.status == "failed"
     with pytest.raises(RuntimeError, match="tracker could not close"):  # nothing else failed: it is reported
         aactool.train({**TINY, "run_dir": str(tmp_path / "r2")}, callbacks=[BadClose()])
+
+
+def test_a_failing_env_close_does_not_hide_the_runs_own_error(tmp_path):
+    from aactool.api import build_config
+    from aactool.trainer import Trainer, write_config
+    cfg, domain = build_config([TINY])
+    write_config(tmp_path, cfg)
+    ckpt.write_run_json(tmp_path, domain=cfg.domain, status="running")
+    ended = []
+    t = Trainer(cfg, domain, tmp_path, [aactool.Callbacks(on_step=lambda p: 1 / 0), aactool.Callbacks()])
+    t.cb.items.append(type("End", (), {"on_end": lambda self, status: ended.append(status)})())
+
+    def bad_close():
+        raise OSError("env close failed")
+    t.collector.close = bad_close
+    with pytest.raises(ZeroDivisionError):
+        t.run()
+    assert ended == ["failed"]  # the trackers were still closed after the failing env close
