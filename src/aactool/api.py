@@ -78,8 +78,19 @@ class Run:
         module, card = build_policy(pop, sel)
         return Policy(module, card, k)
 
-    def resume(self, callbacks=None) -> "Run":
-        return _run_trainer(self.config, self.path, resume=True, callbacks=callbacks)
+    def resume(self, callbacks=None, shards: int | None = None, ray_address: str | None = None) -> "Run":
+        """Continue from the last checkpoint; ``shards``: on that many Ray actors from now on
+        (1: in this process; the checkpoint format is the same either way)."""
+        cfg = self.config
+        if shards is not None or ray_address is not None:
+            from .config import finalize
+            from .trainer import write_config
+            ray = {**cfg.ray, **({"shards": int(shards)} if shards is not None else {}),
+                   **({"address": ray_address} if ray_address is not None else {})}
+            cfg.ray = ray
+            cfg = finalize(cfg)
+            write_config(self.path, cfg)  # later resumes keep the new layout
+        return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks)
 
 
 def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Run:
@@ -157,7 +168,8 @@ def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> 
     return Run(ckpt.resolve_run(path, runs_root))
 
 
-def resume(path: str | Path, callbacks=None) -> Run:
+def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_address: str | None = None) -> Run:
+    """Continue a run from its last checkpoint (``shards``/``ray_address``: re-shard it)."""
     run = load_run(path)
     ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work
-    return run.resume(callbacks)
+    return run.resume(callbacks, shards=shards, ray_address=ray_address)

@@ -19,7 +19,7 @@ draws the same random numbers as the single-process run for any S. With the same
 count per member it has matched it bit for bit in our tests; otherwise the GEMMs' float
 reduction order differs, and training amplifies that as between any two thread counts.
 Checkpoints have the single-process format (the driver assembles them): ``aac train --resume``
-continues a sharded run, and its checkpoint also loads with another ``ray.shards``.
+continues a sharded run, and ``--resume RUN --shards S --ray ADDR`` re-shards any run.
 """
 from __future__ import annotations
 

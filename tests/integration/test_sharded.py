@@ -110,3 +110,16 @@ def test_unpicklable_envs_restart_their_episodes_on_a_sharded_resume(tmp_path):
     one = _staged(tmp_path / "one", over)
     two = _staged(tmp_path / "two", {**over, "ray": {"shards": 2}})
     _same_run(one, two)
+
+
+def test_a_single_process_run_resumes_sharded_to_the_same_end(single, tmp_path):
+    """The checkpoint format is one: epoch 1 in one process, then `--resume --shards 2`."""
+    cfg, domain = build_config([TINY])
+    run_dir = tmp_path / "r"
+    run_dir.mkdir()
+    write_config(run_dir, cfg)
+    ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
+    Trainer(cfg, domain, run_dir).run(stop_after_epoch=1)
+    aactool.resume(run_dir, shards=2)
+    _same_run(single, _metrics(run_dir))
+    assert aactool.load_run(run_dir).config.ray["shards"] == 2  # later resumes keep the new layout

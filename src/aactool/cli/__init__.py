@@ -82,7 +82,7 @@ def train(
     trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
     for name in trackers:
         make_tracker(name)  # an unknown name or a missing package fails before any work
-    if shards is not None and (ray is None or seeds != 1):
+    if shards is not None and shards > 1 and (ray is None or seeds != 1):
         raise UsageError(f"--shards {shards} splits one run over Ray actors; it needs --ray and a single seed",
                          "add --ray local (or --ray auto / HOST:PORT) and drop --seeds")
     if trackers and ray is not None and shards is None:
@@ -90,12 +90,12 @@ def train(
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, ray, time_budget, shards)) or set_ or env_kwargs
-                or seeds != 1):
-            raise UsageError("--resume continues a run with its own config; other flags are not allowed with it",
-                             "drop the other flags, or start a new run")
+                                        k_schedule, run_dir, runs_root, time_budget)) or set_ or env_kwargs
+                or seeds != 1 or (ray is not None and shards is None)):
+            raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
+                             "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
         with _callbacks(quiet, trackers) as cb:
-            run = api.resume(ckpt.resolve_run(resume), callbacks=cb.callbacks)
+            run = api.resume(ckpt.resolve_run(resume), callbacks=cb.callbacks, shards=shards, ray_address=ray)
         _print_done(run)
         return
     if seeds < 1:
