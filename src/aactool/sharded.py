@@ -74,6 +74,8 @@ class Shard:
         self.collector = Collector(self._make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
         self.streams = MemberStreams(cfg.seed, range(lo, hi))
+        if device == "cpu":  # this node's memory (each shard holds a whole replica)
+            ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
         self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,
                                          init_generators=init_generators(cfg.seed, range(lo, hi)))
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
@@ -313,6 +315,11 @@ class ShardedTrainer(Trainer):
         gpus, cpus = float(cfg.ray.get("gpus_per_shard", 0)), float(cfg.ray.get("cpus_per_shard", 1))
         device = "cuda" if gpus > 0 else "cpu"
         slices = _slices(M, S)
+        if device == "cpu" and cfg.ray.get("address") in (None, "", "local"):
+            env = self._make_env()  # the dims, before any actor allocates
+            dims = (env.observation_space.shape[0], env.action_space.shape[0] + int(self.learned_k))
+            env.close()
+            _check_replicas_fit(cfg, S, dims)
         remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         cfg_dict = cfg.to_dict()
         actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
@@ -401,6 +408,18 @@ class ShardedTrainer(Trainer):
                 pass
             ray.kill(a)
         self.fleet = None
+
+
+def _check_replicas_fit(cfg: RunConfig, shards: int, dims: tuple[int, int]) -> None:
+    """On one machine, S shards hold S replay-buffer replicas: refuse what would not fit."""
+    from .errors import ConfigError
+    from .replay import ReplayBuffer, available_memory_bytes
+    need = shards * ReplayBuffer.nbytes(cfg.buffer_size, dims[0], dims[1], cfg.k_max)
+    avail = available_memory_bytes()
+    if avail is not None and need > 0.8 * avail:
+        raise ConfigError(f"{shards} shards on this machine hold {shards} replay-buffer replicas of buffer_size "
+                          f"{cfg.buffer_size}: {need / 2**30:.1f} GiB, more than the {avail / 2**30:.1f} GiB available",
+                          "lower buffer_size or ray.shards, or run the shards on a cluster")
 
 
 def _concat(parts: list) -> tuple:

@@ -123,3 +123,9 @@ def test_a_single_process_run_resumes_sharded_to_the_same_end(single, tmp_path):
     aactool.resume(run_dir, shards=2)
     _same_run(single, _metrics(run_dir))
     assert aactool.load_run(run_dir).config.ray["shards"] == 2  # later resumes keep the new layout
+
+
+def test_replicas_that_would_not_fit_are_refused_before_any_actor_starts(tmp_path):
+    cfg, domain = build_config([{**TINY, "buffer_size": 4 * 10**9, "ray": {"shards": 2}}])
+    with pytest.raises(aactool.errors.ConfigError, match="2 shards on this machine hold 2 replay-buffer replicas"):
+        ShardedTrainer(cfg, domain, tmp_path)
