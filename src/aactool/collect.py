@@ -21,7 +21,7 @@ import torch
 
 from .envs import PersistenceWrapper
 from .errors import EnvFault
-from .evaluation import action_of_k, k_of_action
+from .evaluation import k_of_action
 
 _KEEP = "fix the environment; the last checkpoint is kept"
 
@@ -114,16 +114,14 @@ class Collector:
     def snapshot(self) -> torch.Tensor | None:
         """The envs' state and observations as bytes (a uint8 tensor, loadable with
         ``weights_only``); None when an env cannot be pickled."""
-        buf = io.BytesIO()
         try:
-            pickle.dump({"envs": list(self.envs), "obs": self.obs, "k_chosen": self.k_chosen,
-                         "k_decisions": self.k_decisions}, buf, protocol=pickle.HIGHEST_PROTOCOL)
+            return pack({"envs": list(self.envs), "obs": self.obs, "k_chosen": self.k_chosen,
+                         "k_decisions": self.k_decisions})
         except Exception:
             return None
-        return torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8)
 
     def restore(self, blob: torch.Tensor) -> None:
-        data = pickle.loads(blob.numpy().tobytes())
+        data = unpack(blob)
         for i, env in enumerate(data["envs"]):
             self.envs[i].close()
             self.envs[i] = env
@@ -140,40 +138,13 @@ class Collector:
             env.close()
 
 
-@torch.no_grad()
-def policy_actions(learner, obs: np.ndarray, streams) -> tuple[np.ndarray, np.ndarray]:
-    """Every member's exploration action for its state ``obs [M, O]`` (noise from its own
-    stream), and which members' actions were non-finite: those act uniformly at random (from
-    their streams), so a diverged member does not poison the shared buffer until replaced."""
-    o = torch.as_tensor(obs, device=learner.device).unsqueeze(1)  # [M, 1, O]
-    eps = streams.randn(None, (1, learner.act_dim)).to(learner.device)
-    a, _ = learner.actor_sample(learner.actor, o, eps)
-    actions = a.squeeze(1).cpu().numpy().astype(np.float64)  # [M, act]
-    bad = ~np.isfinite(actions).all(axis=1)
-    if bad.any():
-        actions[bad] = streams.uniform(np.flatnonzero(bad), -1, 1, learner.act_dim)
-    return actions, bad
+def pack(obj) -> torch.Tensor:
+    """``obj`` pickled into a uint8 tensor (what a ``weights_only`` checkpoint can hold)."""
+    buf = io.BytesIO()
+    pickle.dump(obj, buf, protocol=pickle.HIGHEST_PROTOCOL)
+    return torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8)
 
 
-def warmup_step(collector: Collector, streams, ks, acting: int, first: int = 0):
-    """One warm-up step: every member draws a uniform action (so its stream does not depend on
-    who acts), and those with global id below ``acting`` act (members ``first``.. are here).
-    A learned-k action names the k it used."""
-    actions = streams.uniform(None, -1, 1, collector.act_dim)
-    if collector.learned_k:
-        actions[:, -1] = [action_of_k(k, collector.k_max) for k in ks]
-    n = max(0, min(collector.members, acting - first))
-    return collector.step(actions, "warm-up", streams.seed, members=n) if n else (None, 0)
-
-
-def learn_step(learner, buffer, streams, cfg, critic_counts, actor_counts, beta: float | None):
-    """One training step of ``learner``'s members, on batches from ``buffer`` drawn from each
-    member's own stream: fixed critic counts, or (``beta`` given) SR-SAC's loss-ratio schedule."""
-    M = learner.M
-
-    def sample(idx):
-        return buffer.sample(M if idx is None else len(idx), cfg.batch_size, streams,
-                             None if idx is None else idx.tolist())
-    if beta is not None:
-        return learner.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, actor_counts, generator=streams)
-    return learner.train_step(sample, critic_counts, actor_counts, generator=streams)
+def unpack(blob: torch.Tensor):
+    """The inverse of :func:`pack` (unpickling runs code: trusted run directories only)."""
+    return pickle.loads(blob.numpy().tobytes())

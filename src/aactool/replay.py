@@ -56,14 +56,20 @@ class ReplayBuffer:
         return 4 * int(capacity) * (2 * obs_dim + act_dim + reward_len + 2)
 
     @classmethod
-    def check_fits(cls, capacity: int, obs_dim: int, act_dim: int, reward_len: int) -> None:
-        """Refuse a host-memory buffer that would not fit (a clear error, not an OOM kill later)."""
-        need = cls.nbytes(capacity, obs_dim, act_dim, reward_len)
+    def check_fits(cls, capacity: int, obs_dim: int, act_dim: int, reward_len: int, replicas: int = 1) -> None:
+        """Refuse a host-memory buffer that would not fit (a clear error, not an OOM kill later);
+        ``replicas``: this machine holds that many copies (the shards of a sharded run)."""
+        need = replicas * cls.nbytes(capacity, obs_dim, act_dim, reward_len)
         avail = available_memory_bytes()
-        if avail is not None and need > 0.8 * avail:
+        if avail is None or need <= 0.8 * avail:
+            return
+        if replicas == 1:
             raise ConfigError(
                 f"replay buffer_size {capacity} needs {need / 2**30:.1f} GiB, more than the "
                 f"{avail / 2**30:.1f} GiB of memory available", "lower buffer_size (e.g. --set buffer_size=500000)")
+        raise ConfigError(f"{replicas} shards on this machine hold {replicas} replay-buffer replicas of buffer_size "
+                          f"{capacity}: {need / 2**30:.1f} GiB, more than the {avail / 2**30:.1f} GiB available",
+                          "lower buffer_size or ray.shards, or run the shards on a cluster")
 
     def __len__(self) -> int:
         return self.size

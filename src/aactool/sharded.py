@@ -23,19 +23,18 @@ continues a sharded run, and ``--resume RUN --shards S --ray ADDR`` re-shards an
 """
 from __future__ import annotations
 
-import io
 import os
-import pickle
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import torch
 
-from .collect import Collector, learn_step, policy_actions, warmup_step
+from .collect import pack, unpack
 from .config import RunConfig
 from .errors import AacError
-from .evaluation import EnvGrid, run_episodes
+from .members import LocalMembers, member_env
+from .replay import ReplayBuffer
 from .trainer import Trainer
 
 
@@ -55,34 +54,20 @@ def _slices(M: int, S: int) -> list[tuple[int, int]]:
 
 
 class Shard:
-    """Members ``lo..hi-1`` of one run: their envs, learner, streams and a buffer replica."""
+    """Members ``lo..hi-1`` of one run (a :class:`~aactool.members.LocalMembers`) as a Ray
+    actor: what the driver calls on them, by name."""
 
     def __init__(self, cfg_dict: dict[str, Any], lo: int, hi: int, device: str, threads: int):
         from .domains import resolve
-        from .envs import make_wrapped
-        from .learner import PopulationLearner
-        from .replay import ReplayBuffer
-        from .streams import MemberStreams, init_generators
 
         torch.set_num_threads(max(1, threads))
         cfg = RunConfig(**{**cfg_dict, "device": device})
-        self.cfg, self.lo, self.hi, self.m = cfg, lo, hi, hi - lo
-        domain = resolve(cfg.domain)
-        self.domain_name = domain.name
-        self._make_env = lambda: make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
-        self.learned_k = cfg.k_schedule == "learned"
-        self.collector = Collector(self._make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
-        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
-        self.streams = MemberStreams(cfg.seed, range(lo, hi))
-        if device == "cpu":  # this node's memory (each shard holds a whole replica)
-            ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
-        self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,
-                                         init_generators=init_generators(cfg.seed, range(lo, hi)))
-        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
-        self.grid: EnvGrid | None = None
+        self.lo = lo
+        self.members = m = LocalMembers(cfg, resolve(cfg.domain), lo, hi)
+        self.collector, self.learner, self.buffer = m.collector, m.learner, m.buffer
 
     def info(self) -> dict[str, Any]:
-        return {"pid": os.getpid(), "obs_dim": self.obs_dim, "act_dim": self.act_dim, "lo": self.lo, "hi": self.hi}
+        return {"pid": os.getpid(), "obs_dim": self.members.obs_dim, "act_dim": self.members.act_dim}
 
     # -- collection ----------------------------------------------------------------------
     def set_k(self, ks: Sequence[int]) -> None:
@@ -95,19 +80,16 @@ class Shard:
         return self.collector.k_chosen_mean()
 
     def reset_all(self) -> None:
-        for j in range(self.m):
-            self.collector.reset(j, self.streams.seed(j))
+        self.members.reset_all()
 
     def reset_member(self, j: int, seed: int | None) -> None:
-        self.collector.reset(j, self.streams.seed(j) if seed is None else seed)
+        self.collector.reset(j, self.members.streams.seed(j) if seed is None else seed)
 
     def warmup_step(self, ks: Sequence[int], acting: int):
-        return warmup_step(self.collector, self.streams, ks, acting, first=self.lo)
+        return self.members.warmup_step(ks, acting)
 
     def collect(self, where: str):
-        actions, bad = policy_actions(self.learner, self.collector.obs, self.streams)
-        transitions, raw = self.collector.step(actions, where, self.streams.seed)
-        return transitions, raw, bad
+        return self.members.collect(where)
 
     def add(self, transitions) -> None:
         self.buffer.add(*transitions)
@@ -118,18 +100,11 @@ class Shard:
 
     def add_and_learn(self, transitions, c: Sequence[int], a: Sequence[int], beta: float | None):
         self.buffer.add(*transitions)
-        metrics = learn_step(self.learner, self.buffer, self.streams, self.cfg, c, a, beta)
-        return {k: v.detach().double().cpu().numpy() for k, v in metrics.items()}
+        return self.members.learn(c, a, beta)
 
     # -- evaluation and member state -----------------------------------------------------
     def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:
-        if self.grid is None or self.grid.G != len(ks):
-            if self.grid is not None:
-                self.grid.close()
-            self.grid = EnvGrid(self._make_env, len(ks), seeds.shape[1])
-        policy = self.learner.numpy_policy(None if members is None else np.asarray(members))
-        return run_episodes(self.grid, policy, list(ks), seeds, domain=self.domain_name,
-                            k_from_action=self.cfg.k_max if self.learned_k else None).returns
+        return self.members.episode_returns(ks, seeds, members)
 
     def nonfinite(self) -> np.ndarray:
         return self.learner.nonfinite_members()
@@ -149,25 +124,14 @@ class Shard:
 
     # -- checkpoint ----------------------------------------------------------------------
     def state(self, with_buffer: bool) -> dict[str, Any]:
-        return {"learner": self.learner.state_dict(), "streams": self.streams.state_dict(),
+        return {"learner": self.learner.state_dict(), "streams": self.members.streams.state_dict(),
                 "envs": self.collector.snapshot(), **({"buffer": self.buffer.state_dict()} if with_buffer else {})}
 
     def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
-        """A checkpoint's slice; without env state the episodes restart at the members' ``ks``,
-        seeded from their streams (as the single-process trainer does)."""
-        self.learner.load_state_dict(learner)
-        self.streams.load_state_dict(streams)
-        self.buffer.load_state_dict(buffer)
-        if envs is not None:
-            self.collector.restore(envs)
-        else:
-            self.collector.set_k(ks)
-            self.reset_all()
+        self.members.load(learner, buffer, streams, envs, ks)
 
     def close(self) -> None:
-        self.collector.close()
-        if self.grid is not None:
-            self.grid.close()
+        self.members.close()
 
 
 # -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
@@ -279,28 +243,31 @@ class _Unused:
         raise AttributeError(f"a sharded run keeps its {self.what} in the shards ({name})")
 
 
+def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-member state of consecutive member ranges (dicts of lists, arrays or tensors, one
+    row per member) as the state of all of them, in member order."""
+    def join(values):
+        if isinstance(values[0], list):
+            return [x for v in values for x in v]
+        return torch.cat(values) if isinstance(values[0], torch.Tensor) else np.concatenate(values)
+    return {k: join([p[k] for p in parts]) for k in parts[0]}
+
+
+def _rows(state: dict[str, Any], lo: int, hi: int) -> dict[str, Any]:
+    """Members ``lo..hi-1`` of a per-member state (the inverse of :func:`_merge`)."""
+    return {k: v[lo:hi] for k, v in state.items()}
+
+
 def _merge_envs(blobs: list[torch.Tensor | None]) -> torch.Tensor | None:
     """The shards' collector snapshots as one single-process snapshot (members in order)."""
     if any(b is None for b in blobs):
         return None
-    parts = [pickle.loads(b.numpy().tobytes()) for b in blobs]
-    merged = {"envs": [e for p in parts for e in p["envs"]],
-              "obs": np.concatenate([p["obs"] for p in parts]),
-              "k_chosen": np.concatenate([p["k_chosen"] for p in parts]),
-              "k_decisions": np.concatenate([p["k_decisions"] for p in parts])}
-    buf = io.BytesIO()
-    pickle.dump(merged, buf, protocol=pickle.HIGHEST_PROTOCOL)
-    return torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8)
+    return pack(_merge([unpack(b) for b in blobs]))
 
 
 def _split_envs(blob: torch.Tensor, slices) -> list[torch.Tensor]:
-    data = pickle.loads(blob.numpy().tobytes())
-    out = []
-    for lo, hi in slices:
-        buf = io.BytesIO()
-        pickle.dump({k: v[lo:hi] for k, v in data.items()}, buf, protocol=pickle.HIGHEST_PROTOCOL)
-        out.append(torch.frombuffer(bytearray(buf.getvalue()), dtype=torch.uint8))
-    return out
+    data = unpack(blob)
+    return [pack(_rows(data, lo, hi)) for lo, hi in slices]
 
 
 class ShardedTrainer(Trainer):
@@ -316,10 +283,10 @@ class ShardedTrainer(Trainer):
         device = "cuda" if gpus > 0 else "cpu"
         slices = _slices(M, S)
         if device == "cpu" and cfg.ray.get("address") in (None, "", "local"):
-            env = self._make_env()  # the dims, before any actor allocates
-            dims = (env.observation_space.shape[0], env.action_space.shape[0] + int(self.learned_k))
+            env = member_env(self.domain, cfg)  # the dims, before any actor allocates a replica
+            obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0] + int(self.learned_k)
             env.close()
-            _check_replicas_fit(cfg, S, dims)
+            ReplayBuffer.check_fits(cfg.buffer_size, obs_dim, act_dim, cfg.k_max, replicas=S)
         remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         cfg_dict = cfg.to_dict()
         actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
@@ -377,12 +344,8 @@ class ShardedTrainer(Trainer):
     def _member_state(self) -> dict[str, Any]:
         """The shards' state, assembled in the single-process checkpoint's format."""
         parts = self.fleet.all("state", per_shard=lambda s, lo, hi: (s == 0,))
-        learner = {k: torch.cat([p["learner"][k] for p in parts]) for k in parts[0]["learner"]}
-        streams = {"ids": [i for p in parts for i in p["streams"]["ids"]],
-                   "torch": [g for p in parts for g in p["streams"]["torch"]],
-                   "np": [g for p in parts for g in p["streams"]["np"]]}
-        return {"learner": learner, "buffer": parts[0]["buffer"], "streams": streams,
-                "envs": _merge_envs([p["envs"] for p in parts])}
+        return {"learner": _merge([p["learner"] for p in parts]), "buffer": parts[0]["buffer"],
+                "streams": _merge([p["streams"] for p in parts]), "envs": _merge_envs([p["envs"] for p in parts])}
 
     def load_members(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None) -> None:
         """Split a (single-process format) checkpoint's member state over the shards."""
@@ -392,8 +355,7 @@ class ShardedTrainer(Trainer):
         ks = [int(h["k"]) for h in self.state.hparams]
 
         def args(s, lo, hi):
-            st = {"ids": streams["ids"][lo:hi], "torch": streams["torch"][lo:hi], "np": streams["np"][lo:hi]}
-            return {k: v[lo:hi] for k, v in learner.items()}, st, buffer_ref, blobs[s], ks[lo:hi]
+            return _rows(learner, lo, hi), _rows(streams, lo, hi), buffer_ref, blobs[s], ks[lo:hi]
         self.fleet.all("load", per_shard=args)
 
     def close(self) -> None:
@@ -408,18 +370,6 @@ class ShardedTrainer(Trainer):
                 pass
             ray.kill(a)
         self.fleet = None
-
-
-def _check_replicas_fit(cfg: RunConfig, shards: int, dims: tuple[int, int]) -> None:
-    """On one machine, S shards hold S replay-buffer replicas: refuse what would not fit."""
-    from .errors import ConfigError
-    from .replay import ReplayBuffer, available_memory_bytes
-    need = shards * ReplayBuffer.nbytes(cfg.buffer_size, dims[0], dims[1], cfg.k_max)
-    avail = available_memory_bytes()
-    if avail is not None and need > 0.8 * avail:
-        raise ConfigError(f"{shards} shards on this machine hold {shards} replay-buffer replicas of buffer_size "
-                          f"{cfg.buffer_size}: {need / 2**30:.1f} GiB, more than the {avail / 2**30:.1f} GiB available",
-                          "lower buffer_size or ray.shards, or run the shards on a cluster")
 
 
 def _concat(parts: list) -> tuple:

@@ -14,24 +14,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from . import checkpoint as ckpt
 from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
 from .checkpoint import TrainerState
-from .collect import Collector, learn_step, policy_actions, warmup_step
 from .config import RunConfig, gamma_of, parse_duration, target_entropy_of
 from .domains import Domain
-from .envs import make_wrapped
-from .errors import ConfigError, DivergenceError, Interrupted
-from .evaluation import EnvGrid, best_k_fitness, episode_seeds, run_episodes
+from .errors import DivergenceError, Interrupted
+from .evaluation import best_k_fitness, episode_seeds
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
-from .learner import PopulationLearner, resolve_device
-from .replay import ReplayBuffer
+from .members import LocalMembers
 from .schedules import TimeBudget, loss_ratio_beta, scheduled_k, warmup_phases
 from .signals import StopSignals
-from .streams import MemberStreams, init_generators
-
 
 class Trainer:
     """One AAC (or baseline) run: ``run()`` is Algorithm 1; each phase is one method below.
@@ -51,7 +45,6 @@ class Trainer:
         self._build_members()
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)
-        self._eval_grid: EnvGrid | None = None
         self.signals = StopSignals()
         self._last_ckpt_time = self._epoch_start = time.monotonic()
         self.clock = TimeBudget(parse_duration(cfg.time_budget) if cfg.time_budget else None)
@@ -61,36 +54,14 @@ class Trainer:
 
     # -- set-up ------------------------------------------------------------------------
     def _build_members(self) -> None:
-        """The members' envs, learner, replay buffer and random streams (here: in this process)."""
-        cfg, M = self.cfg, self.M
-        self.streams = MemberStreams(cfg.seed, range(M))
-        self.collector = Collector(self._make_env, M, self.domain.name, cfg.k_max, self.learned_k)
-        # learned persistence: the policy has one more action dimension, which chooses k
-        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
-        if resolve_device(cfg.device).type == "cpu":
-            try:
-                ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
-            except ConfigError:
-                self.collector.close()
-                raise
-        self.learner = PopulationLearner(M, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
-                                         init_generators=init_generators(cfg.seed, range(M)))
-        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+        """The members (streams, envs, learner, replay buffer), here all in this process."""
+        self.members = m = LocalMembers(self.cfg, self.domain, 0, self.M)
+        self.streams, self.collector, self.learner, self.buffer = m.streams, m.collector, m.learner, m.buffer
+        self.obs_dim, self.act_dim = m.obs_dim, m.act_dim
 
     def load_members(self, learner: dict, buffer: dict, streams: dict, envs) -> None:
         """A checkpoint's member state (``envs`` None: restart the episodes, seeded)."""
-        self.learner.load_state_dict(learner)
-        self.buffer.load_state_dict(buffer)
-        self.streams.load_state_dict(streams)
-        if envs is not None:
-            self.collector.restore(envs)
-        else:
-            self.collector.set_k([int(h["k"]) for h in self.state.hparams])
-            for i in range(self.M):
-                self.collector.reset(i, self.streams.seed(i))
-
-    def _make_env(self):
-        return make_wrapped(self.domain, self.cfg.env_kwargs, self.cfg.k_max, k=1, reward_scale=self.cfg.reward_scale)
+        self.members.load(learner, buffer, streams, envs, [int(h["k"]) for h in self.state.hparams])
 
     def _set_epochs(self, epochs: int) -> None:
         self.epochs = epochs
@@ -205,9 +176,8 @@ class Trainer:
 
     def collect(self) -> None:
         """Every member takes one action in its own env with its own k; into the shared buffer."""
-        actions, bad = policy_actions(self.learner, self.collector.obs, self.streams)
+        transitions, raw, bad = self.members.collect(f"step {self.state.steps}")
         self._note_nonfinite(bad)
-        transitions, raw = self.collector.step(actions, f"step {self.state.steps}", self.streams.seed)
         self.buffer.add(*transitions)
         self.state.raw_steps += raw
 
@@ -216,7 +186,7 @@ class Trainer:
         metrics = self._learn_members(*self.counts(), self._beta())
         sums = self.state.metric_sums
         for key, v in metrics.items():
-            vals = np.asarray(v.detach().double().cpu().numpy() if isinstance(v, torch.Tensor) else v, np.float64)
+            vals = np.asarray(v, np.float64)
             sums[key] = [float(x) for x in np.asarray(sums.get(key, np.zeros(self.M))) + vals]
         self.state.steps += self.M
         self.state.epoch_step += 1
@@ -229,7 +199,7 @@ class Trainer:
         return loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
 
     def _learn_members(self, c: list[int], a: list[int], beta: float | None):
-        return learn_step(self.learner, self.buffer, self.streams, self.cfg, c, a, beta)
+        return self.members.learn(c, a, beta)
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
@@ -263,11 +233,10 @@ class Trainer:
                 self.state.raw_steps += self._warmup_step(ks, min(M, count - done))
 
     def _reset_members(self) -> None:
-        for i in range(self.M):
-            self.collector.reset(i, self.streams.seed(i))
+        self.members.reset_all()
 
     def _warmup_step(self, ks: list[int], acting: int) -> int:
-        transitions, raw = warmup_step(self.collector, self.streams, ks, acting)
+        transitions, raw = self.members.warmup_step(ks, acting)
         self.buffer.add(*transitions)
         return raw
 
@@ -307,10 +276,7 @@ class Trainer:
 
     def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:
         """Returns ``[G, E]`` of group g (member ``members[g]``, default g) at ``ks[g]``."""
-        if self._eval_grid is None:
-            self._eval_grid = EnvGrid(self._make_env, len(ks), seeds.shape[1])
-        return run_episodes(self._eval_grid, self.learner.numpy_policy(members), ks, seeds, domain=self.domain.name,
-                            k_from_action=self.cfg.k_max if self.learned_k else None).returns
+        return self.members.episode_returns(ks, seeds, members)
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed
@@ -364,10 +330,7 @@ class Trainer:
         return {}
 
     def close(self) -> None:
-        self.collector.close()
-        if self._eval_grid is not None:
-            self._eval_grid.close()
-            self._eval_grid = None
+        self.members.close()
 
 
 class _StopRequested(Exception):

@@ -202,14 +202,14 @@ def test_train_accepts_runconfig_without_masking_presets(tmp_path):
 @pytest.mark.parametrize("common", [True, False])
 def test_fitness_uses_common_random_numbers(tmp_path, monkeypatch, common):
     """Every member is evaluated on the same episode seeds in an epoch (unless turned off)."""
-    import aactool.trainer as trainer_mod
+    import aactool.members as members_mod  # the members' evaluation runs the episodes
     seen = []
-    real = trainer_mod.run_episodes
+    real = members_mod.run_episodes
 
     def spy(grid, policy, ks, seeds, **kw):
         seen.append(np.array(seeds))
         return real(grid, policy, ks, seeds, **kw)
-    monkeypatch.setattr(trainer_mod, "run_episodes", spy)
+    monkeypatch.setattr(members_mod, "run_episodes", spy)
     t = _trainer(tmp_path / "r", eval_episodes=3, common_eval_seeds=common)
     t.run(stop_after_epoch=2)
     assert len(seen) == 2 and seen[0].shape == (3, 3)

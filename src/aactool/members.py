@@ -1,0 +1,126 @@
+"""The member-side work of a run, in this process: :class:`LocalMembers` holds members
+``lo..hi-1`` (all of them in the :class:`~aactool.trainer.Trainer`, one slice in each shard of
+a sharded run) with their random streams, envs, learner and replay buffer, and does the
+phases of Algorithm 1 that touch them: acting, learning and evaluating."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from .collect import Collector
+from .config import RunConfig
+from .domains import Domain
+from .envs import PersistenceWrapper, make_wrapped
+from .errors import ConfigError
+from .evaluation import EnvGrid, action_of_k, run_episodes
+from .learner import PopulationLearner, resolve_device
+from .replay import ReplayBuffer
+from .streams import MemberStreams, init_generators
+
+
+def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
+    """One member's env, as training and fitness evaluation use it."""
+    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
+
+
+class LocalMembers:
+    def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
+        self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
+        self.learned_k = cfg.k_schedule == "learned"
+        self.streams = MemberStreams(cfg.seed, range(lo, hi))
+        self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
+        # learned persistence: the policy has one more action dimension, which chooses k
+        self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
+        if resolve_device(cfg.device).type == "cpu":  # this machine's memory holds the buffer
+            try:
+                ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
+            except ConfigError:
+                self.collector.close()
+                raise
+        self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
+                                         init_generators=init_generators(cfg.seed, range(lo, hi)))
+        self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+        self.grid: EnvGrid | None = None
+
+    def make_env(self) -> PersistenceWrapper:
+        return member_env(self.domain, self.cfg)
+
+    # -- acting --------------------------------------------------------------------------
+    def reset_all(self) -> None:
+        """Start every member's episode, seeded from its own stream."""
+        for j in range(self.m):
+            self.collector.reset(j, self.streams.seed(j))
+
+    def warmup_step(self, ks: Sequence[int], acting: int):
+        """One warm-up step: every member draws a uniform action (so its stream does not depend
+        on who acts), and those with global id below ``acting`` act. A learned-k action names
+        the k it used. Returns (transitions or None, raw simulator steps)."""
+        actions = self.streams.uniform(None, -1, 1, self.act_dim)
+        if self.learned_k:
+            actions[:, -1] = [action_of_k(k, self.cfg.k_max) for k in ks]
+        n = max(0, min(self.m, acting - self.lo))
+        return self.collector.step(actions, "warm-up", self.streams.seed, members=n) if n else (None, 0)
+
+    @torch.no_grad()
+    def collect(self, where: str):
+        """Every member acts once with exploration noise from its own stream. A member whose
+        action is non-finite acts uniformly at random (from its stream), so a diverged member
+        does not poison the shared buffer until replaced. Returns (transitions, raw steps,
+        which members' actions were non-finite)."""
+        L = self.learner
+        obs = torch.as_tensor(self.collector.obs, device=L.device).unsqueeze(1)  # [m, 1, O]
+        eps = self.streams.randn(None, (1, L.act_dim)).to(L.device)
+        a, _ = L.actor_sample(L.actor, obs, eps)
+        actions = a.squeeze(1).cpu().numpy().astype(np.float64)  # [m, act]
+        bad = ~np.isfinite(actions).all(axis=1)
+        if bad.any():
+            actions[bad] = self.streams.uniform(np.flatnonzero(bad), -1, 1, L.act_dim)
+        transitions, raw = self.collector.step(actions, where, self.streams.seed)
+        return transitions, raw, bad
+
+    # -- learning ------------------------------------------------------------------------
+    def learn(self, critic_counts, actor_counts, beta: float | None) -> dict[str, np.ndarray]:
+        """One training step on batches drawn from each member's own stream: fixed critic
+        counts, or (``beta`` given) SR-SAC's loss-ratio schedule. The metrics, per member."""
+        cfg, L = self.cfg, self.learner
+
+        def sample(idx):
+            return self.buffer.sample(L.M if idx is None else len(idx), cfg.batch_size, self.streams,
+                                      None if idx is None else idx.tolist())
+        if beta is not None:
+            metrics = L.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, actor_counts, generator=self.streams)
+        else:
+            metrics = L.train_step(sample, critic_counts, actor_counts, generator=self.streams)
+        return {k: v.detach().double().cpu().numpy() for k, v in metrics.items()}
+
+    # -- evaluation ----------------------------------------------------------------------
+    def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:
+        """Returns ``[G, E]`` of group g (local member ``members[g]``, default g) at ``ks[g]``."""
+        if self.grid is None or self.grid.G != len(ks):
+            if self.grid is not None:
+                self.grid.close()
+            self.grid = EnvGrid(self.make_env, len(ks), seeds.shape[1])
+        policy = self.learner.numpy_policy(None if members is None else np.asarray(members))
+        return run_episodes(self.grid, policy, list(ks), seeds, domain=self.domain.name,
+                            k_from_action=self.cfg.k_max if self.learned_k else None).returns
+
+    # -- checkpoint ----------------------------------------------------------------------
+    def load(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
+        """A checkpoint's member state; without env state (an env that cannot be pickled) the
+        episodes restart at the members' ``ks``, seeded from their streams."""
+        self.learner.load_state_dict(learner)
+        self.buffer.load_state_dict(buffer)
+        self.streams.load_state_dict(streams)
+        if envs is not None:
+            self.collector.restore(envs)
+        else:
+            self.collector.set_k(ks)
+            self.reset_all()
+
+    def close(self) -> None:
+        self.collector.close()
+        if self.grid is not None:
+            self.grid.close()
+            self.grid = None
