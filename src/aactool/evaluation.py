@@ -33,7 +33,7 @@ import torch
 
 from .checkpoint import TrainedPopulation, _num, load_population
 from .envs import PersistenceWrapper
-from .errors import AacWarning, EnvFault, RunDirError, UsageError
+from .errors import AacError, AacWarning, EnvFault, RunDirError, UsageError
 from .population import deterministic_action, mlp_forward
 
 Policy = Callable[[np.ndarray], np.ndarray]  # [G, E, obs] -> [G, E, act]
@@ -97,6 +97,8 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
             env.set_observed_k(None if observed_ks is None else observed_ks[g])
             try:
                 o, _ = env.reset(seed=int(seeds[g, e]))
+            except AacError:  # already says what is wrong (e.g. a video's frames cannot render)
+                raise
             except Exception as exc:
                 raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised on reset: "
                                f"{type(exc).__name__}: {exc}", "fix the environment") from exc
@@ -122,6 +124,8 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                     act = act[:-1]
                 try:
                     o, _, term, trunc, info = env.step(act)
+                except AacError:
+                    raise
                 except Exception as exc:
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc

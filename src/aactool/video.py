@@ -70,7 +70,7 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
                  ensemble: bool = False, top: int | None = None, k: int | None = None, episodes: int = 1,
                  seed: int = 12345, pop: TrainedPopulation | None = None) -> dict[str, Any]:
     """Write ``episodes`` MP4s of the selected policy to ``out_dir`` (``episode-<seed>.mp4``)."""
-    from .evaluation import _check_int, _check_seed, group_policy, k_of_action, select
+    from .evaluation import EnvGrid, _check_int, _check_seed, group_policy, run_episodes, select
     _check_int(episodes, "--video-episodes")
     _check_int(k, "--k")
     _check_seed(seed)
@@ -88,6 +88,7 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
         sink[0].append_data(np.asarray(frame, np.uint8))
         counts[-1] += 1
     env, fps = _render_env(pop, put)
+    grid = EnvGrid(lambda: env, 1, 1)  # the evaluator's own episode loop, on the rendering env
     files, returns = [], []
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -95,24 +96,15 @@ def record_video(out_dir: str | Path, run: str | Path | None = None, member: str
             path = out_dir / f"episode-{seed + e}.mp4"
             sink[0] = _writer(path, fps)
             counts.append(0)
-            env.set_k(k_eval)
-            obs, _ = env.reset(seed=seed + e)
-            ret, done = 0.0, False
-            while not done:
-                act = policy(np.asarray(obs, np.float32)[None, None])[0, 0]
-                if pop.learned_k:
-                    env.set_k(k_of_action(act[-1], pop.k_max))
-                    act = act[:-1]
-                obs, _, term, trunc, info = env.step(act)
-                ret += info["raw_return"]
-                done = term or trunc
+            stats = run_episodes(grid, policy, [k_eval], np.array([[seed + e]]), domain=pop.domain_name,
+                                 k_from_action=pop.k_max if pop.learned_k else None)
             sink[0].close()
             sink[0] = None
             files.append(str(path))
-            returns.append(ret)
+            returns.append(float(stats.returns[0, 0]))
     finally:
         if sink[0] is not None:
             sink[0].close()
-        env.close()
+        grid.close()
     return {"run": str(pop.path), "policy": sel.kind, "label": sel.label, "k": k_eval, "fps": fps,
             "videos": files, "returns": returns, "frames": counts}
