@@ -69,21 +69,30 @@ def _config_section(run_dir: Path, metrics: list[dict[str, Any]]) -> str:
             + _table(["key", "value"], rows[half:], left=2) + "</div>")
 
 
-def _evaluation_section(pop, episodes: int, seed: int) -> str:
+def _evaluation_section(pop, episodes: int, seed: int, sweep: dict | None) -> str:
+    """The best member and the ensemble at the tuned k: read off the sweep over k when there
+    is one (the same groups on the same seeds), else evaluated."""
     from .evaluation import evaluate
-    rows = []
-    for label, kwargs in (("best member", {"member": "best"}), ("ensemble", {"member": None, "ensemble": True})):
-        r = evaluate(pop=pop, episodes=episodes, seed=seed, **kwargs)
-        rows.append([f"{label}: {r['label']}", r["k"], r["mean"], r["std"], r["min"], r["max"], r["episodes"]])
+    if sweep is not None:
+        found = [(p, next(r for r in p["results"] if r["k"] == sweep["best_k"] and not r["misleading"]))
+                 for p in sweep["policies"] if p["kind"] != "member"]
+    else:
+        found = []
+        for kwargs in ({"member": "best"}, {"member": None, "ensemble": True}):
+            r = evaluate(pop=pop, episodes=episodes, seed=seed, **kwargs)
+            found.append(({"name": "ensemble" if kwargs.get("ensemble") else "best", "label": r["label"]}, r))
+    rows = [[f"{p['name']}: {p['label']}", r["k"], r["mean"], r["std"], r["min"], r["max"], r["episodes"]]
+            for p, r in found]
     return ("<h2>Evaluation</h2><p>Deterministic policies at their tuned k, on seeds "
             f"{seed}..{seed + episodes - 1} (env units).</p>"
             + _table(["policy", "k", "mean", "std", "min", "max", "episodes"], rows))
 
 
-def _sweep_section(pop, episodes: int, seed: int, tmp: Path) -> str:
+def _sweep_section(pop, episodes: int, seed: int, tmp: Path) -> tuple[str, dict | None]:
     from .evaluation import sweep_k
     if pop.learned_k:
-        return "<h2>Return vs k</h2><p class='note'>This run learned its persistence as an action; it has no sweep over k.</p>"
+        return ("<h2>Return vs k</h2><p class='note'>This run learned its persistence as an action; it has no "
+                "sweep over k.</p>", None)
     sweep = sweep_k(pop=pop, episodes=episodes, seed=seed)
     ks = sweep["k_range"]
     rows = []
@@ -95,7 +104,7 @@ def _sweep_section(pop, episodes: int, seed: int, tmp: Path) -> str:
     return ("<h2>Return vs k</h2><p>Mean ± std over "
             f"{episodes} episodes; a misleading row repeats each action k times while the state shows k=1.</p>"
             + _table(["policy"] + [f"k={k}" for k in ks], rows)
-            + _figure(lambda p: plots.sweep_plot(sweep, p), "return vs k (dashed: misleading k)", tmp, "sweep"))
+            + _figure(lambda p: plots.sweep_plot(sweep, p), "return vs k (dashed: misleading k)", tmp, "sweep"), sweep)
 
 
 def build_report(run: str | Path | None = None, out: str | Path | None = None, episodes: int = 5,
@@ -126,7 +135,8 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
                  "<h2>Lineage</h2>" + _figure(lambda p: plots.lineage_plot(metrics, p), "member slots coloured by "
                                               "founding member; a diagonal is a copy at selection", tmp, "lineage")]
         if evaluate:
-            parts += [_sweep_section(pop, episodes, seed, tmp), _evaluation_section(pop, episodes, seed)]
+            section, sweep = _sweep_section(pop, episodes, seed, tmp)
+            parts += [section, _evaluation_section(pop, episodes, seed, sweep)]
     notes = "".join(f"<p class='note'>{html.escape(str(w.message))}</p>" for w in caught
                     if issubclass(w.category, AacWarning))
     for w in caught:  # other warnings go on to the caller's filters
