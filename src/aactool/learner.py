@@ -477,20 +477,11 @@ class PopulationLearner:
     # -- member state transfer ---------------------------------------------------------
     @torch.no_grad()
     def copy_member(self, dst, src) -> None:
-        """Copy members ``src`` onto ``dst`` (weights, Adam moments, log alpha, targets)."""
-        dst = torch.as_tensor(dst, device=self.device, dtype=torch.long)
+        """Copy members ``src`` onto ``dst``: the state :meth:`member_state` moves between shards
+        (weights, Adam moments, log alpha, targets, counters), here without leaving the device."""
         src = torch.as_tensor(src, device=self.device, dtype=torch.long)
-        for t in (self.actor, self.critic, self.log_alpha, self.critic_updates):
-            t[dst] = t[src]
-        if self.target is not None:
-            self.target[dst] = self.target[src]
-        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
-            opt.copy_member(dst, src)
-        if self._actor_lp is not None:
-            self._sync_working_copies()  # the bf16 copies follow the masters
-        for key in ("critic_loss", "actor_loss"):  # dst's last losses were its old weights'
-            if key in self.last_metrics:
-                self.last_metrics[key][dst] = 0.0
+        self.load_member_state(dst, {k: v[src] for k, v in self._state_tensors().items()  # copies: read first
+                                     if k not in self._HPARAM_KEYS})
 
     _HPARAM_KEYS = ("gamma", "target_entropy")  # set every epoch; not part of a member's copy
 
@@ -503,7 +494,8 @@ class PopulationLearner:
 
     @torch.no_grad()
     def load_member_state(self, rows, state: dict[str, torch.Tensor]) -> None:
-        """Write :meth:`member_state` into members ``rows`` (as :meth:`copy_member` does locally)."""
+        """Write :meth:`member_state` into members ``rows`` (from another learner, or from this one:
+        :meth:`copy_member`); their bf16 working copies follow, their last losses are cleared."""
         idx = torch.as_tensor(rows, dtype=torch.long, device=self.device)
         live = self._state_tensors()
         for k, v in state.items():

@@ -198,7 +198,3 @@ class BatchedAdam:
         for k in ("exp_avg", "exp_avg_sq", "steps", "lr"):
             getattr(self, k).copy_(state[k])
 
-    @torch.no_grad()
-    def copy_member(self, dst: torch.Tensor, src: torch.Tensor) -> None:
-        for t in (self.exp_avg, self.exp_avg_sq, self.steps, self.lr):
-            t[dst] = t[src]
