@@ -206,14 +206,10 @@ class TrainerState:
     """With a time budget: the epoch count fitted to it (updated after every epoch)."""
 
 
-_OWN = object()
-
-
-def trainer_state(t, learner=None, buffer=None, streams=None, envs=_OWN) -> dict[str, Any]:
-    """Everything a resumed run needs (``t``: a :class:`~aactool.trainer.Trainer`; a sharded
-    trainer passes the member state it gathered from its shards)."""
+def trainer_state(t, learner: dict, buffer: dict, streams: dict, envs) -> dict[str, Any]:
+    """Everything a resumed run needs: the loop's state of ``t`` (a
+    :class:`~aactool.trainer.Trainer`) and its members' (``envs`` None: not picklable)."""
     s = t.state
-    envs = t.collector.snapshot() if envs is _OWN else envs
     if envs is None and not getattr(t, "_warned_snapshot", False):
         t._warned_snapshot = True
         t._message(f"domain {t.domain.name!r}: its envs cannot be pickled; a resumed run "
@@ -223,9 +219,7 @@ def trainer_state(t, learner=None, buffer=None, streams=None, envs=_OWN) -> dict
         "obs_dim": t.obs_dim, "act_dim": t.act_dim, "k_max": t.cfg.k_max, "population": t.M,
         "epoch": s.epoch, "epoch_step": s.epoch_step, "steps": s.steps,  # where the run stands, at a glance
         "state": dataclasses.asdict(s),
-        "learner": learner if learner is not None else t.learner.state_dict(),
-        "buffer": buffer if buffer is not None else t.buffer.state_dict(),
-        "rng": t.rng.bit_generator.state, "streams": streams if streams is not None else t.streams.state_dict(),
+        "learner": learner, "buffer": buffer, "rng": t.rng.bit_generator.state, "streams": streams,
         **({"envs": envs} if envs is not None else {}),
     }
 

@@ -107,6 +107,12 @@ class LocalMembers:
                             k_from_action=self.cfg.k_max if self.learned_k else None).returns
 
     # -- checkpoint ----------------------------------------------------------------------
+    def state(self, with_buffer: bool = True) -> dict:
+        """The members' part of a checkpoint (``envs`` None: an env cannot be pickled); the
+        buffer only where asked (every shard holds the same replica)."""
+        return {"learner": self.learner.state_dict(), "streams": self.streams.state_dict(),
+                "envs": self.collector.snapshot(), **({"buffer": self.buffer.state_dict()} if with_buffer else {})}
+
     def load(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
         """A checkpoint's member state; without env state (an env that cannot be pickled) the
         episodes restart at the members' ``ks``, seeded from their streams."""

@@ -82,9 +82,6 @@ class Shard:
     def reset_all(self) -> None:
         self.members.reset_all()
 
-    def reset_member(self, j: int, seed: int | None) -> None:
-        self.collector.reset(j, self.members.streams.seed(j) if seed is None else seed)
-
     def warmup_step(self, ks: Sequence[int], acting: int):
         return self.members.warmup_step(ks, acting)
 
@@ -124,8 +121,7 @@ class Shard:
 
     # -- checkpoint ----------------------------------------------------------------------
     def state(self, with_buffer: bool) -> dict[str, Any]:
-        return {"learner": self.learner.state_dict(), "streams": self.members.streams.state_dict(),
-                "envs": self.collector.snapshot(), **({"buffer": self.buffer.state_dict()} if with_buffer else {})}
+        return self.members.state(with_buffer)
 
     def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
         self.members.load(learner, buffer, streams, envs, ks)
@@ -183,16 +179,6 @@ class _Collector:
 
     def k_chosen_mean(self) -> list[float | None]:
         return [v for part in self.fleet.all("k_chosen_mean") for v in part]
-
-    def reset(self, i: int, seed: int | None) -> None:
-        s, j = self.fleet.where(i)
-        self.fleet.get(self.fleet.actors[s].reset_member.remote(j, seed))
-
-    def snapshot(self) -> torch.Tensor | None:  # (checkpoint.trainer_state calls it; see ShardedTrainer)
-        return None
-
-    def close(self) -> None:
-        pass
 
 
 class _Learner:

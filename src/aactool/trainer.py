@@ -326,8 +326,8 @@ class Trainer:
         self._last_ckpt_time = time.monotonic()
 
     def _member_state(self) -> dict[str, Any]:
-        """Member state gathered from elsewhere for the checkpoint (none here: it reads ours)."""
-        return {}
+        """The members' part of a checkpoint (:func:`checkpoint.trainer_state`'s arguments)."""
+        return self.members.state()
 
     def close(self) -> None:
         self.members.close()
