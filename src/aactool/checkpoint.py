@@ -354,15 +354,16 @@ def read_config(run_dir: Path) -> dict[str, Any]:
     return data
 
 
-def load_state(path: Path, what: str) -> dict[str, Any]:
-    """``torch.load(weights_only=True)`` with clear errors for missing/truncated files."""
+def load_state(path: Path, what: str, mmap: bool = False) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` with clear errors for missing/truncated files
+    (``mmap``: map the file instead of reading it, for a reader that needs a small part)."""
     path = Path(path)
     if not path.exists():
         raise RunDirError(f"run {path.parent} is incomplete: no {path.name}",
                           "train at least one epoch, or resume the run" if what == "checkpoint"
                           else "the run has not finished an epoch yet")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as exc:
         raise RunDirError(f"{path} is unreadable ({type(exc).__name__}); the file is truncated or corrupt",
                           "restore it from a backup or train again") from exc
@@ -395,6 +396,7 @@ class TrainedPopulation:
     status: str = "?"
     eval_k: list[int] | None = None  # the k each member's fitness was measured at, when the run saved it
     learned_k: bool = False  # the policy's last action coordinate chooses k (k_schedule: learned)
+    source: str = FINAL  # the file the members were read from (CHECKPOINT: a run stopped before final.pt)
     _domain: Any = field(default=None, repr=False)
 
     @property
@@ -454,7 +456,10 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     """Read a run's final population (RUN defaults to ``runs/latest``), with clear errors."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
-    st = load_state(path / FINAL, "final population")
+    if not (path / FINAL).exists() and (path / CHECKPOINT).exists():
+        st = _population_of_checkpoint(path)  # stopped before final.pt: the checkpoint's members
+    else:
+        st = load_state(path / FINAL, "final population")
     need = ("actor", "hparams", "fitness", "obs_dim", "act_dim", "k_max", "hidden", "domain")
     missing = [k for k in need if k not in st]
     if missing:
@@ -476,7 +481,41 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
         epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")),
         eval_k=list(st["eval_k"]) if isinstance(st.get("eval_k"), (list, tuple))
         and len(st["eval_k"]) == actor.shape[0] else None, learned_k=bool(st.get("learned_k", False)),
-        actor_sizes=sizes)
+        actor_sizes=sizes, source=st.get("source", FINAL))
+
+
+def _population_of_checkpoint(path: Path) -> dict[str, Any]:
+    """final.pt's fields from a run's checkpoint.pt, for a run stopped before it wrote final.pt
+    (Ctrl-C in its first epoch, or mid-epoch between two checkpoint_every epochs). Reads only,
+    and says in one warning what the readers then see: fitness is the last evaluation's, passed
+    on through that epoch's selection (a copy carries its source's), or none at all."""
+    import warnings
+
+    from .errors import AacWarning
+    st = load_state(path / CHECKPOINT, "checkpoint", mmap=True)  # the buffer stays on disk
+    cfg, state = read_config(path), st.get("state") or {}
+    M, epoch, steps = int(st.get("population", 0)), int(state.get("epoch", 0)), int(state.get("steps", 0))
+    fitness = [math.nan] * M
+    evaluated = [r for r in read_metrics(path) if r.get("epoch") == epoch][-1:]
+    if evaluated:
+        before = [math.nan if f is None else float(f) for f in evaluated[0]["fitness"]]
+        fitness = list(before)
+        for pair in evaluated[0].get("lineage", []):
+            fitness[int(pair["dst"])] = before[int(pair["src"])]
+        how = f"best-member choices use epoch {epoch}'s fitness (a copy carries its source's)"
+    else:
+        how = "no member has a fitness yet, so 'best' is member 0"
+    where = f"mid-epoch {epoch + 1}" if state.get("epoch_step") else f"the end of epoch {epoch}"
+    warnings.warn(f"{path.name} has no {FINAL} yet: population from {CHECKPOINT} at step {steps:,}, {where}; "
+                  f"not yet evaluated: the ensemble uses every member, {how}, or ask for --member", AacWarning)
+    act_dim, obs_dim, hidden = int(st["act_dim"]), int(st["obs_dim"]), int(cfg["hidden"])
+    eval_k = state.get("eval_k") or None
+    return {"domain": st["domain"], "env_kwargs": cfg.get("env_kwargs") or {}, "obs_dim": obs_dim,
+            "act_dim": act_dim, "k_max": int(st["k_max"]), "hidden": hidden,
+            "reward_scale": float(cfg.get("reward_scale", 1.0)), "learned_k": cfg.get("k_schedule") == "learned",
+            "actor_sizes": list(actor_layout(obs_dim, act_dim, hidden).sizes), "actor": st["learner"]["actor"],
+            "hparams": state.get("hparams", []), "fitness": fitness, "epoch": epoch, "steps": steps,
+            "source": CHECKPOINT, **({"eval_k": eval_k} if eval_k else {})}
 
 
 def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:

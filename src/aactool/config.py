@@ -440,6 +440,28 @@ def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]
     return out
 
 
+def absolute_paths(layer: Mapping[str, Any], base: str | Path | None = None) -> dict[str, Any]:
+    """A config mapping whose paths are absolute (against ``base``, default the working directory):
+    ``run_dir``, ``runs_root``, ``ray.storage_path``, and every ``env_kwargs`` string that names
+    an existing file or folder. Applied on the driver to whatever crosses into a Ray trial or
+    actor, whose working directory is not the user's (Tune runs each trial in a folder of its own)."""
+    root = Path(base) if base is not None else Path.cwd()
+
+    def absolute(value: Any) -> Any:
+        return str((root / Path(value).expanduser()).resolve()) if isinstance(value, (str, Path)) else value
+
+    out = dict(layer)
+    for key in ("run_dir", "runs_root"):
+        if out.get(key) is not None:
+            out[key] = absolute(out[key])
+    if isinstance(out.get("ray"), Mapping) and out["ray"].get("storage_path"):
+        out["ray"] = {**out["ray"], "storage_path": absolute(out["ray"]["storage_path"])}
+    if isinstance(out.get("env_kwargs"), Mapping):
+        out["env_kwargs"] = {k: absolute(v) if isinstance(v, str) and v and not Path(v).is_absolute()
+                             and (root / v).exists() else v for k, v in out["env_kwargs"].items()}
+    return out
+
+
 def resolve_config(layers: list[Mapping[str, Any]], domain_defaults: Mapping[str, Any] | None = None,
                    preset: Mapping[str, Any] | None = None) -> RunConfig:
     """Merge built-in <- domain defaults <- algo preset <- layers (YAML, --set, flags); validate."""

@@ -432,6 +432,7 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
         "returns": [float(r) for r in returns], "seconds": round(time.monotonic() - t0, 3),
         "trained_fitness": {str(i): _num(pop.fitness[i]) for i in sel.members},
         "best_member_card": pop.member_card(pop.best), "status": pop.status, "epoch": pop.epoch,
+        "population": pop.source,
     }
     if sel.dropped:
         res["dropped_members"] = sel.dropped
@@ -493,4 +494,4 @@ def sweep_k(run: str | Path | None = None, k_range: str | Sequence[int] | None =
             "best_member": best.members[0], "best_k": pop.own_k(best.members[0]),
             "groups": len(groups), "seconds": round(seconds, 3), "policies": policies,
             "misleading": "the env repeats each action k times while the state shows k=1",
-            "status": pop.status, "epoch": pop.epoch}
+            "status": pop.status, "epoch": pop.epoch, "population": pop.source}

@@ -291,4 +291,11 @@ def run_plots(run_dir) -> list[Path]:
     """The training plots of a run directory, written into it (needs matplotlib)."""
     from . import checkpoint as ckpt
     pop = ckpt.load_population(run_dir)
-    return training_plots(pop.path, ckpt.read_metrics(pop.path), act_dim=pop.act_dim, name=pop.domain_name)
+    metrics = ckpt.read_metrics(pop.path)
+    if not metrics:
+        import warnings
+
+        from .errors import AacWarning
+        warnings.warn(f"{pop.path.name}: no epoch has ended yet, so there are no training plots", AacWarning)
+        return []
+    return training_plots(pop.path, metrics, act_dim=pop.act_dim, name=pop.domain_name)

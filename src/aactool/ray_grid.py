@@ -62,10 +62,15 @@ def init(address: str | None) -> None:
         ray.init(address=address, logging_level="ERROR", log_to_driver=False)
 
 
-def _tune_metrics(record: Mapping[str, Any]) -> dict[str, Any]:
-    """What a trial reports to Tune from one metrics.jsonl record."""
-    return {"epoch": record["epoch"], "steps": record["steps"], "raw_steps": record["raw_steps"],
-            "fitness_best": ckpt.metric(record, "fitness/best"), "fitness_median": ckpt.metric(record, "fitness/median")}
+def _report_metrics(record: Mapping[str, Any] | None, run_dir: Path) -> dict[str, Any]:
+    """What a trial reports to Tune: one metrics.jsonl record's figures, and where it wrote
+    (the driver checks that this is the run directory it asked for)."""
+    out: dict[str, Any] = {"run_dir": str(run_dir.resolve())}
+    if record:
+        out.update(epoch=record["epoch"], steps=record["steps"], raw_steps=record["raw_steps"],
+                   fitness_best=ckpt.metric(record, "fitness/best"),
+                   fitness_median=ckpt.metric(record, "fitness/median"))
+    return out
 
 
 def _trial(config: dict[str, Any]) -> None:
@@ -89,13 +94,13 @@ def _trial(config: dict[str, Any]) -> None:
         ckpt.write_run_json(run_dir, worker_pid=os.getpid())  # which process runs the trial now
         with tempfile.TemporaryDirectory() as d:
             (Path(d) / POINTER).write_text(json.dumps({"run_dir": str(run_dir), "epoch": record["epoch"]}))
-            tune.report(_tune_metrics(record), checkpoint=tune.Checkpoint.from_directory(d))
+            tune.report(_report_metrics(record, run_dir), checkpoint=tune.Checkpoint.from_directory(d))
 
     run_dir.mkdir(parents=True, exist_ok=True)
     info = json.loads((run_dir / ckpt.RUN_JSON).read_text()) if (run_dir / ckpt.RUN_JSON).exists() else {}
     if info.get("status") == "finished":  # a rerun of the grid skips what is done
         last = ckpt.read_metrics(run_dir)[-1:]
-        tune.report(_tune_metrics(last[0]) if last else {})
+        tune.report(_report_metrics(last[0] if last else None, run_dir))
         return
     resume = (run_dir / ckpt.CHECKPOINT).exists()
     if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh
@@ -112,8 +117,13 @@ def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_t
     failed for good (after ``max_failures`` restarts)."""
     init(address)
     from ray import tune
+
+    from .config import absolute_paths
+    # Tune runs each trial in a working directory of its own: a relative path would land there
+    jobs = [Job(j.name, [absolute_paths(layer) for layer in j.layers], Path(j.run_dir).resolve()) for j in jobs]
     for job in jobs:
         job.run_dir.mkdir(parents=True, exist_ok=True)
+    check_gpus(address, gpus_per_trial, "ray.gpus_per_trial")
     space = {"job": tune.grid_search([j.name for j in jobs])}
     by_name = {j.name: j for j in jobs}
 
@@ -130,17 +140,41 @@ def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_t
                                   failure_config=tune.FailureConfig(max_failures=max_failures),
                                   checkpoint_config=tune.CheckpointConfig(num_to_keep=2)))
     results = tuner.fit()
-    status = {}
-    failed = []
+    return _check_results(results, by_name, rerun, on_result)
+
+
+def _check_results(results, jobs: Mapping[str, Job], rerun: str,
+                   on_result: Callable[[str, Mapping[str, Any]], None] | None = None) -> dict[str, str]:
+    """Every trial finished and left its run where it was asked to, or one error naming each
+    that did not (and, for a run written elsewhere, where it went)."""
+    status, failed, lost = {}, [], []
     for res in results:
         job = res.config["job"]
         status[job] = "failed" if res.error else "finished"
         if res.error:
             failed.append(f"{job}: {type(res.error).__name__}: {str(res.error).splitlines()[0][:200]}")
+        elif not (jobs[job].run_dir / ckpt.RUN_JSON).exists():  # never silent: say where it went
+            lost.append(f"{job} wrote to {(res.metrics or {}).get('run_dir') or res.path}, not {jobs[job].run_dir}")
         elif on_result:
             on_result(job, res.metrics)
     if failed:
         raise AacError(f"{len(failed)} of {len(jobs)} Ray trials failed: " + "; ".join(failed),
                        f"fix the cause, then {rerun}: finished runs are skipped and the others resume "
                        "from their checkpoints")
+    if lost:
+        raise AacError(f"{len(lost)} of {len(jobs)} Ray trials left no {ckpt.RUN_JSON} in their run directory: "
+                       + "; ".join(lost), "put the run directory on storage that every Ray node sees, "
+                       "by an absolute path (--run-dir /shared/...)")
     return status
+
+
+def check_gpus(address: str | None, gpus: float, key: str) -> None:
+    """A local Ray without GPUs would keep GPU trials or actors pending for ever: say so instead."""
+    if gpus <= 0 or address not in (None, "", "local"):
+        return  # a cluster may add GPU nodes as it scales
+    import ray
+    have = float(ray.cluster_resources().get("GPU", 0))
+    if have < gpus:
+        from .errors import UsageError
+        raise UsageError(f"{key}={gpus:g}, but this machine's Ray has {have:g} GPUs",
+                         f"drop --set {key}, or run on a cluster with GPU nodes (--ray auto)")

@@ -52,11 +52,12 @@ def _figure(make: Callable[[Path], Path], caption: str, tmp: Path, name: str) ->
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
-def _config_section(run_dir: Path, metrics: list[dict[str, Any]]) -> str:
+def _config_section(pop, metrics: list[dict[str, Any]]) -> str:
     from .callbacks import flat_config
+    run_dir = pop.path
     cfg = yaml.safe_load((run_dir / ckpt.CONFIG).read_text()) or {}
     info = ckpt.read_run_json(run_dir)
-    last = metrics[-1]
+    last = metrics[-1] if metrics else {"epoch": 0, "steps": pop.steps, "raw_steps": "-"}
     wall = last.get("wall_time", 0.0)
     facts = [["domain", cfg.get("domain")], ["algorithm", cfg.get("algo")], ["status", info.get("status")],
              ["epochs", last["epoch"]], ["steps (population)", last["steps"]], ["raw env steps", last["raw_steps"]],
@@ -115,25 +116,15 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     _check_int(episodes, "--episodes")
     _check_seed(seed)
     plots.require_matplotlib()
-    pop = ckpt.load_population(run)
-    metrics = ckpt.read_metrics(pop.path)
-    if not metrics:
-        raise RunDirError(f"run {pop.path} has no metrics yet", "train at least one epoch first")
-    out = Path(out) if out is not None else pop.path / "report.html"
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp_name, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AacWarning)
         tmp = Path(tmp_name)
-        parts = [_config_section(pop.path, metrics),
-                 "<h2>Fitness</h2>" + _figure(lambda p: plots.fitness_plot(metrics, p), "every member's fitness "
-                                              "per epoch, with the best and the median", tmp, "fitness"),
-                 "<h2>Hyperparameters</h2>"
-                 + _figure(lambda p: plots.best_hparams_plot(metrics, p, pop.act_dim), "the best member's "
-                           "hyperparameters per epoch (dashed: SAC defaults)", tmp, "best_hparams")
-                 + _figure(lambda p: plots.population_hparams_plot(metrics, p, pop.act_dim), "the population's "
-                           "hyperparameters per epoch", tmp, "population_hparams"),
-                 "<h2>Lineage</h2>" + _figure(lambda p: plots.lineage_plot(metrics, p), "member slots coloured by "
-                                              "founding member; a diagonal is a copy at selection", tmp, "lineage")]
+        pop = ckpt.load_population(run)
+        metrics = ckpt.read_metrics(pop.path)
+        parts = [_config_section(pop, metrics), *(_curve_sections(pop, metrics, tmp) if metrics else [
+            "<h2>Fitness</h2><p>No epoch has ended yet, so there are no curves; the members below are the "
+            "checkpoint's, not yet evaluated.</p>"])]
         if evaluate:
             section, sweep = _sweep_section(pop, episodes, seed, tmp)
             parts += [section, _evaluation_section(pop, episodes, seed, sweep)]
@@ -148,5 +139,19 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
            f"<p class='sub'>{html.escape(str(pop.path))} · epoch {pop.epoch} · made "
            f"{time.strftime('%Y-%m-%d %H:%M')} in {time.monotonic() - t0:.0f} s</p>{notes}{''.join(parts)}"
            "</body></html>")
-    ckpt.atomic_write_text(out, doc)
-    return out
+    path = Path(out) if out is not None else pop.path / "report.html"
+    ckpt.atomic_write_text(path, doc)
+    return path
+
+
+def _curve_sections(pop, metrics: list[dict[str, Any]], tmp: Path) -> list[str]:
+    """Fitness, hyperparameters and lineage per epoch."""
+    return ["<h2>Fitness</h2>" + _figure(lambda p: plots.fitness_plot(metrics, p), "every member's fitness "
+                                         "per epoch, with the best and the median", tmp, "fitness"),
+            "<h2>Hyperparameters</h2>"
+            + _figure(lambda p: plots.best_hparams_plot(metrics, p, pop.act_dim), "the best member's "
+                      "hyperparameters per epoch (dashed: SAC defaults)", tmp, "best_hparams")
+            + _figure(lambda p: plots.population_hparams_plot(metrics, p, pop.act_dim), "the population's "
+                      "hyperparameters per epoch", tmp, "population_hparams"),
+            "<h2>Lineage</h2>" + _figure(lambda p: plots.lineage_plot(metrics, p), "member slots coloured by "
+                                         "founding member; a diagonal is a copy at selection", tmp, "lineage")]

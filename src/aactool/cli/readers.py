@@ -25,9 +25,8 @@ def shown_warnings():
         try:
             yield
         finally:
-            for w in caught:
-                if issubclass(w.category, AacWarning):
-                    _warn(str(w.message))
+            for text in dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, AacWarning)):
+                _warn(text)  # once each, however many readers met it
 
 
 def _warn(text: str) -> None:
@@ -58,41 +57,47 @@ def _print_json(console, obj: Any) -> None:
 
 
 def _status_note(console, res: dict[str, Any]) -> None:
-    if res["status"] not in ("finished", "?"):
+    if res["status"] not in ("finished", "?") and res.get("population") != ckpt.CHECKPOINT:  # that one warned
         console.print(f"[dim]note: run status is {res['status']!r}; using the population saved after epoch "
                       f"{res['epoch']}[/]")
 
 
+def _evaluated(run, group, args, plots, trajectory, video, video_episodes):
+    """The library's work for ``aac eval``: (result, videos or None)."""
+    from ..evaluation import evaluate, evaluate_seed_group
+    vid = None
+    if video is not None:  # first: a missing GL backend fails before the evaluation's work
+        from ..video import record_video
+        vid = record_video(video, run=run, member=args["member"], ensemble=args["ensemble"], top=args["top"],
+                           k=args["k"], episodes=video_episodes, seed=args["seed"])
+    if group is not None:
+        return evaluate_seed_group(group, **args), vid
+    if plots:
+        from ..plots import require_matplotlib
+        require_matplotlib()  # before the evaluation's work
+    res = evaluate(run=run, trajectory=trajectory, **args)
+    if plots:
+        from ..plots import run_plots
+        res["plots"] = [str(p) for p in run_plots(res["run"])]
+    return res, vid
+
+
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
              trajectory=None, video=None, video_episodes=1) -> None:
-    from ..evaluation import evaluate, evaluate_seed_group
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
     if video is not None and (group is not None or misleading_k is not None):
         raise UsageError("--video renders one run's policy at its true k",
                          "pass a single run (not a seed group) and drop --misleading-k")
-    vid = None
-    if video is not None:  # first: a missing GL backend fails before the evaluation's work
-        from ..video import record_video
-        vid = record_video(video, run=run, member=member, ensemble=ensemble, top=top, k=k,
-                           episodes=video_episodes, seed=seed)
+    with shown_warnings():
+        res, vid = _evaluated(run, group, args, plots, trajectory, video, video_episodes)
     if group is not None:
-        with shown_warnings():
-            res = evaluate_seed_group(group, **args)
         if json_out:
             _print_json(console, res)
         else:
             _print_seed_group(console, res)
         return
-    if plots:
-        from ..plots import require_matplotlib
-        require_matplotlib()  # before the evaluation's work
-    with shown_warnings():
-        res = evaluate(run=run, trajectory=trajectory, **args)
-    if plots:
-        from ..plots import run_plots
-        res["plots"] = [str(p) for p in run_plots(res["run"])]
     if vid is not None:
         res["videos"] = vid["videos"]
     if json_out:
