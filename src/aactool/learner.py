@@ -28,13 +28,18 @@ import torch.nn.functional as F
 
 from .config import LearnerConfig, check_choices  # noqa: F401  (LearnerConfig re-exported)
 from .replay import Batch  # noqa: F401  (re-exported: the learner consumes replay batches)
-from .streams import MemberStreams
+from .plan import PhasePlan, gather_between, phase_plan
+from .replay import BatchSource
+from .streams import CounterDraws
 from .population import BatchedAdam, actor_layout, critic_layout, deterministic_action, mlp_forward
 
 LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 ALPHA_BETAS = (0.5, 0.999)
 """Adam betas of the temperature (the published code's)."""
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+_CRITIC, _ACTOR = 0, 1  # the phases of a step, and their counter-draw kinds (index, noise)
+_KINDS = {_CRITIC: (CounterDraws.CRITIC_INDEX, CounterDraws.CRITIC_NOISE),
+          _ACTOR: (CounterDraws.ACTOR_INDEX, CounterDraws.ACTOR_NOISE)}
 _LOG2 = math.log(2.0)
 
 
@@ -91,7 +96,9 @@ class PopulationLearner:
         self.gamma = torch.full((population,), 0.99, device=self.device)
         self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
         self.last_metrics: dict[str, torch.Tensor] = {}
-        self._order = torch.arange(population)  # member held by each slot (identity between steps)
+        self._order = tuple(range(population))  # member held by each slot (identity between steps)
+        self._slot_tensors: dict[tuple[int, ...], torch.Tensor] = {}  # device copies of host slot tuples
+        self._bases: dict = {}  # per-plan counter-draw hashes
         self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
         self._critic_lp: torch.Tensor | None = None
         self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
@@ -273,13 +280,12 @@ class PopulationLearner:
 
     @torch.no_grad()
     def _update_target(self, rows) -> None:
-        if isinstance(rows, slice):
-            rows = torch.arange(self.M, device=self.device)[rows]
+        """Polyak-average the target critics of ``rows`` every ``target_delay``-th critic update,
+        as a masked blend (no host sync to find which rows are due; the others keep their bits)."""
         self.critic_updates[rows] += 1
-        due = rows[self.critic_updates[rows] % self.cfg.target_delay == 0]
-        if len(due):
-            tau = self.cfg.target_tau
-            self.target[due] = self.target[due].lerp(self.critic[due], tau)
+        due = (self.critic_updates[rows] % self.cfg.target_delay == 0)[:, None]
+        target = self.target[rows]
+        self.target[rows] = torch.where(due, target.lerp(self.critic[rows], self.cfg.target_tau), target)
 
     def actor_update(self, idx, obs: torch.Tensor, eps: torch.Tensor):
         """One actor + alpha Adam step for slots ``idx``. Returns (actor loss [A], logp mean [A])."""
@@ -314,35 +320,33 @@ class PopulationLearner:
             ts += [opt.exp_avg, opt.exp_avg_sq, opt.steps, opt.lr]
         return ts
 
+    def _slot_tensor(self, slots: tuple[int, ...]) -> torch.Tensor:
+        """A host tuple of slots as a device tensor, made once per distinct tuple (plans repeat)."""
+        g = self._slot_tensors.get(slots)
+        if g is None:
+            g = self._slot_tensors[slots] = torch.tensor(slots, dtype=torch.long, device=self.device)
+        return g
+
     @torch.no_grad()
-    def _arrange(self, order: torch.Tensor) -> None:
+    def _arrange(self, order: tuple[int, ...]) -> None:
         """Physically reorder the members so that slot ``j`` holds member ``order[j]``.
 
         A training step sorts the members by their update count, so the members that take part
         in round ``r`` are a prefix of the slots: every round then reads views, not gathers.
-        In place (the optimizer's row views stay valid); the working copies and the anchor follow."""
-        gather = torch.empty_like(self._order)
-        gather[self._order] = torch.arange(self.M)  # slot of each member, in the current order
-        gather = gather[order]
-        if torch.equal(gather, torch.arange(self.M)):
+        In place (the optimizer's row views stay valid); the working copies and the anchor follow.
+        The permutation comes from the host-side plans: no device sync."""
+        gather = gather_between(self._order, tuple(order))
+        if gather == tuple(range(self.M)):
             return
-        g = gather.to(self.device)
+        g = self._slot_tensor(gather)
         for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp, self.anchor) if x is not None]:
             t.copy_(t[g])
-        self._order = order.clone()
-
-    def _slots_of(self, counts: torch.Tensor) -> tuple[torch.Tensor, list[int]]:
-        """Order members by descending count (stable), and the number active in each round."""
-        order = torch.argsort(-counts, stable=True)
-        sorted_counts = counts[order].tolist()
-        n = [sum(1 for x in sorted_counts if x > r) for r in range(sorted_counts[0] if sorted_counts else 0)]
-        return order, n
+        self._order = tuple(order)
 
     def _to_members(self, t: torch.Tensor) -> torch.Tensor:
         """A per-slot tensor [P, ...] in member order."""
-        out = torch.empty_like(t)
-        out[self._order.to(t.device)] = t
-        return out
+        back = gather_between(self._order, tuple(range(self.M)))
+        return t if back == tuple(range(self.M)) else t[self._slot_tensor(back)]
 
     @torch.no_grad()
     def _sync_working_copies(self) -> None:
@@ -366,74 +370,116 @@ class PopulationLearner:
             else:
                 self.anchor.copy_(src)
 
-    def train_step(self, sample, critic_counts, actor_counts, generator: torch.Generator | None = None):
+    def train_step(self, sample, critic_counts, actor_counts, generator=None, step: int = 0):
         """Member i does ``c_i`` critic updates then ``a_i`` actor+alpha updates, each on a fresh
-        batch from ``sample(idx) -> Batch`` (idx: the member ids of the batch's rows, None = all
-        members in order). Members whose counts are exhausted are not touched; work is
-        sum(c) + sum(a) member-updates.
+        batch. Members whose counts are exhausted are not touched; work is sum(c) + sum(a)
+        member-updates.
 
-        Members are sorted by count for each phase, so round r's active members are a prefix of
-        the slots (views, no gathers); the order is restored before returning."""
-        c = torch.as_tensor(critic_counts, dtype=torch.long).cpu()
-        a = torch.as_tensor(actor_counts, dtype=torch.long).cpu()
+        ``sample``: a :class:`~aactool.replay.BatchSource` (the learner draws the batch indices
+        itself), or a callable ``sample(idx) -> Batch`` (idx: the member ids of the batch's rows
+        on the learner's device, None = all members in order). ``generator``: a
+        :class:`~aactool.streams.CounterDraws` (indices and noise are pure functions of the
+        members' keys, ``step`` and the round: no host work), or one torch generator for the
+        noise (tests). With counter draws and a BatchSource a step makes no host sync: the
+        plan of each phase is made once per distinct counts (:func:`~aactool.plan.phase_plan`)."""
+        c_plan = phase_plan(tuple(int(x) for x in critic_counts))
+        a_plan = phase_plan(tuple(int(x) for x in actor_counts))
         try:
-            return self._train_step(sample, c, a, generator)
+            return self._train_step(sample, c_plan, a_plan, generator, step)
         finally:  # also on an exception: members back in their own slots, no stale anchor
             self._end_step()
 
     def _end_step(self) -> None:
         self.anchor = None
-        self._arrange(torch.arange(self.M))
+        self._arrange(tuple(range(self.M)))
 
-    def _train_step(self, sample, c, a, generator):
+    def _train_step(self, sample, c_plan: PhasePlan, a_plan: PhasePlan, draws, step: int):
         self._sync_working_copies()
         critic_loss = torch.zeros(self.M, device=self.device)
         sr_loss = torch.zeros(self.M, device=self.device)
         self.snapshot_anchor()
-        for r, rows, batch, eps in self._rounds(c, sample, generator):
+        for r, rows, batch, eps in self._rounds(c_plan, _CRITIC, sample, draws, step):
             critic_loss[rows], sr_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
         self.anchor = None  # the critic phase's; not carried through the actor phase's sort
         critic_loss, sr_loss = self._to_members(critic_loss), self._to_members(sr_loss)
-        metrics = self._actor_rounds(sample, a, generator)
+        metrics = self._actor_rounds(sample, a_plan, draws, step)
         metrics["critic_loss"] = critic_loss
         if self.cfg.sr_anchor == "step" and self.target is None:
             metrics["sr_loss"] = sr_loss
         self.last_metrics.update(metrics)
         return metrics
 
-    def _rounds(self, counts: torch.Tensor, sample, generator):
-        """Sort the members by ``counts``; for each round r, yield ``(r, the active prefix of
-        slots, its batch, its noise)``."""
-        order, active = self._slots_of(counts)
-        self._arrange(order)
-        for r, A in enumerate(active):
-            idx = self._batch_idx(A)
-            batch = sample(idx)
-            yield r, slice(0, A), batch, self._noise(idx, batch.obs.shape[1], generator)
+    def _rounds(self, plan: PhasePlan, phase: int, sample, draws, step: int):
+        """Put the members in the plan's order; for each round r, yield ``(r, the active prefix
+        of slots, its batch, its noise)``. From a BatchSource with counter draws, the indices
+        and noise of every round of the phase are drawn in one call before the first round."""
+        self._arrange(plan.order)
+        if not plan.pairs:
+            return
+        members = self._slot_tensor(plan.order)
+        bases = self._plan_bases(plan, phase, draws) if isinstance(draws, CounterDraws) else None
+        idx = noise = None
+        if isinstance(sample, BatchSource):
+            if bases is None:
+                raise ValueError("a BatchSource needs counter draws (generator=CounterDraws(...))")
+            idx = draws.indices(bases[0], step, sample.batch_size, sample.size)  # [N, B]
+            noise = draws.normal(bases[1], step, (sample.batch_size, self.act_dim))  # [N, B, act]
+        for r, A in enumerate(plan.active):
+            lo = plan.offsets[r]
+            if idx is not None:
+                batch, eps = sample.gather(idx[lo:lo + A]), noise[lo:lo + A]
+            else:
+                batch = sample(None if A == self.M and plan.identity else members[:A])
+                B = batch.obs.shape[1]
+                eps = (draws.normal(bases[1][lo:lo + A], step, (B, self.act_dim)) if bases is not None
+                       else self._noise(A, B, draws))
+            yield r, slice(0, A), batch, eps
 
-    def _batch_idx(self, A: int) -> torch.Tensor | None:
-        """Member ids of the first A slots (None when that is every member in order)."""
-        if A == self.M and torch.equal(self._order, torch.arange(self.M)):
-            return None
-        return self._order[:A]
+    def _plan_bases(self, plan: PhasePlan, phase: int, draws: CounterDraws):
+        """The per-pair hashes of a plan's draws (index, noise), made once per plan."""
+        key = (plan.counts, phase, id(draws))
+        got = self._bases.get(key)
+        if got is None:
+            pairs = plan.pair_slots()
+            members = torch.tensor([plan.order[j] for _, j in pairs], dtype=torch.long, device=self.device)
+            rounds = torch.tensor([r for r, _ in pairs], dtype=torch.long, device=self.device)
+            got = self._bases[key] = (draws.base(members, _KINDS[phase][0], rounds),
+                                      draws.base(members, _KINDS[phase][1], rounds))
+        return got
 
     def train_step_loss_ratio(self, sample, beta: float, max_critic_updates: int, actor_counts,
-                              generator: torch.Generator | None = None):
+                              generator=None, step: int = 0):
         """SR-SAC's critic schedule (GRAC, Shao et al. 2020, Algorithm 1): ONE batch per training
         step; its TD target and a' are computed once, before the first update, and held fixed
         while each member repeats critic updates on that batch until its loss falls below
         ``beta`` times its first value (at most ``max_critic_updates``). The actor updates use the
-        same batch."""
+        same batch. The loop is data-dependent: it reads the losses on the host each update."""
         try:
-            return self._train_step_loss_ratio(sample, beta, max_critic_updates, actor_counts, generator)
+            return self._train_step_loss_ratio(sample, beta, max_critic_updates,
+                                               phase_plan(tuple(int(x) for x in actor_counts)), generator, step)
         finally:
             self._end_step()
 
-    def _train_step_loss_ratio(self, sample, beta, max_critic_updates, actor_counts, generator):
+    def _held_draws(self, sample, draws, step: int):
+        """The loss-ratio step's one batch and its a' noise, for all members in order."""
+        if not isinstance(draws, CounterDraws):
+            batch = sample(None)
+            return batch, self._noise(self.M, batch.obs.shape[1], draws)
+        members = self._slot_tensor(tuple(range(self.M)))
+        rounds = torch.zeros(self.M, dtype=torch.long, device=self.device)
+        if isinstance(sample, BatchSource):
+            base = draws.base(members, CounterDraws.HELD_INDEX, rounds)
+            batch = sample.gather(draws.indices(base, step, sample.batch_size, sample.size))
+        else:
+            batch = sample(None)
+        base = draws.base(members, CounterDraws.HELD_NOISE, rounds)
+        return batch, draws.normal(base, step, (batch.obs.shape[1], self.act_dim))
+
+    def _train_step_loss_ratio(self, sample, beta, max_critic_updates, a_plan: PhasePlan, draws, step: int):
         self._sync_working_copies()
         self.snapshot_anchor()
-        batch = sample(None)
-        a_next, y = self.td_targets(None, batch, self._noise(None, batch.obs.shape[1], generator))
+        batch, eps = self._held_draws(sample, draws, step)
+        a_next, y = self.td_targets(None, batch, eps)
         first: torch.Tensor | None = None
         going = torch.ones(self.M, dtype=torch.bool, device=self.device)
         done_updates = torch.zeros(self.M, dtype=torch.long, device=self.device)
@@ -451,27 +497,23 @@ class PopulationLearner:
             going &= critic_loss >= beta * first
             if not bool(going.any()):
                 break
-        same_batch = lambda idx: batch if idx is None else Batch(*(t[idx.to(batch.obs.device)] for t in batch))
-        metrics = self._actor_rounds(same_batch, torch.as_tensor(actor_counts, dtype=torch.long).cpu(), generator)
+        same_batch = lambda idx: batch if idx is None else Batch(*(t[idx] for t in batch))
+        metrics = self._actor_rounds(same_batch, a_plan, draws, step)
         metrics["critic_loss"] = critic_loss
         metrics["critic_updates"] = done_updates.float()
         self.last_metrics.update(metrics)
         return metrics
 
-    def _actor_rounds(self, sample, a: torch.Tensor, generator) -> dict[str, torch.Tensor]:
+    def _actor_rounds(self, sample, plan: PhasePlan, draws, step: int) -> dict[str, torch.Tensor]:
         actor_loss = torch.zeros(self.M, device=self.device)
         logp = torch.zeros(self.M, device=self.device)
-        for _, rows, batch, eps in self._rounds(a, sample, generator):
+        for _, rows, batch, eps in self._rounds(plan, _ACTOR, sample, draws, step):
             actor_loss[rows], logp[rows] = self.actor_update(rows, batch.obs, eps)
         return {"actor_loss": self._to_members(actor_loss), "entropy": -self._to_members(logp),
                 "alpha": self._to_members(self.log_alpha.detach().exp().squeeze(-1))}
 
-    def _noise(self, idx, B: int, generator) -> torch.Tensor:
-        """``[A, B, act]`` normals for the members ``idx`` (None: all, in order): from each
-        member's own stream (:class:`~aactool.streams.MemberStreams`) or one shared generator."""
-        if isinstance(generator, MemberStreams):
-            return generator.randn(None if idx is None else idx.tolist(), (B, self.act_dim)).to(self.device)
-        A = self.M if idx is None else len(idx)
+    def _noise(self, A: int, B: int, generator) -> torch.Tensor:
+        """``[A, B, act]`` normals from one shared torch generator (the path without counter draws)."""
         return torch.randn(A, B, self.act_dim, generator=generator, device="cpu").to(self.device)
 
     # -- member state transfer ---------------------------------------------------------
@@ -502,6 +544,8 @@ class PopulationLearner:
             live[k][idx] = v.to(live[k].device, live[k].dtype)
         if self._actor_lp is not None:
             self._sync_working_copies()
+        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+            opt.lr_changed()
         for key in ("critic_loss", "actor_loss"):
             if key in self.last_metrics:
                 self.last_metrics[key][idx] = 0.0

@@ -16,8 +16,8 @@ from .envs import PersistenceWrapper, make_wrapped
 from .errors import ConfigError
 from .evaluation import EnvGrid, action_of_k, run_episodes
 from .learner import PopulationLearner, resolve_device
-from .replay import ReplayBuffer
-from .streams import MemberStreams, init_generators
+from .replay import BatchSource, ReplayBuffer
+from .streams import CounterDraws, MemberStreams, init_generators
 
 
 def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
@@ -42,6 +42,7 @@ class LocalMembers:
         self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
                                          init_generators=init_generators(cfg.seed, range(lo, hi)))
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
+        self.draws = CounterDraws(cfg.seed, range(lo, hi), self.learner.device)  # the learner's batches and noise
         self.grid: EnvGrid | None = None
 
     def make_env(self) -> PersistenceWrapper:
@@ -81,19 +82,16 @@ class LocalMembers:
         return transitions, raw, bad
 
     # -- learning ------------------------------------------------------------------------
-    def learn(self, critic_counts, actor_counts, beta: float | None) -> dict[str, np.ndarray]:
-        """One training step on batches drawn from each member's own stream: fixed critic
-        counts, or (``beta`` given) SR-SAC's loss-ratio schedule. The metrics, per member."""
+    def learn(self, critic_counts, actor_counts, beta: float | None, step: int) -> dict[str, torch.Tensor]:
+        """Training step ``step``: fixed critic counts, or (``beta`` given) SR-SAC's loss-ratio
+        schedule, on batches and noise that are pure functions of each member's key and the
+        step (:class:`~aactool.streams.CounterDraws`). The metrics per member, on the learner's
+        device (read back only at an epoch's end or a checkpoint)."""
         cfg, L = self.cfg, self.learner
-
-        def sample(idx):
-            return self.buffer.sample(L.M if idx is None else len(idx), cfg.batch_size, self.streams,
-                                      None if idx is None else idx.tolist())
+        source = BatchSource(self.buffer, cfg.batch_size)
         if beta is not None:
-            metrics = L.train_step_loss_ratio(sample, beta, cfg.max_critic_updates, actor_counts, generator=self.streams)
-        else:
-            metrics = L.train_step(sample, critic_counts, actor_counts, generator=self.streams)
-        return {k: v.detach().double().cpu().numpy() for k, v in metrics.items()}
+            return L.train_step_loss_ratio(source, beta, cfg.max_critic_updates, actor_counts, self.draws, step)
+        return L.train_step(source, critic_counts, actor_counts, self.draws, step)
 
     # -- evaluation ----------------------------------------------------------------------
     def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:

@@ -135,6 +135,7 @@ class BatchedAdam:
         self.eps = eps
         self.fused = _HAS_FUSED_ADAM and param.dtype in (torch.float32, torch.float64)
         self._rows = None
+        self._uniform_lr: float | bool | None = None  # None: not known since lr last changed
 
     def _row_views(self):
         # row views stay valid: every update is in place
@@ -148,16 +149,23 @@ class BatchedAdam:
         """Adam step on rows ``idx`` (None = all rows, a slice, or a LongTensor) with ``grad``
         shaped ``[len(idx), n]``."""
         P = self.param.shape[0]
+        rows = None
         if isinstance(idx, slice):
-            idx = None if idx.indices(P) == (0, P, 1) else torch.arange(P)[idx]
+            rows = list(range(*idx.indices(P)))
+            idx = None if len(rows) == P else torch.arange(P)[idx]
         if not self.fused:
             return self._step_reference(idx, grad)
-        rows = list(range(P)) if idx is None else idx.tolist()
+        if rows is None:
+            rows = list(range(P)) if idx is None else idx.tolist()
         p_rows, m_rows, v_rows, s_rows = self._row_views()
         g_rows = list(grad.unbind(0))
-        lrs = self.lr if idx is None else self.lr[idx]
-        groups = [(float(lrs[0]), list(range(len(rows))))] if bool((lrs == lrs[0]).all()) else [
-            (float(v), (lrs == v).nonzero().squeeze(-1).tolist()) for v in torch.unique(lrs)]
+        if self._uniform_lr is None:  # host mirror of "every row has the same lr" (no sync per step)
+            self._uniform_lr = float(self.lr[0]) if bool((self.lr == self.lr[0]).all()) else False
+        if self._uniform_lr is not False:
+            groups = [(self._uniform_lr, list(range(len(rows))))]
+        else:
+            lrs = self.lr if idx is None else self.lr[idx]
+            groups = [(float(v), (lrs == v).nonzero().squeeze(-1).tolist()) for v in torch.unique(lrs)]
         for lr, pos in groups:
             sel = [rows[j] for j in pos]
             steps = [s_rows[i] for i in sel]
@@ -197,4 +205,9 @@ class BatchedAdam:
     def load(self, state: dict[str, torch.Tensor]) -> None:
         for k in ("exp_avg", "exp_avg_sq", "steps", "lr"):
             getattr(self, k).copy_(state[k])
+        self.lr_changed()
+
+    def lr_changed(self) -> None:
+        """Rows' learning rates were written from outside (a member's state loaded or copied)."""
+        self._uniform_lr = None
 

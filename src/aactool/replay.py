@@ -20,6 +20,20 @@ class Batch(NamedTuple):
     next_obs: torch.Tensor  # [A, B, obs_dim]
 
 
+class BatchSource(NamedTuple):
+    """What the learner draws its own batches from (counter-based draws): the buffer, the batch size."""
+
+    buffer: "ReplayBuffer"
+    batch_size: int
+
+    @property
+    def size(self) -> int:
+        return self.buffer.size
+
+    def gather(self, idx: torch.Tensor) -> Batch:
+        return self.buffer.gather(idx)
+
+
 def available_memory_bytes() -> int | None:
     """Memory available to a new allocation (psutil: Linux, macOS and Windows alike)."""
     try:
@@ -104,6 +118,10 @@ class ReplayBuffer:
         idx = idx.to(self.device)
         shape = (members, batch_size)
         return Batch(*(getattr(self, f)[idx].reshape(shape + getattr(self, f).shape[1:]) for f in self.FIELDS))
+
+    def gather(self, idx: torch.Tensor) -> Batch:
+        """The transitions at ``idx [A, B]`` (indices drawn on this buffer's device) as a Batch."""
+        return Batch(*(getattr(self, f)[idx] for f in self.FIELDS))
 
     def state_dict(self) -> dict:
         """Only the filled part, in insertion-independent storage order."""

@@ -95,9 +95,9 @@ class Shard:
     def set_hparams(self, gamma: Sequence[float], target_entropy: Sequence[float]) -> None:
         self.learner.set_hparams(gamma, target_entropy)
 
-    def add_and_learn(self, transitions, c: Sequence[int], a: Sequence[int], beta: float | None):
+    def add_and_learn(self, transitions, c: Sequence[int], a: Sequence[int], beta: float | None, step: int):
         self.buffer.add(*transitions)
-        return self.members.learn(c, a, beta)
+        return {k: v.detach().double().cpu().numpy() for k, v in self.members.learn(c, a, beta, step).items()}
 
     # -- evaluation and member state -----------------------------------------------------
     def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:
@@ -316,9 +316,9 @@ class ShardedTrainer(Trainer):
         self._pending = ray.put(_concat([t for t, _, _ in parts]))
         self.state.raw_steps += sum(raw for _, raw, _ in parts)
 
-    def _learn_members(self, c: list[int], a: list[int], beta: float | None):
+    def _learn_members(self, c: list[int], a: list[int], beta: float | None, step: int):
         ref, self._pending = self._pending, None
-        parts = self.fleet.all("add_and_learn", per_shard=lambda s, lo, hi: (ref, c[lo:hi], a[lo:hi], beta))
+        parts = self.fleet.all("add_and_learn", per_shard=lambda s, lo, hi: (ref, c[lo:hi], a[lo:hi], beta, step))
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:

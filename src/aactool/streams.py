@@ -70,3 +70,68 @@ class MemberStreams:
             g.set_state(s)
         for g, s in zip(self.np, state["np"]):
             g.bit_generator.state = s
+
+
+# -- counter-based draws for the learner -----------------------------------------------------
+_COUNTER = 4  # spawn-key role of the learner's draw keys
+_M32 = 0xFFFFFFFF
+
+
+def _mul32(x: torch.Tensor, m: int) -> torch.Tensor:
+    """``x * m mod 2**32`` for int64 ``x`` in [0, 2**32), without int64 overflow (split in 16-bit halves)."""
+    return ((x & 0xFFFF) * m + (((x >> 16) * m) & 0xFFFF) * 65536) & _M32
+
+
+def hash32(x: torch.Tensor) -> torch.Tensor:
+    """A bijective 32-bit integer hash (Wellons' lowbias32) on int64 tensors holding [0, 2**32):
+    plain integer tensor ops, so it gives the same bits on every device."""
+    x = x ^ (x >> 16)
+    x = _mul32(x, 0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = _mul32(x, 0x846CA68B)
+    return x ^ (x >> 16)
+
+
+class CounterDraws:
+    """The learner's random numbers as a pure function of (member key, step, kind, round,
+    element): replay indices and reparameterization noise computed in tensor ops on the
+    learner's device, with no generator state, no host round trip, and the same values on CPU
+    and CUDA. A member's key comes from ``SeedSequence(seed, spawn_key=(4, member))``, so its
+    draws do not depend on which members share its call or which shard holds it."""
+
+    CRITIC_INDEX, CRITIC_NOISE, ACTOR_INDEX, ACTOR_NOISE, HELD_INDEX, HELD_NOISE = range(6)
+
+    def __init__(self, seed: int, ids: Sequence[int], device="cpu"):
+        words = [_seed_of(seed, _COUNTER, int(i)).generate_state(2, np.uint32) for i in ids]
+        self.device = torch.device(device)
+        self.keys = torch.as_tensor(np.array(words, dtype=np.int64).reshape(-1, 2), device=self.device)  # [m, 2]
+        self._elements: dict[int, torch.Tensor] = {}
+
+    def base(self, rows: torch.Tensor, kind: int, rounds: torch.Tensor) -> torch.Tensor:
+        """``[N]`` per-(member, kind, round) hashes (rows: local member rows; built once per plan)."""
+        k = self.keys[rows]
+        h = hash32(hash32(k[:, 0]) ^ k[:, 1])
+        return hash32(h ^ ((kind << 24) | rounds))
+
+    def words(self, base: torch.Tensor, step: int, n: int) -> torch.Tensor:
+        """``[N, n]`` uniform 32-bit words (int64) for one training step."""
+        e = self._elements.get(n)
+        if e is None:
+            e = self._elements[n] = hash32(torch.arange(n, dtype=torch.int64, device=self.device) ^ 0x9E3779B9)
+        s = hash32(base ^ (int(step) & _M32))
+        return hash32(s[:, None] ^ e[None, :])
+
+    def indices(self, base: torch.Tensor, step: int, n: int, high: int) -> torch.Tensor:
+        """``[N, n]`` integers in [0, high): floor(word * high / 2**32), exact integer maths."""
+        if not 0 < high < 2**31:
+            raise ValueError(f"cannot draw indices below {high}")
+        return (self.words(base, step, n) * int(high)) >> 32
+
+    def normal(self, base: torch.Tensor, step: int, shape: Sequence[int]) -> torch.Tensor:
+        """``[N, *shape]`` standard normals (Box-Muller on two words each, in float64)."""
+        n = int(np.prod(shape))
+        w = self.words(base, step, 2 * n).double()
+        u1 = (w[:, :n] + 0.5) * 2.0**-32
+        u2 = w[:, n:] * 2.0**-32
+        z = torch.sqrt(-2.0 * torch.log(u1)) * torch.cos(2.0 * np.pi * u2)
+        return z.float().view(len(base), *shape)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from . import checkpoint as ckpt
 from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
@@ -35,6 +36,7 @@ class Trainer:
     def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None):
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
         self.cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
+        self._metric_sums: dict[str, torch.Tensor] = {}  # this epoch's, where the learner keeps them
         self.M = M = cfg.population
         self.space = cfg.space()
         self.fixed = dict(cfg.fixed_hparams)
@@ -169,6 +171,7 @@ class Trainer:
         self.collector.set_k([int(h["k"]) for h in hp])
         self.collector.reset_k_stats()
         self.state.metric_sums = {}
+        self._metric_sums = {}
         self._epoch_start = time.monotonic()
 
     def _k_values(self) -> list[int]:
@@ -183,11 +186,15 @@ class Trainer:
 
     def learn(self) -> None:
         """One training step of the whole population (c_i critic, a_i actor updates each)."""
-        metrics = self._learn_members(*self.counts(), self._beta())
-        sums = self.state.metric_sums
-        for key, v in metrics.items():
-            vals = np.asarray(v, np.float64)
-            sums[key] = [float(x) for x in np.asarray(sums.get(key, np.zeros(self.M))) + vals]
+        metrics = self._learn_members(*self.counts(), self._beta(), self.state.steps)
+        for key, v in metrics.items():  # summed where they are (the device): no read-back per step
+            v = torch.as_tensor(v).detach().double()
+            acc = self._metric_sums.get(key)
+            if acc is None:
+                saved = self.state.metric_sums.get(key)
+                acc = self._metric_sums[key] = (torch.zeros_like(v) if saved is None else
+                                                torch.tensor(saved, dtype=torch.float64, device=v.device))
+            acc.add_(v)
         self.state.steps += self.M
         self.state.epoch_step += 1
 
@@ -198,8 +205,13 @@ class Trainer:
             return None
         return loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
 
-    def _learn_members(self, c: list[int], a: list[int], beta: float | None):
-        return self.members.learn(c, a, beta)
+    def _learn_members(self, c: list[int], a: list[int], beta: float | None, step: int):
+        return self.members.learn(c, a, beta, step)
+
+    def _read_metric_sums(self) -> None:
+        """The epoch's metric sums into the saved state (at an epoch's end or a checkpoint)."""
+        for key, acc in self._metric_sums.items():
+            self.state.metric_sums[key] = acc.tolist()
 
     def after_step(self) -> None:
         """Progress, the wall-clock checkpoint, and a pending SIGINT/SIGTERM."""
@@ -305,6 +317,7 @@ class Trainer:
         """Write the epoch's metrics line, then (when due) the checkpoint."""
         cfg, s = self.cfg, self.state
         steps_done = s.epoch_step  # training steps of this epoch (for the metrics' epoch means)
+        self._read_metric_sums()
         s.epoch += 1
         s.epoch_step = 0
         epoch_wall = time.monotonic() - self._epoch_start
@@ -320,6 +333,7 @@ class Trainer:
 
     # -- checkpoint, signals, clean-up -------------------------------------------------
     def save_checkpoint(self) -> None:
+        self._read_metric_sums()
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
         self.state.elapsed = self.clock.elapsed()
         ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self, **self._member_state()))

@@ -36,3 +36,29 @@ def test_cuda_matches_cpu(precision):
     tol = 1e-4 if precision == "fp32" else 3e-2
     for key in ("actor", "critic", "log_alpha"):
         torch.testing.assert_close(results["cuda"][key], results["cpu"][key], atol=tol, rtol=tol)
+
+
+def test_counter_draws_and_the_planned_step_are_the_same_on_cuda():
+    from aactool.replay import BatchSource, ReplayBuffer
+    from aactool.streams import CounterDraws
+    rows, rounds = torch.arange(4), torch.tensor([0, 1, 2, 3])
+    out = {}
+    for device in ("cpu", "cuda"):
+        d = CounterDraws(3, range(4), device)
+        base = d.base(rows.to(device), CounterDraws.CRITIC_NOISE, rounds.to(device))
+        out[device] = (d.indices(base, 17, 64, 999).cpu(), d.normal(base, 17, (64, 2)).cpu())
+    assert torch.equal(out["cuda"][0], out["cpu"][0])  # integer maths: the same bits
+    torch.testing.assert_close(out["cuda"][1], out["cpu"][1], atol=1e-6, rtol=1e-6)
+    gen = torch.Generator().manual_seed(0)
+    data = [torch.randn(300, 6, generator=gen), torch.rand(300, 2, generator=gen) * 2 - 1, torch.randn(300, 3, generator=gen),
+            torch.full((300,), 3.0), torch.zeros(300), torch.randn(300, 6, generator=gen)]
+    results = {}
+    for device in ("cpu", "cuda"):
+        buf = ReplayBuffer(400, 6, 2, 3, device=device)
+        buf.add(*(t.numpy() for t in data))
+        eng = PopulationLearner(4, 6, 2, LearnerConfig(hidden=64, device=device), seed=1)
+        for step in range(3):
+            eng.train_step(BatchSource(buf, 32), [3, 1, 2, 3], [1, 2, 0, 1], CounterDraws(2, range(4), device), step)
+        results[device] = eng.state_dict()
+    for key in ("actor", "critic", "log_alpha"):
+        torch.testing.assert_close(results["cuda"][key], results["cpu"][key], atol=1e-4, rtol=1e-4)

@@ -327,6 +327,6 @@ def test_an_exception_mid_step_leaves_members_in_their_own_slots():
     before_actor = eng.actor.clone()
     with pytest.raises(RuntimeError):
         eng.train_step(failing, [1, 3, 2, 3], [0, 0, 0, 0])  # sorted slots: members 1, 3, 2, 0
-    assert torch.equal(eng._order, torch.arange(4)) and eng.anchor is None
+    assert eng._order == (0, 1, 2, 3) and eng.anchor is None
     assert torch.equal(eng.actor, before_actor)  # no actor round ran; rows are the members' own
     assert eng.critic_opt.steps.tolist() == [1.0, 1.0, 1.0, 1.0]  # the one finished round, per member
