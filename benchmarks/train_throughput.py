@@ -39,9 +39,22 @@ SHAPES = {  # domain and the paper's epoch length (training steps) for the proje
 }
 
 
-def run_trainer(shape: str, precision: str, steps: int, compile_mode: str | None = None) -> dict:
+TARGETS = {("newsvendor", "bf16"): 0.5, ("newsvendor", "fp32"): 0.75, ("dmc", "bf16"): 0.6, ("dmc", "fp32"): 0.85}
+"""The fraction of the GEMM-only ceiling a training step should reach (issue 23)."""
+
+
+def cpu_flags() -> dict:
+    """Which bf16 matmul units this CPU has: AMX (~4x fp32 rate in bf16) or only avx512_bf16 (~2.7x)."""
+    try:
+        flags = set(next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split(":")[1].split())
+    except (OSError, StopIteration):
+        flags = set()
+    return {"amx_bf16": "amx_bf16" in flags, "avx512_bf16": "avx512_bf16" in flags}
+
+
+def run_trainer(shape: str, precision: str, steps: int, compile_mode: str | None = None, device: str = "cpu") -> dict:
     spec = SHAPES[shape]
-    layers = [{"domain": spec["domain"], "seed": 0, "precision": precision,
+    layers = [{"domain": spec["domain"], "seed": 0, "precision": precision, "device": device,
                "total_steps": 20 * steps, "epoch_steps": steps, "warmup_steps": 2000,
                "buffer_size": 100_000}]
     cfg, domain = build_config(layers)
@@ -71,24 +84,27 @@ def actor_update_flops(B: int, o: int, a: int, h: int = HIDDEN) -> int:
     return 3 * 2 * B * actor + 2 * (2 * B * critic * 2)
 
 
-def batched_gemm_gflops(dtype, G: int = 32, rows: int = 256, seconds: float = 1.0) -> float:
+def batched_gemm_gflops(dtype, G: int = 32, rows: int = 256, seconds: float = 1.0, device: str = "cpu") -> float:
     """The rate of the learner's dominant GEMM: a [G, rows, 256] x [G, 256, 256] batched matmul."""
-    x, w = torch.randn(G, rows, HIDDEN).to(dtype), torch.randn(G, HIDDEN, HIDDEN).to(dtype)
+    x, w = (torch.randn(G, rows, HIDDEN).to(device, dtype), torch.randn(G, HIDDEN, HIDDEN).to(device, dtype))
+    sync = torch.cuda.synchronize if str(device).startswith("cuda") else (lambda: None)
     torch.bmm(x, w)
+    sync()
     n, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         torch.bmm(x, w)
         n += 1
+    sync()
     return 2 * G * rows * HIDDEN * HIDDEN * n / (time.perf_counter() - start) / 1e9
 
 
-def gemm_floor_steps_per_s(info: dict, precision: str) -> tuple[float, float]:
+def gemm_floor_steps_per_s(info: dict, precision: str, device: str = "cpu") -> tuple[float, float]:
     """Training steps/s if the step were nothing but its matmuls at the measured batched rate."""
     shape = dict(B=info["batch"], obs=info["obs_dim"], act=info["act_dim"])
     c, a = info["counts"]
     flops = sum(c) * critic_update_flops(shape, "step") + sum(a) * actor_update_flops(
         info["batch"], info["obs_dim"], info["act_dim"])
-    rate = batched_gemm_gflops(torch.bfloat16 if precision == "bf16" else torch.float32)
+    rate = batched_gemm_gflops(torch.bfloat16 if precision == "bf16" else torch.float32, device=device)
     return rate, rate * 1e9 / flops
 
 
@@ -126,25 +142,42 @@ def main():
     ap.add_argument("--shapes", default="newsvendor,dmc")
     ap.add_argument("--precisions", default="fp32,bf16")
     ap.add_argument("--steps", type=int, default=20, help="training steps of the Trainer's epoch")
-    ap.add_argument("--loop-steps", type=int, default=3, help="training steps of the per-member loop")
+    ap.add_argument("--loop-steps", type=int, default=3,
+                    help="training steps of the per-member loop (0: no loop, e.g. on a GPU)")
+    ap.add_argument("--device", default="cpu", help="cpu or cuda")
     args = ap.parse_args()
     print(json.dumps({"gemm_gflops": {p: round(gemm_gflops(d), 1) for p, d in
                                       (("fp32", torch.float32), ("bf16", torch.bfloat16))},
-                      "threads": torch.get_num_threads(), "torch": torch.__version__}), flush=True)
-    for shape in args.shapes.split(","):
-        for prec in args.precisions.split(","):
-            info = run_trainer(shape, prec, args.steps)
-            loop_s = run_loop(info, prec, args.loop_steps)
-            rate, floor = gemm_floor_steps_per_s(info, prec)
+                      "threads": torch.get_num_threads(), "torch": torch.__version__, "device": args.device,
+                      **cpu_flags()}), flush=True)
+    for row in measure(args.shapes.split(","), args.precisions.split(","), args.steps, args.loop_steps, args.device):
+        print(json.dumps(row), flush=True)
+
+
+def measure(shapes, precisions, steps: int, loop_steps: int, device: str = "cpu"):
+    """One row per (shape, precision): the Trainer's rate, its fraction of the GEMM-only ceiling
+    against the target, and (loop_steps > 0) the per-member loop's rate beside it. ``tf32``
+    is fp32 with TF32 matmuls (CUDA)."""
+    for shape in shapes:
+        for prec in precisions:
+            torch.backends.cuda.matmul.allow_tf32 = prec == "tf32"
+            base = "fp32" if prec == "tf32" else prec
+            info = run_trainer(shape, base, steps, device=device)
+            rate, floor = gemm_floor_steps_per_s(info, base, device)
             info.update(batched_gemm_gflops=rate, gemm_floor_steps_per_s=floor,
                         fraction_of_gemm_floor=info["train_steps_per_s"] / floor)
             counts = info.pop("counts")
+            target = TARGETS.get((shape, base))
             row = {"shape": shape, "precision": prec, **{k: round(v, 3) if isinstance(v, float) else v
                                                         for k, v in info.items()},
-                   "loop_train_steps_per_s": round(1.0 / loop_s, 3),
-                   "loop_member_updates_per_s": round((sum(counts[0]) + sum(counts[1])) / loop_s, 1),
-                   "speedup_vs_loop": round(info["train_steps_per_s"] * loop_s, 2)}
-            print(json.dumps(row), flush=True)
+                   "target_fraction": target, "target_met": target is not None
+                   and info["fraction_of_gemm_floor"] >= target}
+            if loop_steps > 0:
+                loop_s = run_loop(info, base, loop_steps)
+                row.update(loop_train_steps_per_s=round(1.0 / loop_s, 3),
+                           loop_member_updates_per_s=round((sum(counts[0]) + sum(counts[1])) / loop_s, 1),
+                           speedup_vs_loop=round(info["train_steps_per_s"] * loop_s, 2))
+            yield row
 
 
 if __name__ == "__main__":

@@ -160,6 +160,9 @@ class RunConfig(LearnerConfig):
     """Evaluate every member at every k = 1..k_max and take the best as fitness (k-SAC)."""
     device: str = "auto"
     """auto | cpu | cuda (or cuda:N)."""
+    threads: int | None = None
+    """Torch threads for the run (null: the cores torch sees). A resume uses the same count,
+    which bit-exact resume needs (GEMMs split their sums by thread)."""
     seed: int = 0
     checkpoint_every: int = 1
     """Epochs between checkpoints."""
@@ -189,7 +192,7 @@ class RunConfig(LearnerConfig):
 
 _FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
 _CHOICES = choices_of(RunConfig)
-_POSITIVE_INT = ("total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
+_POSITIVE_INT = ("threads", "total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
                  "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates", "member_chunk")
 _NONNEG_INT = ("warmup_steps",)
 _POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds", "chunk_bytes")

@@ -141,6 +141,8 @@ class Trainer:
                     raise
 
     def start(self, resume: bool) -> None:
+        if self.cfg.threads:
+            torch.set_num_threads(self.cfg.threads)
         self.clock.begin_session()
         if resume:
             ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))

@@ -71,6 +71,7 @@ def train(
     time_budget: Optional[str] = typer.Option(None, "--time-budget", help=field_help("time_budget")),
     ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials (or, with --shards, the population's shards as Ray actors): 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
     shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
+    threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -79,6 +80,7 @@ def train(
 
     from ..callbacks import make_tracker
 
+    _warn_if_busy(threads)
     trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
     for name in trackers:
         make_tracker(name)  # an unknown name or a missing package fails before any work
@@ -90,7 +92,7 @@ def train(
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, time_budget)) or set_ or env_kwargs
+                                        k_schedule, run_dir, runs_root, time_budget, threads)) or set_ or env_kwargs
                 or seeds != 1 or (ray is not None and shards is None)):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
                              "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
@@ -103,12 +105,32 @@ def train(
     flags = {key: value for key, value in (
         ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
-        ("precision", precision), ("run_dir", str(run_dir) if run_dir else None),
+        ("precision", precision), ("threads", threads), ("run_dir", str(run_dir) if run_dir else None),
         ("runs_root", str(runs_root) if runs_root else None),
         ("env_kwargs", _env_kwargs(env_kwargs) if env_kwargs else None),
         ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers)
+
+
+def _warn_if_busy(threads: int | None) -> None:
+    """One line when the cores are already busy: torch jobs sharing cores slow each other far
+    more than their number (a 4-member Pendulum epoch went from 67 s alone to 430 s beside one)."""
+    import os
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not on this platform
+        return
+    cores = os.cpu_count() or 1
+    if load >= cores:
+        err_console.print(f"[yellow]the machine is busy: load {load:.1f} on {cores} cores[/]; training beside other "
+                      f"jobs runs several times slower than alone (torch uses {threads or _torch_threads()} "
+                      "threads; --threads N to set)")
+
+
+def _torch_threads() -> int:
+    import torch
+    return torch.get_num_threads()
 
 
 def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers) -> None:
@@ -214,11 +236,11 @@ class _Display:
 
     def __enter__(self):
         if not self.quiet:
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                       TimeRemainingColumn)
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
             self.progress = Progress(TextColumn("[bold]epoch {task.fields[epoch]}/{task.fields[epochs]}"),
                                      BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]} steps/s"),
-                                     TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False)
+                                     TimeElapsedColumn(), TextColumn("[cyan]eta {task.fields[eta]}"), console=console,
+                                     transient=False)
             self.progress.start()
         return self
 
@@ -232,11 +254,14 @@ class _Display:
         open_ended = p.epochs >= 10**6  # a time budget before its first fit
         total, epochs = (None, "?") if open_ended else (p.total_steps, p.epochs)
         if self.task is None:
-            self.task = self.progress.add_task("train", total=total, epoch=p.epoch + 1, epochs=epochs, rate="-")
+            self.task = self.progress.add_task("train", total=total, epoch=p.epoch + 1, epochs=epochs, rate="-",
+                                               eta="-")
             self._t0, self._s0 = now, p.steps
         el = now - self._t0
         rate = f"{(p.steps - self._s0) / el:.0f}" if el > 0 else "-"
-        self.progress.update(self.task, total=total, completed=p.steps, epoch=p.epoch + 1, epochs=epochs, rate=rate)
+        left = eta_seconds(el, p.steps - self._s0, None if total is None else total - p.steps)
+        self.progress.update(self.task, total=total, completed=p.steps, epoch=p.epoch + 1, epochs=epochs, rate=rate,
+                             eta="-" if left is None else _clock(left))
 
     def on_message(self, text: str) -> None:
         (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
@@ -263,6 +288,21 @@ class _Display:
         if rec["diverged"]:
             line += f"  [yellow]diverged: {rec['diverged']}[/]"
         out.print(line)
+
+
+def eta_seconds(elapsed: float, done: int, left: int | None) -> float | None:
+    """Time left at the run's own average rate since its first training step, epoch ends
+    (evaluation, selection, checkpoints) included: a short window's rate is off by whatever the
+    next evaluation costs, and by every change of c and a at selection."""
+    if left is None or done <= 0 or elapsed <= 0:
+        return None
+    return elapsed / done * left
+
+
+def _clock(seconds: float) -> str:
+    m, s = divmod(int(seconds + 0.5), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"
 
 
 def _callbacks(quiet: bool, trackers: list[str] = ()) -> _Display:
