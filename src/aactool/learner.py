@@ -96,7 +96,9 @@ class PopulationLearner:
         self.gamma = torch.full((population,), 0.99, device=self.device)
         self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
         self.last_metrics: dict[str, torch.Tensor] = {}
-        self._order = tuple(range(population))  # member held by each slot (identity between steps)
+        self._identity = tuple(range(population))
+        self._order = self._identity  # member held by each slot in the phase running (identity between steps)
+        self._orders: dict[str, tuple[int, ...]] = {}  # each tensor's own slot order, where not the identity
         self._slot_tensors: dict[tuple[int, ...], torch.Tensor] = {}  # device copies of host slot tuples
         self._bases: dict = {}  # per-plan counter-draw hashes
         self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
@@ -313,12 +315,34 @@ class PopulationLearner:
     # -- slot order ----------------------------------------------------------------------
     def _member_tensors(self) -> list[torch.Tensor]:
         """Every tensor with a leading member axis that outlives a training step."""
-        ts = [self.actor, self.critic, self.log_alpha, self.gamma, self.target_entropy, self.critic_updates]
+        return [t for name, t in self._slotted().items() if name not in ("actor_lp", "critic_lp", "anchor")]
+
+    def _slotted(self) -> dict[str, torch.Tensor]:
+        """The tensors a step reorders (member axis first), by name: state, working copies, anchor."""
+        out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha, "gamma": self.gamma,
+               "target_entropy": self.target_entropy, "critic_updates": self.critic_updates}
         if self.target is not None:
-            ts.append(self.target)
-        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
-            ts += [opt.exp_avg, opt.exp_avg_sq, opt.steps, opt.lr]
-        return ts
+            out["target"] = self.target
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            for k, v in opt.state().items():
+                out[f"{name}.{k}"] = v
+        for name, t in (("actor_lp", self._actor_lp), ("critic_lp", self._critic_lp), ("anchor", self.anchor)):
+            if t is not None:
+                out[name] = t
+        return out
+
+    def _phase_tensors(self, phase: int) -> tuple[str, ...]:
+        """What a phase reads or writes by slot: the other network's masters and Adam moments
+        stay where they are (the phase reads that network's working copy, or its fp32 weights)."""
+        if phase == _CRITIC:
+            own = ("critic", "critic_opt.exp_avg", "critic_opt.exp_avg_sq", "critic_opt.steps", "critic_opt.lr",
+                   "critic_updates", "target", "critic_lp", "anchor", "gamma", "log_alpha")
+            return own + (("actor_lp",) if self._actor_lp is not None else ("actor",))
+        own = ("actor", "actor_opt.exp_avg", "actor_opt.exp_avg_sq", "actor_opt.steps", "actor_opt.lr", "actor_lp",
+               "log_alpha", "alpha_opt.exp_avg", "alpha_opt.exp_avg_sq", "alpha_opt.steps", "alpha_opt.lr",
+               "target_entropy")
+        return own + (("critic_lp",) if self._critic_lp is not None else ("critic",))
 
     def _slot_tensor(self, slots: tuple[int, ...]) -> torch.Tensor:
         """A host tuple of slots as a device tensor, made once per distinct tuple (plans repeat)."""
@@ -328,25 +352,32 @@ class PopulationLearner:
         return g
 
     @torch.no_grad()
-    def _arrange(self, order: tuple[int, ...]) -> None:
-        """Physically reorder the members so that slot ``j`` holds member ``order[j]``.
+    def _arrange(self, order: tuple[int, ...], names: tuple[str, ...] | None = None) -> None:
+        """Physically reorder members so that slot ``j`` holds member ``order[j]``, in the tensors
+        ``names`` (default: all of them).
 
         A training step sorts the members by their update count, so the members that take part
         in round ``r`` are a prefix of the slots: every round then reads views, not gathers.
-        In place (the optimizer's row views stay valid); the working copies and the anchor follow.
-        The permutation comes from the host-side plans: no device sync."""
-        gather = gather_between(self._order, tuple(order))
-        if gather == tuple(range(self.M)):
-            return
-        g = self._slot_tensor(gather)
-        for t in self._member_tensors() + [x for x in (self._actor_lp, self._critic_lp, self.anchor) if x is not None]:
-            t.copy_(t[g])
-        self._order = tuple(order)
+        Each tensor keeps its own order, so a phase moves only what it touches (measured: 5-8%
+        of a bf16 newsvendor step; gathering into persistent buffers, or swapping storages,
+        measured slower). The permutations come from the host-side plans: no device sync."""
+        order = tuple(order)
+        live = self._slotted()
+        for name in (live if names is None else names):
+            t = live.get(name)
+            if t is None:
+                continue
+            gather = gather_between(self._orders.get(name, self._identity), order)
+            if gather == self._identity:
+                continue
+            t.copy_(t[self._slot_tensor(gather)])
+            self._orders[name] = order
+        self._order = order
 
     def _to_members(self, t: torch.Tensor) -> torch.Tensor:
-        """A per-slot tensor [P, ...] in member order."""
-        back = gather_between(self._order, tuple(range(self.M)))
-        return t if back == tuple(range(self.M)) else t[self._slot_tensor(back)]
+        """A per-slot tensor [P, ...] of the current phase, in member order."""
+        back = gather_between(self._order, self._identity)
+        return t if back == self._identity else t[self._slot_tensor(back)]
 
     @torch.no_grad()
     def _sync_working_copies(self) -> None:
@@ -391,7 +422,8 @@ class PopulationLearner:
 
     def _end_step(self) -> None:
         self.anchor = None
-        self._arrange(tuple(range(self.M)))
+        self._orders.pop("anchor", None)
+        self._arrange(self._identity)
 
     def _train_step(self, sample, c_plan: PhasePlan, a_plan: PhasePlan, draws, step: int):
         self._sync_working_copies()
@@ -401,6 +433,7 @@ class PopulationLearner:
         for r, rows, batch, eps in self._rounds(c_plan, _CRITIC, sample, draws, step):
             critic_loss[rows], sr_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
         self.anchor = None  # the critic phase's; not carried through the actor phase's sort
+        self._orders.pop("anchor", None)
         critic_loss, sr_loss = self._to_members(critic_loss), self._to_members(sr_loss)
         metrics = self._actor_rounds(sample, a_plan, draws, step)
         metrics["critic_loss"] = critic_loss
@@ -413,7 +446,7 @@ class PopulationLearner:
         """Put the members in the plan's order; for each round r, yield ``(r, the active prefix
         of slots, its batch, its noise)``. From a BatchSource with counter draws, the indices
         and noise of every round of the phase are drawn in one call before the first round."""
-        self._arrange(plan.order)
+        self._arrange(plan.order, self._phase_tensors(phase))
         if not plan.pairs:
             return
         members = self._slot_tensor(plan.order)
