@@ -166,10 +166,10 @@ def measure(shapes, precisions, steps: int, loop_steps: int, device: str = "cpu"
             rate, floor = gemm_floor_steps_per_s(info, base, device)
             info.update(batched_gemm_gflops=rate, gemm_floor_steps_per_s=floor,
                         fraction_of_gemm_floor=info["train_steps_per_s"] / floor)
-            counts = info.pop("counts")
+            counts = info["counts"]
             target = TARGETS.get((shape, base))
             row = {"shape": shape, "precision": prec, **{k: round(v, 3) if isinstance(v, float) else v
-                                                        for k, v in info.items()},
+                                                        for k, v in info.items() if k != "counts"},
                    "target_fraction": target, "target_met": target is not None
                    and info["fraction_of_gemm_floor"] >= target}
             if loop_steps > 0:

@@ -10,31 +10,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import checkpoint as ckpt
-from .config import RunConfig, resolve_config
-from .domains import Domain, resolve
+from .config import RunConfig
 from .errors import RunDirError
-from .presets import preset_for
-
-
-def domain_defaults(domain: Domain) -> dict[str, Any]:
-    import dataclasses
-    return dataclasses.asdict(domain.defaults)
-
-
-def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
-    """Resolve the domain named by the layers, then merge domain defaults <- preset <- layers."""
-    from .config import validate_mapping
-    merged: dict[str, Any] = {}
-    for layer in layers:
-        merged.update(validate_mapping(layer))
-    name = merged.get("domain")
-    if not name:
-        from .errors import ConfigError
-        raise ConfigError("no domain given", "pass --domain NAME (see `aac domains`) or set domain: in the config")
-    domain = resolve(name)
-    algo = merged.get("algo", "aac")
-    cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain, int(merged.get("seed", 0))))
-    return cfg, domain
+from .runner import build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
 
 
 class Run:
@@ -93,31 +71,8 @@ class Run:
         return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks)
 
 
-def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Run:
-    from .trainer import Trainer, write_config
-    domain = resolve(cfg.domain)
-    if not resume:
-        if (Path(run_dir) / ckpt.RUN_JSON).exists():
-            raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
-                              f"{run_dir}`, or choose another --run-dir")
-        write_config(run_dir, cfg)
-        ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
-        ckpt.point_latest(run_dir)
-    else:
-        info = ckpt.read_run_json(run_dir)
-        if info.get("domain") != cfg.domain:
-            raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
-                              "resume a run with its own config")
-        ckpt.write_run_json(run_dir, status="running")
-    if int(cfg.ray.get("shards", 1)) > 1:  # one population over several Ray actors
-        from . import ray_grid
-        from .sharded import ShardedTrainer
-        ray_grid.init(cfg.ray.get("address"))
-        trainer = ShardedTrainer(cfg, domain, run_dir, callbacks)
-    else:
-        trainer = Trainer(cfg, domain, run_dir, callbacks)
-    trainer.run(resume=resume)
-    return Run(run_dir)
+def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> "Run":
+    return Run(run_trainer(cfg, run_dir, resume, callbacks))
 
 
 class Policy:

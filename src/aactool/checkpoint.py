@@ -439,7 +439,7 @@ class TrainedPopulation:
         h = self.hparams[i]
         return {"member": i, "a": int(h["a"]), "c": int(h["c"]), "k": self.own_k(i), "g": float(h["g"]),
                 "h": float(h["h"]), "gamma": self.gamma(i), "target_entropy": self.target_entropy(i),
-                "fitness": _num(self.fitness[i])}
+                "fitness": finite_or_none(self.fitness[i])}
 
     def domain(self):
         if self._domain is None:
@@ -530,6 +530,7 @@ def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> l
     return runs
 
 
-def _num(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
+    """``x`` as a float, or None where it is NaN or infinite (JSON has no such numbers)."""
     x = float(x)
     return x if np.isfinite(x) else None

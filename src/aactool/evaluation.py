@@ -31,7 +31,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from .checkpoint import TrainedPopulation, _num, load_population
+from .checkpoint import TrainedPopulation, finite_or_none, load_population
 from .envs import PersistenceWrapper
 from .errors import AacError, AacWarning, EnvFault, RunDirError, UsageError
 from .population import deterministic_action, mlp_forward
@@ -430,7 +430,7 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
         "seeds": [int(seed), int(seed) + int(episodes) - 1],
         **{key: v for key, v in summarize(returns).items() if key != "episodes"},
         "returns": [float(r) for r in returns], "seconds": round(time.monotonic() - t0, 3),
-        "trained_fitness": {str(i): _num(pop.fitness[i]) for i in sel.members},
+        "trained_fitness": {str(i): finite_or_none(pop.fitness[i]) for i in sel.members},
         "best_member_card": pop.member_card(pop.best), "status": pop.status, "epoch": pop.epoch,
         "population": pop.source,
     }

@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from . import checkpoint as ckpt
-from .checkpoint import TrainedPopulation, _num, load_population
+from .checkpoint import TrainedPopulation, finite_or_none, load_population
 from .errors import AacWarning, UsageError
 from .population import MLPLayout
 
@@ -249,7 +249,7 @@ def build_policy(pop: TrainedPopulation, sel):
     policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
                             learned_k=pop.learned_k)
     policy.eval()
-    bound = lambda xs: [_num(x) for x in xs]  # noqa: E731  (null = unbounded)
+    bound = lambda xs: [finite_or_none(x) for x in xs]  # noqa: E731  (null = unbounded)
     card = {
         "format": "aactool-policy", "format_version": 1, "aactool_version": __version__,
         "torch_version": torch.__version__, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -267,7 +267,7 @@ def build_policy(pop: TrainedPopulation, sel):
         "action": {"dim": pop.act_dim - int(pop.learned_k), "low": bound(low), "high": bound(high), "units": "env",
                    "dtype": "float64",
                    "how": "mean over members of tanh(mu_i([k, *obs])) in [-1, 1], rescaled to [low, high]"},
-        "fitness": {str(i): _num(pop.fitness[i]) for i in sel.members},
+        "fitness": {str(i): finite_or_none(pop.fitness[i]) for i in sel.members},
         "hparams": [pop.member_card(i) for i in sel.members],
     }
     return policy, card

@@ -13,7 +13,9 @@ Each (domain, algo, seed) is one Tune trial wrapping the unchanged :class:`~aact
   ``checkpoint.pt`` (written at every epoch end and every ``checkpoint_seconds``);
 * a trial whose worker dies is restarted by Tune (``FailureConfig``) and resumes from the
   run's last checkpoint - mid-epoch included - and ends bit-identical to an uninterrupted run
-  on CPU (with the same number of threads);
+  on CPU (with the same number of threads); ``run.json`` counts its ``attempts``. An aactool
+  error (a bad config, a crashing env, a diverged population) is permanent: it is not
+  retried, and the grid's summary names it;
 * resources per trial come from the config: ``ray.cpus_per_trial`` (default 1) and
   ``ray.gpus_per_trial`` (default 0; fractional GPUs let several small runs share one).
 """
@@ -27,7 +29,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from . import checkpoint as ckpt
-from .errors import AacError, UsageError
+from .cluster import check_gpus, init
+from .errors import AacError
 
 POINTER = "aactool-run.json"
 
@@ -41,27 +44,6 @@ class Job:
     run_dir: Path
 
 
-def _require_ray():
-    try:
-        import ray  # noqa: F401
-        from ray import tune  # noqa: F401
-    except ImportError:
-        raise UsageError("--ray needs Ray Tune", "python -m pip install 'aactool[ray]'") from None
-
-
-def init(address: str | None) -> None:
-    """Connect to a cluster (``address``: ``auto``, ``ray://...`` or ``host:port``), or start a
-    local Ray on this machine (``local`` / None)."""
-    _require_ray()
-    import ray
-    if ray.is_initialized():
-        return
-    if address in (None, "", "local"):
-        ray.init(include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    else:
-        ray.init(address=address, logging_level="ERROR", log_to_driver=False)
-
-
 def _report_metrics(record: Mapping[str, Any] | None, run_dir: Path) -> dict[str, Any]:
     """What a trial reports to Tune: one metrics.jsonl record's figures, and where it wrote
     (the driver checks that this is the run directory it asked for)."""
@@ -73,12 +55,22 @@ def _report_metrics(record: Mapping[str, Any] | None, run_dir: Path) -> dict[str
     return out
 
 
+class _Attempt:
+    """Records in run.json how many times Tune has started this trial (a callback)."""
+
+    def __init__(self, run_dir: Path, n: int):
+        self.run_dir, self.n = run_dir, n
+
+    def on_start(self, *_):
+        ckpt.write_run_json(self.run_dir, attempts=self.n)
+
+
 def _trial(config: dict[str, Any]) -> None:
     """The Tune function trainable: one run, resumed from its own checkpoint after a restart."""
     import torch
     from ray import tune
 
-    from .api import _run_trainer, build_config
+    from .runner import build_config, run_trainer
     from .trainer import Callbacks
 
     torch.set_num_threads(max(1, int(config["threads"])))
@@ -102,11 +94,15 @@ def _trial(config: dict[str, Any]) -> None:
         last = ckpt.read_metrics(run_dir)[-1:]
         tune.report(_report_metrics(last[0] if last else None, run_dir))
         return
+    attempt = int(info.get("attempts", 0)) + 1  # Tune restarts a trial whose worker or node died
     resume = (run_dir / ckpt.CHECKPOINT).exists()
     if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh
         for name in (ckpt.RUN_JSON, ckpt.METRICS):
             (run_dir / name).unlink(missing_ok=True)
-    _run_trainer(cfg, run_dir, resume=resume, callbacks=Callbacks(on_epoch=report))
+    try:
+        run_trainer(cfg, run_dir, resume=resume, callbacks=[_Attempt(run_dir, attempt), Callbacks(on_epoch=report)])
+    except AacError as exc:  # permanent (bad config, a crashing env, divergence): no retry, the message ends it
+        tune.report({**_report_metrics(None, run_dir), "error": f"{type(exc).__name__}: {exc}"})
 
 
 def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_trial: float = 1,
@@ -153,6 +149,9 @@ def _check_results(results, jobs: Mapping[str, Job], rerun: str,
         status[job] = "failed" if res.error else "finished"
         if res.error:
             failed.append(f"{job}: {type(res.error).__name__}: {str(res.error).splitlines()[0][:200]}")
+        elif (res.metrics or {}).get("error"):  # ended at once by a permanent error (not retried)
+            status[job] = "failed"
+            failed.append(f"{job}: {res.metrics['error'][:300]}")
         elif not (jobs[job].run_dir / ckpt.RUN_JSON).exists():  # never silent: say where it went
             lost.append(f"{job} wrote to {(res.metrics or {}).get('run_dir') or res.path}, not {jobs[job].run_dir}")
         elif on_result:
@@ -166,15 +165,3 @@ def _check_results(results, jobs: Mapping[str, Job], rerun: str,
                        + "; ".join(lost), "put the run directory on storage that every Ray node sees, "
                        "by an absolute path (--run-dir /shared/...)")
     return status
-
-
-def check_gpus(address: str | None, gpus: float, key: str) -> None:
-    """A local Ray without GPUs would keep GPU trials or actors pending for ever: say so instead."""
-    if gpus <= 0 or address not in (None, "", "local"):
-        return  # a cluster may add GPU nodes as it scales
-    import ray
-    have = float(ray.cluster_resources().get("GPU", 0))
-    if have < gpus:
-        from .errors import UsageError
-        raise UsageError(f"{key}={gpus:g}, but this machine's Ray has {have:g} GPUs",
-                         f"drop --set {key}, or run on a cluster with GPU nodes (--ray auto)")

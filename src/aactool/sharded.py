@@ -275,7 +275,7 @@ class ShardedTrainer(Trainer):
             ReplayBuffer.check_fits(cfg.buffer_size, obs_dim, act_dim, cfg.k_max, replicas=S)
         remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         from .config import absolute_paths
-        from .ray_grid import check_gpus
+        from .cluster import check_gpus
         check_gpus(cfg.ray.get("address"), gpus, "ray.gpus_per_shard")
         cfg_dict = absolute_paths(cfg.to_dict())  # an actor's working directory is not the user's
         actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]

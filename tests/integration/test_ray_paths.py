@@ -55,3 +55,30 @@ def test_a_sharded_run_with_a_relative_run_dir_from_another_folder(tmp_path):
     best = ckpt.metric(ckpt.read_metrics(run)[-1], "fitness/best")
     res = json.loads(_run(["eval", "shard", "--episodes", "1", "--json"], here))
     assert res["trained_fitness"][str(res["best_member_card"]["member"])] == pytest.approx(best)
+
+
+def test_a_permanent_error_ends_the_trial_at_once_with_its_message(tmp_path):
+    """An env that crashes is an aactool error (EnvFault): Tune does not retry it (max_failures
+    3 would restart it three times), and the grid's summary names it; a healthy trial beside it
+    finishes on its first attempt."""
+    import ray
+
+    from aactool import ray_grid
+    from aactool.errors import AacError
+    here = Path(__file__).resolve().parent  # faulty_envs
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": str(here)}})
+    try:
+        tiny = {"population": 2, "total_steps": 2 * 100, "epoch_steps": 50, "warmup_steps": 30, "hidden": 16,
+                "eval_episodes": 1, "batch_size": 16, "k_max": 2, "device": "cpu",
+                "search_space": {"c": {"max": 1}, "a": {"max": 1}}}
+        jobs = [ray_grid.Job("bad", [{**tiny, "domain": "faulty_envs:raises"}], tmp_path / "bad"),
+                ray_grid.Job("good", [{**tiny, "domain": "faulty_envs:ok"}], tmp_path / "good")]
+        with pytest.raises(AacError) as err:
+            ray_grid.run_grid(jobs, None, tmp_path / "tune", max_failures=3)
+    finally:
+        ray.shutdown()
+    assert "1 of 2 Ray trials failed: bad: EnvFault:" in err.value.message and "raised" in err.value.message
+    assert json.loads((tmp_path / "bad" / ckpt.RUN_JSON).read_text())["attempts"] == 1
+    good = json.loads((tmp_path / "good" / ckpt.RUN_JSON).read_text())
+    assert good["attempts"] == 1 and good["status"] == "finished"

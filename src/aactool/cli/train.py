@@ -1,0 +1,276 @@
+"""`aac train`: flags to config layers, one run, a seed group or a Ray grid, and the live display."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.markup import escape
+
+from ..config import field_help
+from ..errors import UsageError
+from .app import app, console
+from .app import env_kwargs as env_kwargs_of
+
+
+# ----------------------------------------------------------------------------- train
+@app.command()
+def train(
+    domain: Optional[str] = typer.Option(None, "--domain", "-d", help=field_help("domain")),
+    steps: Optional[int] = typer.Option(None, "--steps", help=field_help("total_steps")),
+    population: Optional[int] = typer.Option(None, "--population", "-p", help=field_help("population")),
+    algo: Optional[str] = typer.Option(None, "--algo", help=field_help("algo")),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML config file (overrides domain defaults)."),
+    set_: Optional[List[str]] = typer.Option(None, "--set", help="key=value config override (repeatable; dotted keys like search_space.c.max=20)."),
+    env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs (repeatable or comma-separated)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (first seed with --seeds)."),
+    seeds: int = typer.Option(1, "--seeds", help="Train this many independent seeds (seed, seed+1, ...) one after another."),
+    k_schedule: Optional[str] = typer.Option(None, "--k-schedule", help=field_help("k_schedule")),
+    device: Optional[str] = typer.Option(None, "--device", help=field_help("device")),
+    precision: Optional[str] = typer.Option(None, "--precision", help=field_help("precision")),
+    run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
+    runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
+    resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
+    track: Optional[List[str]] = typer.Option(None, "--track", help="Log every epoch to a tracker: tensorboard (RUN/tensorboard), wandb (WANDB_PROJECT, WANDB_MODE) or mlflow (MLFLOW_TRACKING_URI, default ./mlruns); repeatable; needs aactool[NAME]."),
+    tensorboard: bool = typer.Option(False, "--tensorboard", help="Same as --track tensorboard."),
+    time_budget: Optional[str] = typer.Option(None, "--time-budget", help=field_help("time_budget")),
+    ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials (or, with --shards, the population's shards as Ray actors): 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
+    shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
+    threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
+):
+    """Train a population with AAC (or a baseline preset) and write a run directory."""
+    from .. import api
+    from ..config import load_yaml, parse_set_flags
+    from .. import checkpoint as ckpt
+
+    from ..callbacks import make_tracker
+
+    trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
+    for name in trackers:
+        make_tracker(name)  # an unknown name or a missing package fails before any work
+    if shards is not None and shards > 1 and (ray is None or seeds != 1):
+        raise UsageError(f"--shards {shards} splits one run over Ray actors; it needs --ray and a single seed",
+                         "add --ray local (or --ray auto / HOST:PORT) and drop --seeds")
+    if trackers and ray is not None and shards is None:
+        raise UsageError("--track does not apply to Ray trials", "drop --track; Tune logs each trial's metrics "
+                         "under its storage path (ray.storage_path)")
+    if resume is not None:
+        if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
+                                        k_schedule, run_dir, runs_root, time_budget, threads)) or set_ or env_kwargs
+                or seeds != 1 or (ray is not None and shards is None)):
+            raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
+                             "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
+        with _callbacks(quiet, trackers) as cb:
+            run = api.resume(ckpt.resolve_run(resume), callbacks=cb.callbacks, shards=shards, ray_address=ray)
+        _print_done(run)
+        return
+    if seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
+    flags = {key: value for key, value in (
+        ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
+        ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
+        ("precision", precision), ("threads", threads), ("run_dir", str(run_dir) if run_dir else None),
+        ("runs_root", str(runs_root) if runs_root else None),
+        ("env_kwargs", env_kwargs_of(env_kwargs) if env_kwargs else None),
+        ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
+    layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
+    _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers)
+
+
+def _warn_if_busy(threads: int | None) -> None:
+    """One line when the cores are already busy: torch jobs sharing cores slow each other far
+    more than their number (a 4-member Pendulum epoch went from 67 s alone to 430 s beside one)."""
+    import os
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not on this platform
+        return
+    cores = os.cpu_count() or 1
+    if load >= cores:
+        console.print(f"[yellow]the machine is busy: load {load:.1f} on {cores} cores[/]; training beside other "
+                      f"jobs runs several times slower than alone (torch uses {threads or _torch_threads()} "
+                      "threads; --threads N to set)")
+
+
+def _torch_threads() -> int:
+    import torch
+    return torch.get_num_threads()
+
+
+def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers) -> None:
+    """A new run (or seed group, sequential or on Ray) from merged config layers."""
+    cfg, dom = api.build_config(layers)
+    # build the env once now so a bad kwarg or space fails before a run directory exists
+    from ..envs import make_wrapped
+    make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
+    if ray is not None:
+        _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
+        return
+    if seeds > 1:
+        group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
+        for i, (_, run_layers) in enumerate(runs):
+            seed_cfg, _ = api.build_config(run_layers)
+            console.print(f"[bold]seed {seed_cfg.seed}[/] ({i + 1}/{seeds})")
+            _train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet, trackers)
+        ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
+                            runs=[name for name, _ in runs], status="finished")
+        ckpt.point_latest(group)
+        console.print(f"[green]seed group[/]: {group} ({seeds} runs)")
+        return
+    run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
+    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers))
+
+
+def _seed_group(ckpt, cfg, layers, flags, seeds: int):
+    """A seed group's directory, and each seed's name and config layers (``GROUP/seed-<s>``)."""
+    group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
+    group.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for s in range(cfg.seed, cfg.seed + seeds):
+        runs.append((f"seed-{s}", layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]))
+    return group, runs
+
+
+def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) -> None:
+    """``--seeds N --ray ADDRESS``: every seed a Ray Tune trial, laid out as a seed group."""
+    from .. import ray_grid
+    group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
+    jobs = []
+    for name, run_layers in runs:
+        api.build_config(run_layers)  # every trial's config is valid before Ray starts
+        jobs.append(ray_grid.Job(name, run_layers, group / name))
+    storage = Path(cfg.ray.get("storage_path") or group / "ray")
+    console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {seeds} seeds as Ray Tune "
+                  f"trials ({address}) -> {group}")
+    ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
+                        runs=[j.name for j in jobs], status="running")
+
+    def show(name, metrics):
+        console.print(f"{name}: epoch {metrics.get('epoch')}, best fitness {metrics.get('fitness_best')}")
+    ray_grid.run_grid(jobs, address, storage, cpus_per_trial=float(cfg.ray.get("cpus_per_trial", 1)),
+                      gpus_per_trial=float(cfg.ray.get("gpus_per_trial", 0)), name=group.name, on_result=show,
+                      rerun=f"run the same command with --run-dir {group}")
+    ckpt.write_run_json(group, status="finished")
+    ckpt.point_latest(group)
+    console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
+
+
+def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str]):
+    run_path.mkdir(parents=True, exist_ok=True)
+    cfg.run_dir = str(run_path)
+    if not quiet:
+        epochs = -(-max(1, cfg.total_steps // cfg.population) // cfg.epoch_steps)
+        size = (f"a time budget of {cfg.time_budget} (epochs fitted after each one)" if cfg.time_budget
+                else f"{cfg.total_steps} steps = {epochs} epochs")
+        console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {size} of {cfg.epoch_steps} "
+                      f"steps x population {cfg.population} -> {run_path}")
+        _warn_if_busy(cfg.threads)
+    with _callbacks(quiet, trackers) as cb:
+        return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
+
+
+def _print_done(run) -> None:
+    from .. import checkpoint as ckpt
+    m = run.metrics()
+    best = ckpt.metric(m[-1], "fitness/best") if m else None
+    console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
+                  f"next: aac eval {run.path} --ensemble")
+    try:  # the training plots, when matplotlib is there (it is optional)
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return
+    from ..plots import run_plots
+    paths = run_plots(run.path)
+    if paths:
+        console.print(f"plots: {paths[0].parent}")
+
+
+class _Display:
+    """Rich live display: progress over steps with ETA and steps/s, a table row per epoch."""
+
+    def __init__(self, quiet: bool, trackers: list[str] = ()):
+        from ..callbacks import Callbacks, make_tracker
+        self.quiet = quiet
+        self.progress = None
+        self.task = None
+        self._t0 = None
+        self._s0 = None
+        self._header_done = False
+        self.callbacks = [Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch,
+                                    on_message=self.on_message), *(make_tracker(name) for name in trackers)]
+
+    def __enter__(self):
+        if not self.quiet:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            self.progress = Progress(TextColumn("[bold]epoch {task.fields[epoch]}/{task.fields[epochs]}"),
+                                     BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]} steps/s"),
+                                     TimeElapsedColumn(), TextColumn("[cyan]eta {task.fields[eta]}"), console=console,
+                                     transient=False)
+            self.progress.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.progress is not None:
+            self.progress.stop()
+        return False
+
+    def on_step(self, p) -> None:
+        now = time.monotonic()
+        open_ended = p.epochs >= 10**6  # a time budget before its first fit
+        total, epochs = (None, "?") if open_ended else (p.total_steps, p.epochs)
+        if self.task is None:
+            self.task = self.progress.add_task("train", total=total, epoch=p.epoch + 1, epochs=epochs, rate="-",
+                                               eta="-")
+            self._t0, self._s0 = now, p.steps
+        el = now - self._t0
+        rate = f"{(p.steps - self._s0) / el:.0f}" if el > 0 else "-"
+        left = eta_seconds(el, p.steps - self._s0, None if total is None else total - p.steps)
+        self.progress.update(self.task, total=total, completed=p.steps, epoch=p.epoch + 1, epochs=epochs, rate=rate,
+                             eta="-" if left is None else _clock(left))
+
+    def on_message(self, text: str) -> None:
+        (self.progress.console if self.progress is not None else console).print(f"[yellow]{escape(text)}[/]")
+
+    _COLUMNS = ("epoch", "steps", "raw", "best", "median", "a", "c", "k", "gamma", "h", "sec")
+    _WIDTHS = (5, 8, 9, 9, 9, 3, 3, 3, 6, 4, 5)  # fits 80 columns
+
+    def on_epoch(self, rec: dict) -> None:
+        """One row of a compact table per epoch: fitness and the best member's hparams."""
+        out = self.progress.console if self.progress is not None else console
+        if not self._header_done:
+            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)[/]")
+            out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(self._COLUMNS, self._WIDTHS)) + "[/]")
+            self._header_done = True
+        b = rec["best_member"]
+        hp = rec["hparams"][b]
+        def fmt(v):  # at most 9 characters
+            if v is None:
+                return "-"
+            return f"{v:.2e}" if abs(v) >= 1e5 or 0 < abs(v) < 1e-3 else f"{v:.6g}"[:9]
+        cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
+                 hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}")
+        line = " ".join(str(c).rjust(w) for c, w in zip(cells, self._WIDTHS))
+        if rec["diverged"]:
+            line += f"  [yellow]diverged: {rec['diverged']}[/]"
+        out.print(line)
+
+
+def eta_seconds(elapsed: float, done: int, left: int | None) -> float | None:
+    """Time left at the run's own average rate since its first training step, epoch ends
+    (evaluation, selection, checkpoints) included: a short window's rate is off by whatever the
+    next evaluation costs, and by every change of c and a at selection."""
+    if left is None or done <= 0 or elapsed <= 0:
+        return None
+    return elapsed / done * left
+
+
+def _clock(seconds: float) -> str:
+    m, s = divmod(int(seconds + 0.5), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"
+
+
+def _callbacks(quiet: bool, trackers: list[str] = ()) -> _Display:
+    return _Display(quiet, trackers)
