@@ -11,7 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
+
+from .config import LearnerConfig, check_choices
 
 
 @dataclass(frozen=True)
@@ -211,3 +214,176 @@ class BatchedAdam:
         """Rows' learning rates were written from outside (a member's state loaded or copied)."""
         self._uniform_lr = None
 
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+ALPHA_BETAS = (0.5, 0.999)
+"""Adam betas of the temperature (the published code's)."""
+
+
+class Population:
+    """The members' state as stacked tensors (dim 0 = member): actor and twin critics as flat
+    parameter rows, log alpha, their three batched Adams, target critics where configured,
+    per-member gamma and target entropy, the bf16 working copies of the weights, and the moves
+    of member state (selection copies, shards, checkpoints)."""
+
+    def __init__(self, population: int, obs_dim: int, act_dim: int, cfg: LearnerConfig | None = None,
+                 seed: int = 0, init_generators: list[torch.Generator] | None = None):
+        """``init_generators``: one generator per member for its network init (the trainer's
+        per-member streams); without them every member is drawn from one generator of ``seed``."""
+        self.cfg = cfg = cfg or LearnerConfig()
+        check_choices(cfg)  # the same Literal choices the run config validates
+        self.M, self.obs_dim, self.act_dim = population, obs_dim, act_dim
+        self.device = resolve_device(cfg.device)
+        gen = torch.Generator().manual_seed(seed)
+        h = cfg.hidden
+        self.actor_layout = actor_layout(obs_dim, act_dim, h)
+        self.critic_layout = critic_layout(obs_dim, act_dim, h)
+        if init_generators is not None:
+            if len(init_generators) != population:
+                raise ValueError(f"{len(init_generators)} init generators for {population} members")
+            rows = [(self.actor_layout.init(1, g, self.device), self.critic_layout.init(1, g, self.device))
+                    for g in init_generators]
+            self.actor = torch.cat([a for a, _ in rows])  # [P, Na]
+            self.critic = torch.cat([c for _, c in rows])  # [P, Nc]
+        else:
+            self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
+            self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
+        self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
+        self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
+        self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)
+        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=ALPHA_BETAS)
+        self.target = self.critic.clone() if cfg.target_tau is not None else None
+        self.critic_updates = torch.zeros(population, dtype=torch.long, device=self.device)
+        self.anchor: torch.Tensor | None = None
+        # per-member hyperparameters as tensors
+        self.gamma = torch.full((population,), 0.99, device=self.device)
+        self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
+        self.last_metrics: dict[str, torch.Tensor] = {}
+        self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
+        self._critic_lp: torch.Tensor | None = None
+        self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
+        self._critic_grad = torch.empty_like(self.critic)
+
+    def set_hparams(self, gamma, target_entropy) -> None:
+        self.gamma.copy_(torch.as_tensor(gamma, dtype=torch.float32))
+        self.target_entropy.copy_(torch.as_tensor(target_entropy, dtype=torch.float32))
+
+    def _work(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> torch.Tensor:
+        """Rows of the weights the matmuls read: the bf16 working copy where there is one."""
+        return (master if lowp is None else lowp)[rows]
+
+    @torch.no_grad()
+    def _refresh(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> None:
+        """Bring the bf16 working copy of ``rows`` up to date after their optimizer step."""
+        if lowp is None:
+            return
+        if isinstance(rows, slice):
+            lowp[rows].copy_(master[rows])
+        else:
+            lowp[rows] = master[rows].to(lowp.dtype)
+
+    @torch.no_grad()
+    def _sync_working_copies(self) -> None:
+        """bf16 working copies of all weights, from the fp32 masters (which the trainer, tests or
+        a checkpoint load may have changed since the last step)."""
+        if self.cfg.precision != "bf16":
+            return
+        if self._actor_lp is None:
+            self._actor_lp = torch.empty_like(self.actor, dtype=torch.bfloat16)
+            self._critic_lp = torch.empty_like(self.critic, dtype=torch.bfloat16)
+        self._actor_lp.copy_(self.actor)
+        self._critic_lp.copy_(self.critic)
+
+    def _member_tensors(self) -> list[torch.Tensor]:
+        """Every tensor with a leading member axis that outlives a training step."""
+        return [t for name, t in self._slotted().items() if name not in ("actor_lp", "critic_lp", "anchor")]
+
+    def _slotted(self) -> dict[str, torch.Tensor]:
+        """The tensors a step reorders (member axis first), by name: state, working copies, anchor."""
+        out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha, "gamma": self.gamma,
+               "target_entropy": self.target_entropy, "critic_updates": self.critic_updates}
+        if self.target is not None:
+            out["target"] = self.target
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            for k, v in opt.state().items():
+                out[f"{name}.{k}"] = v
+        for name, t in (("actor_lp", self._actor_lp), ("critic_lp", self._critic_lp), ("anchor", self.anchor)):
+            if t is not None:
+                out[name] = t
+        return out
+
+    def nonfinite_members(self) -> np.ndarray:
+        """Members whose parameters, log alpha or last losses are NaN/inf (bool ``[M]``)."""
+        bad = ~torch.isfinite(self.actor).all(1) | ~torch.isfinite(self.critic).all(1)
+        bad |= ~torch.isfinite(self.log_alpha).all(1)
+        for key in ("critic_loss", "actor_loss"):
+            if key in self.last_metrics:
+                bad |= ~torch.isfinite(self.last_metrics[key])
+        return bad.cpu().numpy()
+
+    @torch.no_grad()
+    def copy_member(self, dst, src) -> None:
+        """Copy members ``src`` onto ``dst``: the state :meth:`member_state` moves between shards
+        (weights, Adam moments, log alpha, targets, counters), here without leaving the device."""
+        src = torch.as_tensor(src, device=self.device, dtype=torch.long)
+        self.load_member_state(dst, {k: v[src] for k, v in self._state_tensors().items()  # copies: read first
+                                     if k not in self._HPARAM_KEYS})
+
+    _HPARAM_KEYS = ("gamma", "target_entropy")  # set every epoch; not part of a member's copy
+
+    def member_state(self, rows) -> dict[str, torch.Tensor]:
+        """Members ``rows``' state (weights, Adam moments, log alpha, targets, counters) on the
+        CPU, for :meth:`load_member_state` in another learner (a shard's)."""
+        idx = torch.as_tensor(rows, dtype=torch.long, device=self.device)
+        return {k: v[idx].detach().cpu().clone() for k, v in self._state_tensors().items()
+                if k not in self._HPARAM_KEYS}
+
+    @torch.no_grad()
+    def load_member_state(self, rows, state: dict[str, torch.Tensor]) -> None:
+        """Write :meth:`member_state` into members ``rows`` (from another learner, or from this one:
+        :meth:`copy_member`); their bf16 working copies follow, their last losses are cleared."""
+        idx = torch.as_tensor(rows, dtype=torch.long, device=self.device)
+        live = self._state_tensors()
+        for k, v in state.items():
+            live[k][idx] = v.to(live[k].device, live[k].dtype)
+        if self._actor_lp is not None:
+            self._sync_working_copies()
+        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+            opt.lr_changed()
+        for key in ("critic_loss", "actor_loss"):
+            if key in self.last_metrics:
+                self.last_metrics[key][idx] = 0.0
+
+    def _state_tensors(self) -> dict[str, torch.Tensor]:
+        """The live per-member tensors (dim 0 = member), by state_dict key."""
+        out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha,
+               "gamma": self.gamma, "target_entropy": self.target_entropy,
+               "critic_updates": self.critic_updates}
+        if self.target is not None:
+            out["target"] = self.target
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            for k, v in opt.state().items():
+                out[f"{name}.{k}"] = v
+        return out
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {k: v.detach().cpu().clone() for k, v in self._state_tensors().items()}
+
+    @torch.no_grad()
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for k in ("actor", "critic", "log_alpha", "gamma", "target_entropy", "critic_updates"):
+            getattr(self, k).copy_(state[k])
+        if self.target is not None:
+            self.target.copy_(state["target"])
+        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
+                          ("alpha_opt", self.alpha_opt)):
+            opt.load({k: state[f"{name}.{k}"] for k in ("exp_avg", "exp_avg_sq", "steps", "lr")})
+        if self._actor_lp is not None:
+            self._sync_working_copies()
