@@ -243,19 +243,18 @@ def load_trainer(t, st: dict[str, Any]) -> None:
                           "train it again, or finish it with the aactool version that started it")
     t.rng.bit_generator.state = st["rng"]
     # no env state (an unpicklable env, or a 0.1 checkpoint): the episodes restart, seeded
-    t.load_members(st["learner"], st["buffer"], st["streams"], st.get("envs"))
+    t.members.load(st["learner"], st["buffer"], st["streams"], st.get("envs"), [int(h["k"]) for h in t.state.hparams])
 
 
 def save_final(t, epoch: int) -> None:
     """final.pt: the population as last evaluated, with what the readers need to rebuild it."""
-    L, s, cfg = t.learner, t.state, t.cfg
+    s, cfg = t.state, t.cfg
+    tensors = t.members.tensors()
     final = {
         "format_version": FORMAT_VERSION, "domain": t.domain.name,
         "env_kwargs": dict(cfg.env_kwargs), "obs_dim": t.obs_dim, "act_dim": t.act_dim,
         "k_max": cfg.k_max, "hidden": cfg.hidden, "reward_scale": cfg.reward_scale,
-        "learned_k": t.learned_k, "actor_sizes": list(L.actor_layout.sizes),
-        "actor": L.actor.detach().cpu().clone(), "critic": L.critic.detach().cpu().clone(),
-        "log_alpha": L.log_alpha.detach().cpu().clone(),
+        "learned_k": t.learned_k, "actor_sizes": list(t.members.actor_sizes), **tensors,
         "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
         "epoch": epoch, "steps": s.steps,
         **({"eval_k": list(s.eval_k)} if s.eval_k else {}),

@@ -1,10 +1,11 @@
-"""The member-side work of a run, in this process: :class:`LocalMembers` holds members
-``lo..hi-1`` (all of them in the :class:`~aactool.trainer.Trainer`, one slice in each shard of
-a sharded run) with their random streams, envs, learner and replay buffer, and does the
-phases of Algorithm 1 that touch them: acting, learning and evaluating."""
+"""The members under the trainer: the :class:`Members` protocol, the only thing the
+:class:`~aactool.trainer.Trainer` talks to, and :class:`LocalMembers`, members ``lo..hi-1`` in
+this process (all of them in a single-process run, one slice in each shard of a sharded run:
+:class:`~aactool.sharded.RayMembers` holds those shards) with their random streams, envs,
+learner and replay buffer."""
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 import torch
@@ -23,6 +24,37 @@ from .streams import CounterDraws, MemberStreams, init_generators
 def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
     """One member's env, as training and fitness evaluation use it."""
     return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
+
+
+class Members(Protocol):
+    """What Algorithm 1 does with the members, wherever they are held. Members are addressed by
+    their global index 0..M-1; every per-member value is in member order."""
+
+    M: int
+    obs_dim: int
+    act_dim: int
+    actor_sizes: tuple[int, ...]
+
+    def set_k(self, ks: Sequence[int]) -> None: ...
+    def reset_k_stats(self) -> None: ...
+    def k_chosen_mean(self) -> list[float | None]: ...
+    def set_hparams(self, gamma: Sequence[float], target_entropy: Sequence[float]) -> None: ...
+    def reset_all(self) -> None: ...
+    def warmup_step(self, ks: Sequence[int], acting: int) -> int:
+        """Uniform actions (the first ``acting`` members act) into the buffer; raw steps."""
+    def collect(self, where: str) -> tuple[int, np.ndarray]:
+        """Every member acts once into the buffer; (raw steps, which actions were non-finite)."""
+    def learn(self, critic_counts, actor_counts, beta: float | None, step: int) -> dict[str, Any]: ...
+    def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray: ...
+    def copy(self, dst: Sequence[int], src: Sequence[int]) -> None:
+        """Selection: members ``src`` onto ``dst`` (weights, Adam moments, log alpha)."""
+    def nonfinite(self) -> np.ndarray: ...
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """``actor``, ``critic``, ``log_alpha`` of every member, on the CPU (for final.pt)."""
+    def state(self, with_buffer: bool = True) -> dict[str, Any]: ...
+    def load(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None,
+             ks: Sequence[int]) -> None: ...
+    def close(self) -> None: ...
 
 
 class LocalMembers:
@@ -54,7 +86,48 @@ class LocalMembers:
         for j in range(self.m):
             self.collector.reset(j, self.streams.seed(j))
 
-    def warmup_step(self, ks: Sequence[int], acting: int):
+    @property
+    def M(self) -> int:
+        return self.m
+
+    @property
+    def actor_sizes(self) -> tuple[int, ...]:
+        return self.learner.actor_layout.sizes
+
+    def set_k(self, ks: Sequence[int]) -> None:
+        self.collector.set_k(ks)
+
+    def reset_k_stats(self) -> None:
+        self.collector.reset_k_stats()
+
+    def k_chosen_mean(self) -> list[float | None]:
+        return self.collector.k_chosen_mean()
+
+    def set_hparams(self, gamma: Sequence[float], target_entropy: Sequence[float]) -> None:
+        self.learner.set_hparams(gamma, target_entropy)
+
+    def warmup_step(self, ks: Sequence[int], acting: int) -> int:
+        transitions, raw = self.warmup_actions(ks, acting)
+        if transitions is not None:
+            self.buffer.add(*transitions)
+        return raw
+
+    def collect(self, where: str) -> tuple[int, np.ndarray]:
+        transitions, raw, bad = self.act(where)
+        self.buffer.add(*transitions)
+        return raw, bad
+
+    def copy(self, dst: Sequence[int], src: Sequence[int]) -> None:
+        self.learner.copy_member(list(dst), list(src))
+
+    def nonfinite(self) -> np.ndarray:
+        return self.learner.nonfinite_members()
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        L = self.learner
+        return {k: getattr(L, k).detach().cpu().clone() for k in ("actor", "critic", "log_alpha")}
+
+    def warmup_actions(self, ks: Sequence[int], acting: int):
         """One warm-up step: every member draws a uniform action (so its stream does not depend
         on who acts), and those with global id below ``acting`` act. A learned-k action names
         the k it used. Returns (transitions or None, raw simulator steps)."""
@@ -65,7 +138,7 @@ class LocalMembers:
         return self.collector.step(actions, "warm-up", self.streams.seed, members=n) if n else (None, 0)
 
     @torch.no_grad()
-    def collect(self, where: str):
+    def act(self, where: str):
         """Every member acts once with exploration noise from its own stream. A member whose
         action is non-finite acts uniformly at random (from its stream), so a diverged member
         does not poison the shared buffer until replaced. Returns (transitions, raw steps,

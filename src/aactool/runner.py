@@ -35,7 +35,7 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
 
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Path:
     """Start (or resume) the run in ``run_dir``; returns the run directory."""
-    from .trainer import Trainer, write_config
+    from .trainer import write_config
     domain = resolve(cfg.domain)
     if not resume:
         if (Path(run_dir) / ckpt.RUN_JSON).exists():
@@ -50,12 +50,17 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
             raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
                               "resume a run with its own config")
         ckpt.write_run_json(run_dir, status="running")
-    if int(cfg.ray.get("shards", 1)) > 1:  # one population over several Ray actors
-        from .cluster import init
-        from .sharded import ShardedTrainer
-        init(cfg.ray.get("address"))
-        trainer = ShardedTrainer(cfg, domain, run_dir, callbacks)
-    else:
-        trainer = Trainer(cfg, domain, run_dir, callbacks)
+    trainer = make_trainer(cfg, domain, run_dir, callbacks)
     trainer.run(resume=resume)
     return Path(run_dir)
+
+
+def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None):
+    """The run's Trainer over its members: in this process, or (``ray.shards`` > 1) on Ray actors."""
+    from .trainer import Trainer
+    if int(cfg.ray.get("shards", 1)) > 1:  # one population over several Ray actors
+        from .cluster import init
+        from .sharded import RayMembers
+        init(cfg.ray.get("address"))
+        return Trainer(cfg, domain, run_dir, callbacks, members=RayMembers(cfg, domain, run_dir))
+    return Trainer(cfg, domain, run_dir, callbacks)

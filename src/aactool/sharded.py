@@ -2,8 +2,9 @@
 
 The members are split into S contiguous slices, each owned by a Ray actor (:class:`Shard`)
 with its own envs, its own :class:`~aactool.learner.PopulationLearner` on its own device and
-its own replica of the replay buffer. The driver (:class:`ShardedTrainer`) is the ordinary
-:class:`~aactool.trainer.Trainer` loop; only the member-side work goes to the shards:
+its own replica of the replay buffer. The driver is the ordinary
+:class:`~aactool.trainer.Trainer` loop over :class:`RayMembers`; only the member-side work goes
+to the shards:
 
 * each training step, every shard acts for its members; the driver gathers the transitions in
   member order, puts them once into Ray's object store (``ray.put``) and every shard appends
@@ -35,7 +36,6 @@ from .config import RunConfig
 from .errors import AacError
 from .members import LocalMembers, member_env
 from .replay import ReplayBuffer
-from .trainer import Trainer
 
 
 class ShardFault(AacError):
@@ -64,7 +64,7 @@ class Shard:
         cfg = RunConfig(**{**cfg_dict, "device": device})
         self.lo = lo
         self.members = m = LocalMembers(cfg, resolve(cfg.domain), lo, hi)
-        self.collector, self.learner, self.buffer = m.collector, m.learner, m.buffer
+        self.collector, self.learner, self.buffer = m.collector, m.learner, m.buffer  # the shard's own, in its process
 
     def info(self) -> dict[str, Any]:
         return {"pid": os.getpid(), "obs_dim": self.members.obs_dim, "act_dim": self.members.act_dim}
@@ -83,10 +83,10 @@ class Shard:
         self.members.reset_all()
 
     def warmup_step(self, ks: Sequence[int], acting: int):
-        return self.members.warmup_step(ks, acting)
+        return self.members.warmup_actions(ks, acting)
 
     def collect(self, where: str):
-        return self.members.collect(where)
+        return self.members.act(where)
 
     def add(self, transitions) -> None:
         self.buffer.add(*transitions)
@@ -166,69 +166,6 @@ class _Fleet:
         raise IndexError(i)
 
 
-class _Collector:
-    def __init__(self, fleet: _Fleet, obs_dim: int, act_dim: int):
-        self.fleet, self.obs_dim, self.act_dim = fleet, obs_dim, act_dim
-
-    def set_k(self, ks: Sequence[int]) -> None:
-        ks = [int(k) for k in ks]
-        self.fleet.all("set_k", per_shard=lambda s, lo, hi: (ks[lo:hi],))
-
-    def reset_k_stats(self) -> None:
-        self.fleet.all("reset_k_stats")
-
-    def k_chosen_mean(self) -> list[float | None]:
-        return [v for part in self.fleet.all("k_chosen_mean") for v in part]
-
-
-class _Learner:
-    def __init__(self, fleet: _Fleet, M: int, act_dim: int, layout):
-        self.fleet, self.M, self.act_dim, self.actor_layout = fleet, M, act_dim, layout
-        self.device = torch.device("cpu")
-
-    def set_hparams(self, gamma, target_entropy) -> None:
-        g, h = list(map(float, gamma)), list(map(float, target_entropy))
-        self.fleet.all("set_hparams", per_shard=lambda s, lo, hi: (g[lo:hi], h[lo:hi]))
-
-    def nonfinite_members(self) -> np.ndarray:
-        return np.concatenate(self.fleet.all("nonfinite"))
-
-    def copy_member(self, dst: Sequence[int], src: Sequence[int]) -> None:
-        """Copy members ``src`` onto ``dst`` across shards: every source's state is read (into
-        the object store) before any destination is written."""
-        by_pair: dict[tuple[int, int], list[tuple[int, int]]] = {}
-        for d, s in zip(dst, src):
-            (ds, dj), (ss, sj) = self.fleet.where(int(d)), self.fleet.where(int(s))
-            by_pair.setdefault((ss, ds), []).append((sj, dj))
-        local = {k: v for k, v in by_pair.items() if k[0] == k[1]}
-        remote = {k: v for k, v in by_pair.items() if k[0] != k[1]}
-        actors = self.fleet.actors
-        states = {k: actors[k[0]].member_state.remote([sj for sj, _ in rows]) for k, rows in remote.items()}
-        self.fleet.get(list(states.values()))  # all read before any write
-        refs = [actors[ds].load_member_state.remote([dj for _, dj in rows], states[(ss, ds)])
-                for (ss, ds), rows in remote.items()]
-        refs += [actors[s].copy_local.remote([dj for _, dj in rows], [sj for sj, _ in rows])
-                 for (s, _), rows in local.items()]
-        self.fleet.get(refs)
-
-    def _tensors(self, key: str) -> torch.Tensor:
-        return torch.cat(self.fleet.all("tensor", key))
-
-    actor = property(lambda self: self._tensors("actor"))
-    critic = property(lambda self: self._tensors("critic"))
-    log_alpha = property(lambda self: self._tensors("log_alpha"))
-
-
-class _Unused:
-    """Stand-in for the state the shards hold (checkpoints go through ShardedTrainer)."""
-
-    def __init__(self, what: str):
-        self.what = what
-
-    def __getattr__(self, name):
-        raise AttributeError(f"a sharded run keeps its {self.what} in the shards ({name})")
-
-
 def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-member state of consecutive member ranges (dicts of lists, arrays or tensors, one
     row per member) as the state of all of them, in member order."""
@@ -256,27 +193,29 @@ def _split_envs(blob: torch.Tensor, slices) -> list[torch.Tensor]:
     return [pack(_rows(data, lo, hi)) for lo, hi in slices]
 
 
-class ShardedTrainer(Trainer):
-    """The Trainer's loop with its members held by ``ray.shards`` Ray actors."""
+class RayMembers:
+    """The :class:`~aactool.members.Members` of one run held by ``ray.shards`` Ray actors
+    (:class:`Shard`), each a contiguous slice: what the Trainer asks of its members, fanned out
+    to the shards and gathered back in member order."""
 
-    def _build_members(self) -> None:
+    def __init__(self, cfg: RunConfig, domain, run_dir: Path):
         import ray
 
+        from .cluster import check_gpus
+        from .config import absolute_paths
         from .population import actor_layout
-        cfg, M = self.cfg, self.M
+        M = self.M = int(cfg.population)
         S = int(cfg.ray.get("shards", 1))
         gpus, cpus = float(cfg.ray.get("gpus_per_shard", 0)), float(cfg.ray.get("cpus_per_shard", 1))
         device = "cuda" if gpus > 0 else "cpu"
         slices = _slices(M, S)
         if device == "cpu" and cfg.ray.get("address") in (None, "", "local"):
-            env = member_env(self.domain, cfg)  # the dims, before any actor allocates a replica
-            obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0] + int(self.learned_k)
+            env = member_env(domain, cfg)  # the dims, before any actor allocates a replica
+            obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0] + int(cfg.k_schedule == "learned")
             env.close()
             ReplayBuffer.check_fits(cfg.buffer_size, obs_dim, act_dim, cfg.k_max, replicas=S)
-        remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
-        from .config import absolute_paths
-        from .cluster import check_gpus
         check_gpus(cfg.ray.get("address"), gpus, "ray.gpus_per_shard")
+        remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         cfg_dict = absolute_paths(cfg.to_dict())  # an actor's working directory is not the user's
         actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
         try:
@@ -290,38 +229,53 @@ class ShardedTrainer(Trainer):
             lines = [line for line in str(cause).splitlines() if line.strip()]
             raise ShardFault(f"a shard actor failed to start: {lines[-1] if lines else type(exc).__name__}",
                              "check the config and that the domain's package is installed on every Ray node") from None
-        self.fleet = _Fleet(actors, slices, self.run_dir)
-        self.shard_pids = [i["pid"] for i in infos]
+        self.fleet = _Fleet(actors, slices, Path(run_dir))
+        self.pids = [i["pid"] for i in infos]
         self.obs_dim, self.act_dim = infos[0]["obs_dim"], infos[0]["act_dim"]
-        self.collector = _Collector(self.fleet, self.obs_dim, self.act_dim)
-        self.learner = _Learner(self.fleet, M, self.act_dim, actor_layout(self.obs_dim, self.act_dim, cfg.hidden))
-        self.buffer = _Unused("replay buffer")
-        self.streams = _Unused("random streams")
+        self.actor_sizes = actor_layout(self.obs_dim, self.act_dim, cfg.hidden).sizes
+        self._pending = None
 
-    # -- the member-side phases --------------------------------------------------------
-    def _reset_members(self) -> None:
+    # -- acting ----------------------------------------------------------------------------
+    def set_k(self, ks: Sequence[int]) -> None:
+        ks = [int(k) for k in ks]
+        self.fleet.all("set_k", per_shard=lambda s, lo, hi: (ks[lo:hi],))
+
+    def reset_k_stats(self) -> None:
+        self.fleet.all("reset_k_stats")
+
+    def k_chosen_mean(self) -> list[float | None]:
+        return [v for part in self.fleet.all("k_chosen_mean") for v in part]
+
+    def reset_all(self) -> None:
         self.fleet.all("reset_all")
 
-    def _warmup_step(self, ks: list[int], acting: int) -> int:
+    def warmup_step(self, ks: Sequence[int], acting: int) -> int:
         import ray
         parts = self.fleet.all("warmup_step", per_shard=lambda s, lo, hi: (ks[lo:hi], acting))
         self.fleet.all("add", ray.put(_concat([p for p, _ in parts if p is not None])))
         return sum(raw for _, raw in parts)
 
-    def collect(self) -> None:
-        """Every shard acts for its members; the step's transitions go to the object store once."""
+    def collect(self, where: str) -> tuple[int, np.ndarray]:
+        """Every shard acts for its members; the step's transitions go to the object store once
+        (every replica appends that same object before the step's learning)."""
         import ray
-        parts = self.fleet.all("collect", f"step {self.state.steps}")
-        self._note_nonfinite(np.concatenate([bad for _, _, bad in parts]))
+        parts = self.fleet.all("collect", where)
         self._pending = ray.put(_concat([t for t, _, _ in parts]))
-        self.state.raw_steps += sum(raw for _, raw, _ in parts)
+        return sum(raw for _, raw, _ in parts), np.concatenate([bad for _, _, bad in parts])
 
-    def _learn_members(self, c: list[int], a: list[int], beta: float | None, step: int):
+    # -- learning --------------------------------------------------------------------------
+    def set_hparams(self, gamma, target_entropy) -> None:
+        g, h = list(map(float, gamma)), list(map(float, target_entropy))
+        self.fleet.all("set_hparams", per_shard=lambda s, lo, hi: (g[lo:hi], h[lo:hi]))
+
+    def learn(self, c, a, beta: float | None, step: int) -> dict[str, np.ndarray]:
         ref, self._pending = self._pending, None
+        c, a = list(c), list(a)
         parts = self.fleet.all("add_and_learn", per_shard=lambda s, lo, hi: (ref, c[lo:hi], a[lo:hi], beta, step))
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
-    def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:
+    # -- evaluation and selection ----------------------------------------------------------
+    def episode_returns(self, ks, seeds: np.ndarray, members) -> np.ndarray:
         groups = np.arange(len(ks)) if members is None else np.asarray(members)  # group -> member
 
         def args(s, lo, hi):
@@ -329,19 +283,44 @@ class ShardedTrainer(Trainer):
             return [ks[i] for i in g], seeds[g], (None if members is None else groups[g] - lo)
         return np.concatenate(self.fleet.all("episode_returns", per_shard=args))
 
-    # -- checkpoints in the single-process format --------------------------------------
-    def _member_state(self) -> dict[str, Any]:
-        """The shards' state, assembled in the single-process checkpoint's format."""
-        parts = self.fleet.all("state", per_shard=lambda s, lo, hi: (s == 0,))
-        return {"learner": _merge([p["learner"] for p in parts]), "buffer": parts[0]["buffer"],
-                "streams": _merge([p["streams"] for p in parts]), "envs": _merge_envs([p["envs"] for p in parts])}
+    def nonfinite(self) -> np.ndarray:
+        return np.concatenate(self.fleet.all("nonfinite"))
 
-    def load_members(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None) -> None:
+    def copy(self, dst: Sequence[int], src: Sequence[int]) -> None:
+        """Copy members ``src`` onto ``dst`` across shards: every source's state is read (into
+        the object store) before any destination is written."""
+        by_pair: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for d, s in zip(dst, src):
+            (ds, dj), (ss, sj) = self.fleet.where(int(d)), self.fleet.where(int(s))
+            by_pair.setdefault((ss, ds), []).append((sj, dj))
+        local = {k: v for k, v in by_pair.items() if k[0] == k[1]}
+        remote = {k: v for k, v in by_pair.items() if k[0] != k[1]}
+        actors = self.fleet.actors
+        states = {k: actors[k[0]].member_state.remote([sj for sj, _ in rows]) for k, rows in remote.items()}
+        self.fleet.get(list(states.values()))  # all read before any write
+        refs = [actors[ds].load_member_state.remote([dj for _, dj in rows], states[(ss, ds)])
+                for (ss, ds), rows in remote.items()]
+        refs += [actors[s].copy_local.remote([dj for _, dj in rows], [sj for sj, _ in rows])
+                 for (s, _), rows in local.items()]
+        self.fleet.get(refs)
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        return {k: torch.cat(self.fleet.all("tensor", k)) for k in ("actor", "critic", "log_alpha")}
+
+    # -- checkpoints in the single-process format ------------------------------------------
+    def state(self, with_buffer: bool = True) -> dict[str, Any]:
+        """The shards' state, assembled in the single-process checkpoint's format."""
+        parts = self.fleet.all("state", per_shard=lambda s, lo, hi: (with_buffer and s == 0,))
+        return {"learner": _merge([p["learner"] for p in parts]), "streams": _merge([p["streams"] for p in parts]),
+                "envs": _merge_envs([p["envs"] for p in parts]),
+                **({"buffer": parts[0]["buffer"]} if with_buffer else {})}
+
+    def load(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
         """Split a (single-process format) checkpoint's member state over the shards."""
         import ray
         blobs = _split_envs(envs, self.fleet.slices) if envs is not None else [None] * len(self.fleet.slices)
         buffer_ref = ray.put(buffer)  # once, for every replica
-        ks = [int(h["k"]) for h in self.state.hparams]
+        ks = [int(k) for k in ks]
 
         def args(s, lo, hi):
             return _rows(learner, lo, hi), _rows(streams, lo, hi), buffer_ref, blobs[s], ks[lo:hi]
@@ -349,7 +328,7 @@ class ShardedTrainer(Trainer):
 
     def close(self) -> None:
         import ray
-        fleet = getattr(self, "fleet", None)
+        fleet, self.fleet = self.fleet, None
         if fleet is None:
             return
         for a in fleet.actors:
@@ -358,7 +337,6 @@ class ShardedTrainer(Trainer):
             except Exception:  # noqa: BLE001  (a dead shard: nothing to close)
                 pass
             ray.kill(a)
-        self.fleet = None
 
 
 def _concat(parts: list) -> tuple:

@@ -24,7 +24,7 @@ from .domains import Domain
 from .errors import DivergenceError, Interrupted
 from .evaluation import best_k_fitness, episode_seeds
 from .evolution import perturb_hparams, sample_hparams, selection_pairs
-from .members import LocalMembers
+from .members import LocalMembers, Members
 from .schedules import TimeBudget, loss_ratio_beta, scheduled_k, warmup_phases
 from .signals import StopSignals
 
@@ -33,7 +33,10 @@ class Trainer:
 
     ``callbacks``: a callback or a list of them (:mod:`aactool.callbacks`: trackers, progress)."""
 
-    def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None):
+    def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None,
+                 members: Members | None = None):
+        """``members``: where the members are held (:class:`~aactool.members.Members`; default
+        all of them in this process, :class:`~aactool.members.LocalMembers`)."""
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
         self.cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
         self._metric_sums: dict[str, torch.Tensor] = {}  # this epoch's, where the learner keeps them
@@ -44,7 +47,8 @@ class Trainer:
         # (env seeds, replay, noise, init): a member draws the same numbers wherever it is held
         self.rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(1)[0])
         self.learned_k = cfg.k_schedule == "learned"
-        self._build_members()
+        self.members = members if members is not None else LocalMembers(cfg, domain, 0, M)
+        self.obs_dim, self.act_dim = self.members.obs_dim, self.members.act_dim
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)
         self.signals = StopSignals()
@@ -55,15 +59,20 @@ class Trainer:
         self._set_epochs(10**6 if self.budget else max(1, math.ceil(max(1, cfg.total_steps // M) / cfg.epoch_steps)))
 
     # -- set-up ------------------------------------------------------------------------
-    def _build_members(self) -> None:
-        """The members (streams, envs, learner, replay buffer), here all in this process."""
-        self.members = m = LocalMembers(self.cfg, self.domain, 0, self.M)
-        self.streams, self.collector, self.learner, self.buffer = m.streams, m.collector, m.learner, m.buffer
-        self.obs_dim, self.act_dim = m.obs_dim, m.act_dim
+    @property
+    def learner(self):
+        """The in-process members' learner (a single-process run; for tests and notebooks)."""
+        return self.members.learner
 
-    def load_members(self, learner: dict, buffer: dict, streams: dict, envs) -> None:
-        """A checkpoint's member state (``envs`` None: restart the episodes, seeded)."""
-        self.members.load(learner, buffer, streams, envs, [int(h["k"]) for h in self.state.hparams])
+    @property
+    def buffer(self):
+        """The in-process members' replay buffer (a single-process run; for tests and notebooks)."""
+        return self.members.buffer
+
+    @property
+    def collector(self):
+        """The in-process members' envs (a single-process run; for tests and notebooks)."""
+        return self.members.collector
 
     def _set_epochs(self, epochs: int) -> None:
         self.epochs = epochs
@@ -169,9 +178,9 @@ class Trainer:
             for h in self.state.hparams:
                 h["k"] = k
         hp = self.state.hparams
-        self.learner.set_hparams([gamma_of(h["g"]) for h in hp], [target_entropy_of(h["h"], self.act_dim) for h in hp])
-        self.collector.set_k([int(h["k"]) for h in hp])
-        self.collector.reset_k_stats()
+        self.members.set_hparams([gamma_of(h["g"]) for h in hp], [target_entropy_of(h["h"], self.act_dim) for h in hp])
+        self.members.set_k([int(h["k"]) for h in hp])
+        self.members.reset_k_stats()
         self.state.metric_sums = {}
         self._metric_sums = {}
         self._epoch_start = time.monotonic()
@@ -181,14 +190,13 @@ class Trainer:
 
     def collect(self) -> None:
         """Every member takes one action in its own env with its own k; into the shared buffer."""
-        transitions, raw, bad = self.members.collect(f"step {self.state.steps}")
+        raw, bad = self.members.collect(f"step {self.state.steps}")
         self._note_nonfinite(bad)
-        self.buffer.add(*transitions)
         self.state.raw_steps += raw
 
     def learn(self) -> None:
         """One training step of the whole population (c_i critic, a_i actor updates each)."""
-        metrics = self._learn_members(*self.counts(), self._beta(), self.state.steps)
+        metrics = self.members.learn(*self.counts(), self._beta(), self.state.steps)
         for key, v in metrics.items():  # summed where they are (the device): no read-back per step
             v = torch.as_tensor(v).detach().double()
             acc = self._metric_sums.get(key)
@@ -206,9 +214,6 @@ class Trainer:
         if cfg.critic_schedule != "loss-ratio":
             return None
         return loss_ratio_beta(cfg.loss_ratio_start, cfg.loss_ratio_end, self.state.steps, self.total_steps)
-
-    def _learn_members(self, c: list[int], a: list[int], beta: float | None, step: int):
-        return self.members.learn(c, a, beta, step)
 
     def _read_metric_sums(self) -> None:
         """The epoch's metric sums into the saved state (at an epoch's end or a checkpoint)."""
@@ -239,20 +244,12 @@ class Trainer:
         own_k = [int(h["k"]) for h in self.state.hparams] if static_k else None
         phases = warmup_phases(total, self.cfg.k_max, M, own_k) if total else []
         if phases:
-            self.collector.set_k(phases[0][0])
-        self._reset_members()
-        for ks, count in phases:
-            self.collector.set_k(ks)
-            for done in range(0, count, M):
-                self.state.raw_steps += self._warmup_step(ks, min(M, count - done))
-
-    def _reset_members(self) -> None:
+            self.members.set_k(phases[0][0])
         self.members.reset_all()
-
-    def _warmup_step(self, ks: list[int], acting: int) -> int:
-        transitions, raw = self.members.warmup_step(ks, acting)
-        self.buffer.add(*transitions)
-        return raw
+        for ks, count in phases:
+            self.members.set_k(ks)
+            for done in range(0, count, M):
+                self.state.raw_steps += self.members.warmup_step(ks, min(M, count - done))
 
     def _note_nonfinite(self, bad: np.ndarray) -> None:
         """Members whose action was non-finite are diverged (they act randomly until replaced)."""
@@ -272,12 +269,12 @@ class Trainer:
         members = np.repeat(np.arange(self.M), len(ks_all)) if all_k else None  # group -> member
         ks = ks_all * self.M if all_k else [int(h["k"]) for h in self.state.hparams]
         seeds = episode_seeds(self.rng, len(ks), E, common=self.cfg.common_eval_seeds)
-        returns = self._episode_returns(ks, seeds, members)
+        returns = self.members.episode_returns(ks, seeds, members)
         if all_k:
             fitness, self.state.eval_k, self.state.k_stats = best_k_fitness(returns, self.M, ks_all)
         else:
             fitness = returns.mean(axis=1)
-        fitness[self.learner.nonfinite_members() | np.array(self.state.diverged, dtype=bool)] = -np.inf
+        fitness[self.members.nonfinite() | np.array(self.state.diverged, dtype=bool)] = -np.inf
         for i in np.flatnonzero(np.isneginf(fitness)):
             self._message(f"member {i} diverged (NaN/inf weights or losses) in epoch {self.state.epoch + 1}; "
                           "fitness -inf")
@@ -288,10 +285,6 @@ class Trainer:
         self.state.fitness = [float(f) for f in fitness]
         return fitness
 
-    def _episode_returns(self, ks: list[int], seeds: np.ndarray, members: np.ndarray | None) -> np.ndarray:
-        """Returns ``[G, E]`` of group g (member ``members[g]``, default g) at ``ks[g]``."""
-        return self.members.episode_returns(ks, seeds, members)
-
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed
         hparams. None after the last evaluation: the final population keeps the fitness it was
@@ -301,7 +294,7 @@ class Trainer:
         pairs = selection_pairs(fitness, self.cfg.elite_fraction, self.rng)
         if pairs:
             dst, src = [d for d, _ in pairs], [s for _, s in pairs]
-            self.learner.copy_member(dst, src)
+            self.members.copy(dst, src)
             for d, s in pairs:
                 self.state.hparams[d] = perturb_hparams(self.state.hparams[s], self.space, self.rng, self.fixed)
                 self.state.lineage[d] = self.state.lineage[s]
@@ -326,7 +319,7 @@ class Trainer:
         s.wall_time += epoch_wall
         record = ckpt.epoch_record(s, fitness, pairs, self._hparams_evaluated, steps_done, epoch_wall,
                                    eval_all_k=cfg.eval_all_k and not self.learned_k,
-                                   learned_k_mean=self.collector.k_chosen_mean() if self.learned_k else None)
+                                   learned_k_mean=self.members.k_chosen_mean() if self.learned_k else None)
         ckpt.append_line(self.run_dir / ckpt.METRICS, ckpt.to_json(record))
         if due:
             self.save_checkpoint()
@@ -338,12 +331,8 @@ class Trainer:
         self._read_metric_sums()
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
         self.state.elapsed = self.clock.elapsed()
-        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self, **self._member_state()))
+        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self, **self.members.state()))
         self._last_ckpt_time = time.monotonic()
-
-    def _member_state(self) -> dict[str, Any]:
-        """The members' part of a checkpoint (:func:`checkpoint.trainer_state`'s arguments)."""
-        return self.members.state()
 
     def close(self) -> None:
         self.members.close()

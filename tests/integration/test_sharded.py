@@ -17,7 +17,8 @@ ray = pytest.importorskip("ray")
 import aactool  # noqa: E402
 from aactool import checkpoint as ckpt  # noqa: E402
 from aactool.api import build_config  # noqa: E402
-from aactool.sharded import ShardedTrainer, ShardFault, _slices  # noqa: E402
+from aactool.runner import make_trainer  # noqa: E402
+from aactool.sharded import ShardFault, _slices  # noqa: E402
 from aactool.trainer import Callbacks, Trainer, write_config  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -77,11 +78,11 @@ def test_a_dead_shard_fails_clearly_and_the_run_resumes(single, tmp_path):
     run_dir.mkdir()
     write_config(run_dir, cfg)
     ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
-    t = ShardedTrainer(cfg, domain, run_dir)
+    t = make_trainer(cfg, domain, run_dir)
 
     def kill(p):  # in epoch 2, after epoch 1's checkpoint
         if p.epoch == 1 and p.steps == 5 * 25:
-            os.kill(t.shard_pids[1], signal.SIGKILL)
+            os.kill(t.members.pids[1], signal.SIGKILL)
     t.cb = Callbacks(on_step=kill)
     with pytest.raises(ShardFault, match="shard actor died") as err:
         t.run()
@@ -97,9 +98,8 @@ def _staged(run_dir, over):
     run_dir.mkdir()
     write_config(run_dir, cfg)
     ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
-    cls = ShardedTrainer if cfg.ray.get("shards", 1) > 1 else Trainer
-    cls(cfg, domain, run_dir).run(stop_after_epoch=1)
-    cls(cfg, domain, run_dir).run(resume=True)
+    make_trainer(cfg, domain, run_dir).run(stop_after_epoch=1)
+    make_trainer(cfg, domain, run_dir).run(resume=True)
     return _metrics(run_dir)
 
 
@@ -128,4 +128,4 @@ def test_a_single_process_run_resumes_sharded_to_the_same_end(single, tmp_path):
 def test_replicas_that_would_not_fit_are_refused_before_any_actor_starts(tmp_path):
     cfg, domain = build_config([{**TINY, "buffer_size": 4 * 10**9, "ray": {"shards": 2}}])
     with pytest.raises(aactool.errors.ConfigError, match="2 shards on this machine hold 2 replay-buffer replicas"):
-        ShardedTrainer(cfg, domain, tmp_path)
+        make_trainer(cfg, domain, tmp_path)
