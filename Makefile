@@ -6,7 +6,7 @@ PIP = $(PYTHON) -m pip
 
 install:
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e ".[dev,ray,tensorboard,wandb,mlflow,onnx,video]"
+	$(PIP) install -e ".[dev,ray,tensorboard,wandb,mlflow,onnx,video,baseline]"
 	# the versions the DMC plugin was tested with (the plugin itself allows newer)
 	$(PIP) install dm-control==1.0.52 mujoco==4.0.1
 	$(PIP) install -e domains/aac-orgym -e domains/aac-industrial-benchmark -e domains/aac-dmc

@@ -50,6 +50,18 @@ class DomainDefaults:
 
 
 @dataclass(frozen=True)
+class Heuristic:
+    """A parametrized policy family an operations-research user would tune by hand, e.g.
+    base-stock: ``policy(params, obs) -> action`` on the raw env (observation and action in the
+    env's own units), with ``params`` a dict of the names in ``bounds`` (each ``(low, high)``).
+    ``aac baseline --heuristic NAME`` tunes them by simulation."""
+
+    policy: Callable[[dict[str, float], Any], Any]
+    bounds: dict[str, tuple[float, float]]
+    description: str = ""
+
+
+@dataclass(frozen=True)
 class Domain:
     """What a plugin exposes: ``make_env(**env_kwargs)`` and its defaults."""
 
@@ -61,6 +73,8 @@ class Domain:
     """Default env kwargs (user kwargs override them)."""
     distribution: str | None = None
     version: str | None = None
+    heuristics: dict[str, Heuristic] = field(default_factory=dict)
+    """Policy families to compare against (``aac baseline --heuristic NAME``)."""
 
     def make(self, **env_kwargs: Any) -> gym.Env:
         """Build the env with defaults merged under the user's kwargs."""

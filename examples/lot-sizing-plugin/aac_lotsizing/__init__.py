@@ -6,12 +6,18 @@ and only when asked, so keep module import cheap and side-effect free.
 """
 from __future__ import annotations
 
-from aactool.domains import Domain, DomainDefaults
+from aactool.domains import Domain, DomainDefaults, Heuristic
 
 from .env import LotSizingEnv
 
 __version__ = "0.1.0"
-__all__ = ["LotSizingEnv", "domain"]
+__all__ = ["LotSizingEnv", "domain", "s_S"]
+
+
+def s_S(params, obs):
+    """(s,S): when the stock (obs[0]) is at or below s, order up to S; otherwise order nothing."""
+    stock = float(obs[0])
+    return [max(0.0, params["S"] - stock) if stock <= params["s"] else 0.0]
 
 domain = Domain(
     name="lot-sizing",
@@ -23,4 +29,7 @@ domain = Domain(
     defaults=DomainDefaults(k_max=4, epoch_steps=520, batch_size=128, eval_episodes=3,
                             reward_scale=0.01, population=8, warmup_steps=2_000),
     env_kwargs={},  # defaults merged under the user's --env-kwargs
+    # what a user compares against: `aac baseline --domain lot-sizing --heuristic "(s,S)"`
+    heuristics={"(s,S)": Heuristic(s_S, {"s": (0.0, 200.0), "S": (0.0, 400.0)},
+                                   "reorder up to S when the stock falls to s")},
 )

@@ -100,6 +100,9 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         return
     if vid is not None:
         res["videos"] = vid["videos"]
+    baselines = _baselines(Path(res["run"]))
+    if baselines:
+        res["baselines"] = baselines
     if json_out:
         _print_json(console, res)
         return
@@ -123,6 +126,22 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
     for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", []):
         console.print(f"wrote {p}", soft_wrap=True)
+    for b in baselines:  # `aac baseline --run RUN` results, beside the run's own policy
+        params = ", ".join(f"{k}={v:.4g}" for k, v in b["params"].items())
+        console.print(f"beside it, heuristic {b['heuristic']} ({params}): mean {_fmt(b['mean'])} ± {_fmt_std(b['std'])} "
+                      f"over {b['episodes']} episodes (seeds {b['seeds'][0]}..{b['seeds'][1]})")
+
+
+def _baselines(run_dir: Path) -> list[dict[str, Any]]:
+    """The tuned heuristics written into the run by ``aac baseline --run RUN``."""
+    out = []
+    for path in sorted(run_dir.glob("baseline-*.json")):
+        try:
+            b = json.loads(path.read_text())
+            out.append({k: b[k] for k in ("heuristic", "params", "mean", "std", "episodes", "seeds")})
+        except (ValueError, KeyError):
+            continue  # not one of ours: left alone
+    return out
 
 
 def _print_seed_group(console, res) -> None:

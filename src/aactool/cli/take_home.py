@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -79,3 +79,51 @@ def report(
     with shown_warnings():
         path = build_report(run, out, episodes=episodes, seed=seed, evaluate=not no_eval)
     console.print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB); open it in a browser")
+
+
+@app.command()
+def baseline(
+    heuristic: str = typer.Option(..., "--heuristic", help="The domain's heuristic family to tune (e.g. base-stock)."),
+    domain: Optional[str] = typer.Option(None, "--domain", "-d", help="Domain name (or take it from --run)."),
+    run: Optional[Path] = typer.Option(None, "--run", help="A run directory: its domain and env kwargs, and the "
+                                       "result is written into it (RUN/baseline-NAME.json) for `aac eval` to show."),
+    env_kwargs: Optional[List[str]] = typer.Option(None, "--env-kwargs", help="key=value env kwargs."),
+    trials: int = typer.Option(200, "--trials", help="CMA-ES candidates to simulate."),
+    tune_episodes: int = typer.Option(30, "--tune-episodes", help="Episodes per candidate (the same seeds for all)."),
+    episodes: int = typer.Option(100, "--episodes", help="Fresh episodes for the tuned policy's evaluation."),
+    seed: int = typer.Option(12345, "--seed", help="First evaluation seed."),
+    out: Optional[Path] = typer.Option(None, "--out", help="JSON file to write (default baselines/DOMAIN-NAME.json)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+):
+    """Tune a domain's heuristic policy (e.g. base-stock) by simulation and evaluate it on fresh seeds."""
+    import json
+
+    from .. import checkpoint as ckpt
+    from ..baseline import evaluate_heuristic, heuristic_of, tune
+    from ..domains import resolve
+    from ..errors import UsageError
+    from .app import env_kwargs as parse_env_kwargs
+    kwargs = parse_env_kwargs(env_kwargs) if env_kwargs else {}
+    if run is not None:
+        cfg = ckpt.read_config(ckpt.resolve_run(run))
+        if domain is not None and domain != cfg["domain"]:
+            raise UsageError(f"--domain {domain} differs from the run's domain {cfg['domain']!r}", "drop --domain")
+        domain, kwargs = cfg["domain"], {**(cfg.get("env_kwargs") or {}), **kwargs}
+    if domain is None:
+        raise UsageError("aac baseline needs --domain NAME or --run RUN", "e.g. --domain newsvendor")
+    dom = resolve(domain)
+    heuristic_of(dom, heuristic)  # a bad name fails before any work
+    tuned = tune(dom, heuristic, kwargs, trials=trials, tune_episodes=tune_episodes, seed=0)
+    res = {**evaluate_heuristic(dom, heuristic, tuned["params"], kwargs, episodes, seed), "tuning": tuned}
+    path = out or ((ckpt.resolve_run(run) / f"baseline-{heuristic}.json") if run is not None
+                   else Path("baselines") / f"{ckpt.slug(domain)}-{heuristic}.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ckpt.atomic_write_text(path, json.dumps(res, indent=1))
+    if json_out:
+        console.file.write(json.dumps(res, indent=2) + "\n")
+        return
+    params = ", ".join(f"{k}={v:.4g}" for k, v in tuned["params"].items())
+    console.print(f"[bold]aac baseline[/]: {heuristic} on {domain}, tuned by CMA-ES over {tuned['trials']} candidates "
+                  f"x {tuned['tune_episodes']} common episodes ({tuned['seconds']:.1f} s): {params}")
+    console.print(f"on {episodes} fresh episodes (seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} "
+                  f"± {res['std']:.3g}, min {res['min']:.5g}, max {res['max']:.5g}, IQM {res['iqm']:.5g} -> {path}")

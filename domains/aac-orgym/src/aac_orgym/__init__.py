@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from aactool.domains import Domain, DomainDefaults
+import numpy as np
+
+from aactool.domains import Domain, DomainDefaults, Heuristic
 
 from .inventory_env import InvManagementEnv
 from .newsvendor_env import NewsvendorEnv
@@ -25,12 +27,38 @@ __all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_D
 OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=10,
                              reward_scale=1.0, population=20, warmup_steps=10_000)
 
+def newsvendor_base_stock(params, obs):
+    """Base-stock for Newsvendor-v0: each order is sold in exactly one period (the one it
+    arrives in, L periods later) and what is left over expires, so the inventory position
+    that order meets is the order itself: order up to ``S = mu + z·sqrt(mu)`` (Poisson
+    demand's mean plus z standard deviations) every period. An order-up-to on the pipeline
+    would count orders that serve earlier periods (and, measured, tunes z to its lower bound:
+    one huge order every L+1 periods, mostly expired). obs ``[price, cost, h, k, mu, pipeline...]``."""
+    mu = float(obs[4])
+    return np.array([max(0.0, mu + params["z"] * np.sqrt(mu))])
+
+
+INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
+
+
+def inventory_base_stock(params, obs):
+    """Per-echelon base-stock: stage i orders up to S_i on its inventory position (on hand plus
+    its orders still in transit over its lead time L_i, InvManagement-v1's 3, 5, 10)."""
+    S = len(INVENTORY_LEAD_TIMES)
+    obs = np.asarray(obs, dtype=np.float64)
+    on_hand, rows = obs[:S], obs[S:].reshape(-1, S)
+    position = [on_hand[i] + rows[len(rows) - L:, i].sum() for i, L in enumerate(INVENTORY_LEAD_TIMES)]
+    return np.array([max(0.0, params[f"S{i + 1}"] - position[i]) for i in range(S)])
+
+
 newsvendor = Domain(
     name="newsvendor",
     description="OR-Gym Newsvendor-v0: multi-period newsvendor with a 5-period lead time, "
                 "40 periods (Balaji et al. 2019)",
     make_env=NewsvendorEnv,
     defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
+    heuristics={"base-stock": Heuristic(newsvendor_base_stock, {"z": (-4.0, 4.0)},
+                                        "order mu + z·sqrt(mu) each period (stock expires each period)")},
 )
 
 inventory = Domain(
@@ -39,6 +67,8 @@ inventory = Domain(
                 "(Hubbs et al. 2020)",
     make_env=InvManagementEnv,
     defaults=OR_DEFAULTS,
+    heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
+                                        "per-echelon order-up-to S_i on the stage's inventory position")},
 )
 
 

@@ -1,0 +1,111 @@
+"""What an operations-research user compares against: a domain's heuristic policy family
+(:class:`~aactool.domains.Heuristic`, e.g. base-stock), tuned by simulation.
+
+The tuner is CMA-ES (the ``cma`` package): the families are small (one to a few continuous
+parameters), their returns are noisy but smooth in the parameters, and CMA-ES needs no
+gradient, handles box bounds and is deterministic given its seed. Every candidate is scored
+on the SAME tuning episodes (common random numbers), so the search compares policies, not
+demand draws; the tuned policy is then evaluated on fresh seeds, disjoint from the tuning
+ones, and reported in the format of ``aac eval --json``.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from .domains import Domain, Heuristic
+from .errors import UsageError
+from .evaluation import summarize
+
+TUNE_SEED_BASE = 1_000_000
+"""Tuning episodes use seeds from here on: disjoint from evaluation seeds (aac eval's default 12345)."""
+
+
+def heuristic_of(domain: Domain, name: str) -> Heuristic:
+    if not domain.heuristics:
+        raise UsageError(f"domain {domain.name!r} declares no heuristics",
+                         "pick a domain that declares some (e.g. newsvendor: base-stock), or declare "
+                         "Domain(heuristics={...}) in its plugin")
+    if name not in domain.heuristics:
+        raise UsageError(f"domain {domain.name!r} has no heuristic {name!r}",
+                         f"choose one of: {', '.join(sorted(domain.heuristics))}")
+    return domain.heuristics[name]
+
+
+def episode_returns(domain: Domain, heuristic: Heuristic, params: Mapping[str, float],
+                    env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
+    """The family at ``params``: one episode per seed on the raw env (env units)."""
+    env = domain.make(**dict(env_kwargs))
+    low, high = env.action_space.low, env.action_space.high
+    out = []
+    try:
+        for seed in seeds:
+            obs, _ = env.reset(seed=int(seed))
+            total, done = 0.0, False
+            while not done:
+                action = np.clip(np.asarray(heuristic.policy(dict(params), obs), dtype=np.float64), low, high)
+                obs, reward, terminated, truncated, _ = env.step(action.astype(env.action_space.dtype))
+                total += float(reward)
+                done = terminated or truncated
+            out.append(total)
+    finally:
+        env.close()
+    return np.asarray(out)
+
+
+def tune(domain: Domain, name: str, env_kwargs: Mapping[str, Any] | None = None, trials: int = 200,
+         tune_episodes: int = 30, seed: int = 0) -> dict[str, Any]:
+    """CMA-ES over the family's box: ``trials`` candidates, each scored by its mean return
+    over the same ``tune_episodes`` seeded episodes. Returns the best parameters and their score."""
+    try:
+        import cma
+    except ImportError:
+        raise UsageError("aac baseline needs the cma package (CMA-ES)", "python -m pip install 'aactool[baseline]'") from None
+    if trials < 2:
+        raise UsageError(f"--trials must be >= 2, got {trials}", "e.g. --trials 200")
+    if tune_episodes < 1:
+        raise UsageError(f"--tune-episodes must be >= 1, got {tune_episodes}", "e.g. --tune-episodes 30")
+    h = heuristic_of(domain, name)
+    names = list(h.bounds)
+    lo = np.array([h.bounds[n][0] for n in names], dtype=np.float64)
+    hi = np.array([h.bounds[n][1] for n in names], dtype=np.float64)
+    seeds = TUNE_SEED_BASE + np.arange(tune_episodes)
+    kwargs = dict(env_kwargs or {})
+
+    def params_of(x) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(names, lo + (hi - lo) * np.clip(np.asarray(x)[:len(names)], 0, 1))}
+
+    seen: dict[tuple, float] = {}
+
+    def score(x) -> float:
+        p = params_of(x)
+        key = tuple(round(v, 12) for v in p.values())
+        if key not in seen:
+            seen[key] = float(episode_returns(domain, h, p, kwargs, seeds).mean())
+        return seen[key]
+    dim = max(2, len(names))  # pycma needs two dimensions: a one-parameter family gets an ignored one
+    es = cma.CMAEvolutionStrategy([0.5] * dim, 0.3, {"bounds": [0, 1], "seed": int(seed) + 1,
+                                                     "maxfevals": int(trials), "verbose": -9})
+    evaluated, t0 = 0, time.monotonic()
+    while not es.stop() and evaluated < trials:
+        xs = es.ask()
+        es.tell(xs, [-score(x) for x in xs])
+        evaluated += len(xs)
+    best = params_of(es.result.xbest)
+    return {"params": best, "tuned_mean": score(es.result.xbest), "trials": evaluated,
+            "tune_episodes": int(tune_episodes), "tune_seeds": [int(seeds[0]), int(seeds[-1])],
+            "seconds": round(time.monotonic() - t0, 3)}
+
+
+def evaluate_heuristic(domain: Domain, name: str, params: Mapping[str, float], env_kwargs=None,
+                       episodes: int = 100, seed: int = 12345) -> dict[str, Any]:
+    """The tuned policy on fresh seeds ``seed .. seed+episodes-1``, as ``aac eval --json`` reports."""
+    h = heuristic_of(domain, name)
+    returns = episode_returns(domain, h, params, dict(env_kwargs or {}), np.arange(episodes) + int(seed))
+    return {"domain": domain.name, "policy": f"heuristic {name}", "heuristic": name, "params": dict(params),
+            "env_kwargs": dict(env_kwargs or {}), "episodes": int(episodes),
+            "seeds": [int(seed), int(seed) + int(episodes) - 1],
+            **{k: v for k, v in summarize(returns).items() if k != "episodes"},
+            "returns": [float(r) for r in returns]}

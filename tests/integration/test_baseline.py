@@ -1,0 +1,114 @@
+"""aac baseline: a domain's heuristic family tuned by CMA-ES on common random numbers, checked
+against the textbook newsvendor fractile, and its bad input."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+pytest.importorskip("cma")
+
+from aactool.baseline import evaluate_heuristic, tune  # noqa: E402
+from aactool.domains import Domain, Heuristic, resolve  # noqa: E402
+from aactool.errors import DomainError  # noqa: E402
+
+PRICE, COST, MU, SIGMA = 10.0, 4.0, 100.0, 20.0  # underage 6, overage 4: critical ratio 0.6
+
+
+class ClassicNewsvendor(gym.Env):
+    """Zero lead time, perishable stock, Normal(100, 20) demand, price 10, cost 4, 20 periods."""
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Box(0.0, 400.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        q = float(np.asarray(action).reshape(-1)[0])
+        demand = max(0.0, self.np_random.normal(MU, SIGMA))
+        self.t += 1
+        return np.zeros(1, np.float32), PRICE * min(q, demand) - COST * q, False, self.t >= 20, {}
+
+
+CLASSIC = Domain("classic-newsvendor", "textbook newsvendor", ClassicNewsvendor,
+                 heuristics={"order-up-to": Heuristic(lambda p, obs: np.array([p["S"]]), {"S": (0.0, 300.0)})})
+
+
+def test_tuned_order_up_to_level_is_the_textbook_fractile():
+    tuned = tune(CLASSIC, "order-up-to", trials=80, tune_episodes=60, seed=0)
+    fractile = MU + SIGMA * norm.ppf((PRICE - COST) / PRICE)  # 105.07
+    assert abs(tuned["params"]["S"] - fractile) < 2.5, (tuned, fractile)
+    # and the tuned level does better than ordering the mean, on fresh seeds
+    tuned_eval = evaluate_heuristic(CLASSIC, "order-up-to", tuned["params"], episodes=200)
+    mean_eval = evaluate_heuristic(CLASSIC, "order-up-to", {"S": MU}, episodes=200)
+    assert tuned_eval["mean"] > mean_eval["mean"]
+    assert tuned_eval["seeds"] == [12345, 12544] and tuned["tune_seeds"][0] >= 10**6  # disjoint seeds
+
+
+def _aac(args, cwd):
+    return subprocess.run([sys.executable, "-m", "aactool.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_orgym_base_stock_through_the_cli_and_bad_input(tmp_path):
+    try:
+        resolve("newsvendor")
+    except DomainError:
+        pytest.skip("aac-orgym is not installed")
+    r = _aac(["baseline", "--domain", "newsvendor", "--heuristic", "base-stock", "--trials", "20",
+              "--tune-episodes", "10", "--episodes", "30", "--json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    on_disk = json.loads((tmp_path / "baselines" / "newsvendor-base-stock.json").read_text())
+    assert on_disk["mean"] == res["mean"] and res["episodes"] == 30 and len(res["returns"]) == 30
+    assert {"mean", "std", "min", "max", "iqm", "seeds", "params", "tuning"} <= set(res)
+    assert -4 <= res["params"]["z"] <= 4
+    for args, text in ((["--domain", "newsvendor", "--heuristic", "nope"], "has no heuristic 'nope'"),
+                       (["--domain", "gym:Pendulum-v1", "--heuristic", "x"], "declares no heuristics"),
+                       (["--heuristic", "base-stock"], "needs --domain NAME or --run RUN")):
+        r = _aac(["baseline", *args, "--out", "bad.json"], tmp_path)
+        lines = [line for line in r.stderr.splitlines() if line.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
+        assert not (tmp_path / "bad.json").exists()
+
+
+def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
+    try:
+        resolve("newsvendor")
+    except DomainError:
+        pytest.skip("aac-orgym is not installed")
+    import aactool
+    run = aactool.train({"domain": "newsvendor", "population": 2, "total_steps": 2 * 20, "epoch_steps": 20,
+                         "warmup_steps": 40, "hidden": 16, "eval_episodes": 1, "batch_size": 16, "device": "cpu",
+                         "search_space": {"c": {"max": 1}, "a": {"max": 1}}, "run_dir": str(tmp_path / "r")})
+    r = _aac(["baseline", "--run", str(run.path), "--heuristic", "base-stock", "--trials", "10",
+              "--tune-episodes", "5", "--episodes", "10"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (run.path / "baseline-base-stock.json").exists()
+    r = _aac(["eval", str(run.path), "--episodes", "2"], tmp_path)
+    assert r.returncode == 0 and "beside it, heuristic base-stock (z=" in r.stdout, r.stdout + r.stderr
+    r = _aac(["eval", str(run.path), "--episodes", "2", "--json"], tmp_path)
+    assert json.loads(r.stdout)["baselines"][0]["episodes"] == 10
+
+
+def test_the_lot_sizing_template_declares_s_S_and_it_tunes():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples" / "lot-sizing-plugin"))
+    try:
+        import aac_lotsizing
+    finally:
+        sys.path.pop(0)
+    dom = aac_lotsizing.domain
+    tuned = tune(dom, "(s,S)", trials=30, tune_episodes=3, seed=0)
+    got = evaluate_heuristic(dom, "(s,S)", tuned["params"], episodes=5)
+    never = evaluate_heuristic(dom, "(s,S)", {"s": 0.0, "S": 0.0}, episodes=5)
+    assert got["mean"] > never["mean"]
