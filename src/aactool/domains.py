@@ -75,6 +75,9 @@ class Domain:
     version: str | None = None
     heuristics: dict[str, Heuristic] = field(default_factory=dict)
     """Policy families to compare against (``aac baseline --heuristic NAME``)."""
+    features: dict[str, int] = field(default_factory=dict)
+    """Names of raw observation features (name -> index), for ``aac eval --policy-map NAME``
+    and the report's policy map (its first entry)."""
 
     def make(self, **env_kwargs: Any) -> gym.Env:
         """Build the env with defaults merged under the user's kwargs."""

@@ -251,6 +251,21 @@ def sweep_plot(sweep: dict[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
+def policy_map_plot(pm: dict[str, Any], path: Path) -> Path:
+    """The action (first action dimension, env units) of each policy against one feature."""
+    fig = _figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    for name, actions in pm["actions"].items():
+        ax.plot(pm["x"], [a[0] for a in actions], linewidth=2.0 if "heuristic" in name else 1.6,
+                linestyle="--" if "heuristic" in name else "-", label=name)
+    ax.set_xlabel(f"{pm['feature']} (the other features at their mean over {pm['states']} visited states)")
+    ax.set_ylabel("action (env units)")
+    ax.set_title(f"{pm['domain']}: what the policy does")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
 def lineage_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "") -> Path:
     """Who copied whom: a river of member slots over epochs, coloured by founding member. A
     slot replaced by selection at an epoch's end continues from its source's line (a diagonal)."""

@@ -127,7 +127,7 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
             "checkpoint's, not yet evaluated.</p>"])]
         if evaluate:
             section, sweep = _sweep_section(pop, episodes, seed, tmp)
-            parts += [section, _evaluation_section(pop, episodes, seed, sweep)]
+            parts += [section, _evaluation_section(pop, episodes, seed, sweep), *_policy_map_section(pop, seed, tmp)]
     notes = "".join(f"<p class='note'>{html.escape(str(w.message))}</p>" for w in caught
                     if issubclass(w.category, AacWarning))
     for w in caught:  # other warnings go on to the caller's filters
@@ -142,6 +142,20 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     path = Path(out) if out is not None else pop.path / "report.html"
     ckpt.atomic_write_text(path, doc)
     return path
+
+
+def _policy_map_section(pop, seed: int, tmp: Path) -> list[str]:
+    """The action against the domain's first named feature (none: no panel)."""
+    features = list(getattr(pop.domain(), "features", {}) or {})
+    if not features:
+        return []
+    from .policy_map import policy_map
+    pm = policy_map(pop=pop, feature=features[0], seed=seed)
+    return ["<h2>What the policy does</h2><p>The action (env units) against "
+            f"{html.escape(pm['feature'])}, the other features at their mean over the {pm['states']} states the "
+            "ensemble visits" + (", beside the tuned heuristic" if any("heuristic" in n for n in pm["actions"]) else "")
+            + ".</p>" + _figure(lambda p: plots.policy_map_plot(pm, p), f"action against {pm['feature']}", tmp,
+                                "policy_map")]
 
 
 def _curve_sections(pop, metrics: list[dict[str, Any]], tmp: Path) -> list[str]:

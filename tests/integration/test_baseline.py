@@ -100,6 +100,24 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
     r = _aac(["eval", str(run.path), "--episodes", "2", "--json"], tmp_path)
     assert json.loads(r.stdout)["baselines"][0]["episodes"] == 10
 
+    # the policy map: action against mean demand, the other features at their visited mean
+    from aactool.policy_map import policy_map
+    pm = policy_map(run.path, "mean demand", episodes=2)
+    z = json.loads((run.path / "baseline-base-stock.json").read_text())["params"]["z"]
+    x = np.asarray(pm["x"])
+    assert pm["index"] == 4 and set(pm["actions"]) >= {"best member", "heuristic base-stock"}
+    np.testing.assert_allclose(np.asarray(pm["actions"]["heuristic base-stock"])[:, 0],
+                               np.maximum(0, x + z * np.sqrt(x)), rtol=1e-9)
+    assert len(pm["actions"]["best member"]) == len(x) and 2 * 40 // 5 <= pm["states"] <= 2 * 40  # one per decision
+    r = _aac(["eval", str(run.path), "--episodes", "1", "--policy-map", "mean demand"], tmp_path)
+    assert r.returncode == 0 and (run.path / "plots" / "policy-map-4.png").read_bytes()[:4] == b"\x89PNG"
+    for bad, text in (("demand", "neither a feature of newsvendor nor an index"), ("10", "out of range")):
+        r = _aac(["eval", str(run.path), "--episodes", "1", "--policy-map", bad], tmp_path)
+        lines = [line for line in r.stderr.splitlines() if line.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
+    r = _aac(["report", str(run.path), "--episodes", "1", "--out", str(tmp_path / "r.html")], tmp_path)
+    assert r.returncode == 0 and "What the policy does" in (tmp_path / "r.html").read_text()
+
 
 def test_the_lot_sizing_template_declares_s_S_and_it_tunes():
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples" / "lot-sizing-plugin"))

@@ -83,7 +83,7 @@ def _evaluated(run, group, args, plots, trajectory, video, video_episodes):
 
 
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
-             trajectory=None, video=None, video_episodes=1) -> None:
+             trajectory=None, video=None, video_episodes=1, policy_map=None) -> None:
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
@@ -103,6 +103,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     baselines = _baselines(Path(res["run"]))
     if baselines:
         res["baselines"] = baselines
+    if policy_map is not None:
+        res["policy_map"] = _policy_map(Path(res["run"]), policy_map, seed)
     if json_out:
         _print_json(console, res)
         return
@@ -124,12 +126,26 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
     console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
-    for p in res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", []):
+    for p in (res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", [])
+              + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)
     for b in baselines:  # `aac baseline --run RUN` results, beside the run's own policy
         params = ", ".join(f"{k}={v:.4g}" for k, v in b["params"].items())
         console.print(f"beside it, heuristic {b['heuristic']} ({params}): mean {_fmt(b['mean'])} ± {_fmt_std(b['std'])} "
                       f"over {b['episodes']} episodes (seeds {b['seeds'][0]}..{b['seeds'][1]})")
+
+
+def _policy_map(run_dir: Path, feature: str, seed: int) -> str:
+    """``--policy-map``: the figure and its data into RUN/plots; returns the PNG's path."""
+    from ..plots import policy_map_plot, require_matplotlib
+    from ..policy_map import policy_map
+    require_matplotlib()
+    with shown_warnings():
+        pm = policy_map(run_dir, feature, seed=seed)
+    out = run_dir / "plots"
+    out.mkdir(exist_ok=True)
+    ckpt.atomic_write_text(out / f"policy-map-{pm['index']}.json", json.dumps(pm))
+    return str(policy_map_plot(pm, out / f"policy-map-{pm['index']}.png"))
 
 
 def _baselines(run_dir: Path) -> list[dict[str, Any]]:

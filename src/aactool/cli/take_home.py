@@ -27,11 +27,12 @@ def eval_(
     trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every decision (state, action in env units, reward, the env's info such as orders and lost sales) to this CSV file."),
     video: Optional[Path] = typer.Option(None, "--video", help="Also render episodes to MP4 files in this directory (DMC: offscreen EGL/OSMesa; needs aactool[video])."),
     video_episodes: int = typer.Option(1, "--video-episodes", help="How many of the seeded episodes --video renders."),
+    policy_map: Optional[str] = typer.Option(None, "--policy-map", help="Also draw the action against this observation feature (a name the domain gives, e.g. 'mean demand', or an index), the others at their mean over visited states: best member, ensemble, tuned heuristic -> RUN/plots/policy-map-I.png."),
 ):
     """Evaluate one member or the ensemble of a trained run."""
     from .readers import cmd_eval
     cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory,
-             video=video, video_episodes=video_episodes)
+             video=video, video_episodes=video_episodes, policy_map=policy_map)
 
 
 @app.command("sweep-k")
