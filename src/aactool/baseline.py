@@ -109,3 +109,16 @@ def evaluate_heuristic(domain: Domain, name: str, params: Mapping[str, float], e
             "seeds": [int(seed), int(seed) + int(episodes) - 1],
             **{k: v for k, v in summarize(returns).items() if k != "episodes"},
             "returns": [float(r) for r in returns]}
+
+
+def oracle(domain: Domain, env_kwargs=None, episodes: int = 100, seed: int = 12345) -> dict[str, Any]:
+    """The domain's perfect-information bound on seeds ``seed .. seed+episodes-1`` (``aac eval --json``'s format)."""
+    if domain.oracle is None:
+        raise UsageError(f"domain {domain.name!r} declares no perfect-information oracle",
+                         "use a domain that declares one (newsvendor, inventory), or Domain(oracle=...) in its plugin")
+    kwargs = {**domain.env_kwargs, **dict(env_kwargs or {})}
+    returns = np.asarray([domain.oracle(kwargs, int(seed) + e) for e in range(int(episodes))])
+    return {"domain": domain.name, "policy": "oracle (perfect information)", "env_kwargs": dict(env_kwargs or {}),
+            "episodes": int(episodes), "seeds": [int(seed), int(seed) + int(episodes) - 1],
+            **{k: v for k, v in summarize(returns).items() if k != "episodes"},
+            "returns": [float(r) for r in returns]}

@@ -75,6 +75,9 @@ class Domain:
     version: str | None = None
     heuristics: dict[str, Heuristic] = field(default_factory=dict)
     """Policy families to compare against (``aac baseline --heuristic NAME``)."""
+    oracle: Callable[[dict[str, Any], int], float] | None = None
+    """``oracle(env_kwargs, seed)``: the episode's perfect-information return (its demand known
+    in advance), a bound for ``aac baseline --oracle``."""
     features: dict[str, int] = field(default_factory=dict)
     """Names of raw observation features (name -> index), for ``aac eval --policy-map NAME``
     and the report's policy map (its first entry)."""

@@ -130,3 +130,23 @@ def test_the_lot_sizing_template_declares_s_S_and_it_tunes():
     got = evaluate_heuristic(dom, "(s,S)", tuned["params"], episodes=5)
     never = evaluate_heuristic(dom, "(s,S)", {"s": 0.0, "S": 0.0}, episodes=5)
     assert got["mean"] > never["mean"]
+
+
+def test_the_perfect_information_bounds_are_achievable_and_above_every_policy():
+    try:
+        resolve("inventory")
+    except DomainError:
+        pytest.skip("aac-orgym is not installed")
+    from aac_orgym.inventory_env import InvManagementEnv
+    from aac_orgym.oracle import inventory_plan
+    for seed in (1, 2):  # the LP's plan, placed as orders in the env, earns exactly the LP's value
+        value, plan = inventory_plan({}, seed)
+        env = InvManagementEnv()
+        env.reset(seed=seed)
+        earned = sum(env.step(np.round(row).astype(np.float32))[1] for row in plan)
+        assert earned == pytest.approx(value, abs=1e-6)
+    for name, params in (("inventory", {"S1": 95.0, "S2": 169.0, "S3": 84.0}), ("newsvendor", {"z": -2.0})):
+        dom = resolve(name)
+        bound = np.asarray(__import__("aactool.baseline", fromlist=["oracle"]).oracle(dom, episodes=8)["returns"])
+        policy = np.asarray(evaluate_heuristic(dom, "base-stock", params, episodes=8)["returns"])
+        assert (bound >= policy - 1e-6).all() and (bound > policy).any(), (name, bound, policy)

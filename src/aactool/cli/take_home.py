@@ -84,7 +84,8 @@ def report(
 
 @app.command()
 def baseline(
-    heuristic: str = typer.Option(..., "--heuristic", help="The domain's heuristic family to tune (e.g. base-stock)."),
+    heuristic: Optional[str] = typer.Option(None, "--heuristic", help="The domain's heuristic family to tune (e.g. base-stock)."),
+    oracle_: bool = typer.Option(False, "--oracle", help="Instead: the domain's perfect-information bound (demand known in advance) on the evaluation seeds."),
     domain: Optional[str] = typer.Option(None, "--domain", "-d", help="Domain name (or take it from --run)."),
     run: Optional[Path] = typer.Option(None, "--run", help="A run directory: its domain and env kwargs, and the "
                                        "result is written into it (RUN/baseline-NAME.json) for `aac eval` to show."),
@@ -112,7 +113,12 @@ def baseline(
         domain, kwargs = cfg["domain"], {**(cfg.get("env_kwargs") or {}), **kwargs}
     if domain is None:
         raise UsageError("aac baseline needs --domain NAME or --run RUN", "e.g. --domain newsvendor")
+    if (heuristic is None) == (not oracle_):
+        raise UsageError("aac baseline needs exactly one of --heuristic NAME and --oracle", "e.g. --heuristic base-stock")
     dom = resolve(domain)
+    if oracle_:
+        _write_oracle(dom, kwargs, episodes, seed, out, run, json_out)
+        return
     heuristic_of(dom, heuristic)  # a bad name fails before any work
     tuned = tune(dom, heuristic, kwargs, trials=trials, tune_episodes=tune_episodes, seed=0)
     res = {**evaluate_heuristic(dom, heuristic, tuned["params"], kwargs, episodes, seed), "tuning": tuned}
@@ -128,3 +134,21 @@ def baseline(
                   f"x {tuned['tune_episodes']} common episodes ({tuned['seconds']:.1f} s): {params}")
     console.print(f"on {episodes} fresh episodes (seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} "
                   f"± {res['std']:.3g}, min {res['min']:.5g}, max {res['max']:.5g}, IQM {res['iqm']:.5g} -> {path}")
+
+
+def _write_oracle(dom, kwargs, episodes: int, seed: int, out, run, json_out: bool) -> None:
+    import json
+
+    from .. import checkpoint as ckpt
+    from ..baseline import oracle
+    res = oracle(dom, kwargs, episodes, seed)
+    path = out or ((ckpt.resolve_run(run) / "oracle.json") if run is not None
+                   else Path("baselines") / f"{ckpt.slug(dom.name)}-oracle.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ckpt.atomic_write_text(path, json.dumps(res, indent=1))
+    if json_out:
+        console.file.write(json.dumps(res, indent=2) + "\n")
+        return
+    console.print(f"[bold]aac baseline --oracle[/]: {dom.name} with its demand known in advance, {episodes} episodes "
+                  f"(seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} ± {res['std']:.3g}, "
+                  f"min {res['min']:.5g}, max {res['max']:.5g} -> {path}")

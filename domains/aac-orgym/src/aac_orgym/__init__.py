@@ -19,6 +19,7 @@ from aactool.domains import Domain, DomainDefaults, Heuristic
 
 from .inventory_env import InvManagementEnv
 from .newsvendor_env import NewsvendorEnv
+from .oracle import inventory_oracle, newsvendor_oracle
 
 __version__ = "0.1.0"
 
@@ -59,6 +60,7 @@ newsvendor = Domain(
     defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
     heuristics={"base-stock": Heuristic(newsvendor_base_stock, {"z": (-4.0, 4.0)},
                                         "order mu + z·sqrt(mu) each period (stock expires each period)")},
+    oracle=newsvendor_oracle,
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
 
@@ -70,6 +72,7 @@ inventory = Domain(
     defaults=OR_DEFAULTS,
     heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
                                         "per-echelon order-up-to S_i on the stage's inventory position")},
+    oracle=inventory_oracle,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
 
