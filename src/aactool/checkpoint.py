@@ -517,6 +517,24 @@ def _population_of_checkpoint(path: Path) -> dict[str, Any]:
             "source": CHECKPOINT, **({"eval_k": eval_k} if eval_k else {})}
 
 
+def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) -> dict[str, Any]:
+    """A warm start's source (``--init-from RUN``): its checkpoint's learner state and hparams,
+    after checking that its members fit this run (a clear error otherwise, before any work)."""
+    src = resolve_run(run)
+    read_run_json(src)
+    st = load_state(src / CHECKPOINT, "checkpoint", mmap=True)
+    for key, mine in (("obs_dim", obs_dim), ("act_dim", act_dim), ("population", population)):
+        if st.get(key) != mine:
+            what = "observation" if key == "obs_dim" else "action" if key == "act_dim" else "population"
+            raise RunDirError(f"--init-from {src}: its {what} size is {st.get(key)}, this run's is {mine}",
+                              "start from a run of the same domain shape" if key != "population" else
+                              f"use --population {st.get(key)} (a warm start keeps every member)")
+    state = st.get("state") or {}
+    return {"run": str(src), "learner": {k: v for k, v in st["learner"].items()},
+            "hparams": [dict(h) for h in state.get("hparams", [])], "epoch": int(state.get("epoch", 0)),
+            "steps": int(state.get("steps", 0)), "mid_epoch": bool(state.get("epoch_step"))}
+
+
 def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:
     """The seed runs of a ``--seeds N`` group directory, or None for an ordinary run."""
     path = resolve_run(run, runs_root)

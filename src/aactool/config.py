@@ -166,6 +166,9 @@ class RunConfig(LearnerConfig):
     seed: int = 0
     checkpoint_every: int = 1
     """Epochs between checkpoints."""
+    init_from: str | None = None
+    """Warm start: a run directory whose last population (weights, Adam moments, alpha and
+    hparams, from its checkpoint) this run starts from, with a fresh buffer and fresh epochs."""
     time_budget: str | None = None
     """Train for this much wall time instead of total_steps, e.g. 90m, 2h, 5400s: after each
     epoch the trainer fits the number of epochs to the time left, ending at an epoch boundary."""

@@ -51,6 +51,8 @@ class Members(Protocol):
     def nonfinite(self) -> np.ndarray: ...
     def tensors(self) -> dict[str, torch.Tensor]:
         """``actor``, ``critic``, ``log_alpha`` of every member, on the CPU (for final.pt)."""
+    def load_learner(self, learner: dict) -> None:
+        """Every member's learner state (a warm start), in member order."""
     def state(self, with_buffer: bool = True) -> dict[str, Any]: ...
     def load(self, learner: dict, buffer: dict, streams: dict, envs: torch.Tensor | None,
              ks: Sequence[int]) -> None: ...
@@ -122,6 +124,9 @@ class LocalMembers:
 
     def nonfinite(self) -> np.ndarray:
         return self.learner.nonfinite_members()
+
+    def load_learner(self, learner: dict) -> None:
+        self.learner.load_state_dict(learner)
 
     def tensors(self) -> dict[str, torch.Tensor]:
         L = self.learner

@@ -112,6 +112,9 @@ class Shard:
     def load_member_state(self, rows: Sequence[int], state: dict[str, torch.Tensor]) -> None:
         self.learner.load_member_state(list(rows), state)
 
+    def load_learner(self, learner: dict) -> None:
+        self.members.load_learner(learner)
+
     def copy_local(self, dst: Sequence[int], src: Sequence[int]) -> None:
         self.learner.copy_member(list(dst), list(src))
 
@@ -306,6 +309,9 @@ class RayMembers:
 
     def tensors(self) -> dict[str, torch.Tensor]:
         return {k: torch.cat(self.fleet.all("tensor", k)) for k in ("actor", "critic", "log_alpha")}
+
+    def load_learner(self, learner: dict) -> None:
+        self.fleet.all("load_learner", per_shard=lambda s, lo, hi: (_rows(learner, lo, hi),))
 
     # -- checkpoints in the single-process format ------------------------------------------
     def state(self, with_buffer: bool = True) -> dict[str, Any]:

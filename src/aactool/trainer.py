@@ -161,12 +161,26 @@ class Trainer:
                 self._set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
             self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, self.state.steps)
         else:
+            if self.cfg.init_from:
+                self._start_from(self.cfg.init_from)
             self.cb.on_start(self.run_dir, self.cfg.to_dict(), False, 0)
             t0 = time.monotonic()
             self.warmup()
             self.state.warmup_seconds = time.monotonic() - t0
             self.save_checkpoint()  # epoch-0 boundary: an interrupt in epoch 1 resumes exactly
         self._epoch_start = time.monotonic() - self.state.epoch_seconds
+
+    def _start_from(self, run: str) -> None:
+        """A warm start: the source run's members (weights, Adam moments, alpha) and hparams;
+        the buffer and the epochs are this run's own. The lineage goes into run.json."""
+        src = ckpt.init_source(run, self.obs_dim, self.act_dim, self.M)
+        self.members.load_learner(src["learner"])
+        if src["hparams"]:
+            k_hi = int(self.space["k"].max)
+            self.state.hparams = [{**h, "k": min(int(h["k"]), k_hi)} for h in src["hparams"]]
+        ckpt.write_run_json(self.run_dir, init_from={k: src[k] for k in ("run", "epoch", "steps", "mid_epoch")})
+        self._message(f"warm start from {src['run']}: its population after {src['steps']:,} steps (epoch "
+                      f"{src['epoch']}{', mid-epoch' if src['mid_epoch'] else ''}); fresh buffer and epochs")
 
     def steps_in_epoch(self) -> int:
         return min(self.cfg.epoch_steps, self.total_train_steps - self.state.epoch * self.cfg.epoch_steps)

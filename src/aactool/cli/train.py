@@ -39,6 +39,7 @@ def train(
     ray: Optional[str] = typer.Option(None, "--ray", help="Run the seeds as Ray Tune trials (or, with --shards, the population's shards as Ray actors): 'local' starts Ray here, 'auto' or HOST:PORT joins a cluster (needs aactool[ray])."),
     shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
     threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
+    init_from: Optional[Path] = typer.Option(None, "--init-from", help=field_help("init_from")),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -58,7 +59,7 @@ def train(
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, time_budget, threads)) or set_ or env_kwargs
+                                        k_schedule, run_dir, runs_root, time_budget, threads, init_from)) or set_ or env_kwargs
                 or seeds != 1 or (ray is not None and shards is None)):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
                              "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
@@ -72,6 +73,7 @@ def train(
         ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
         ("precision", precision), ("threads", threads), ("run_dir", str(run_dir) if run_dir else None),
+        ("init_from", str(ckpt.resolve_run(init_from)) if init_from else None),
         ("runs_root", str(runs_root) if runs_root else None),
         ("env_kwargs", env_kwargs_of(env_kwargs) if env_kwargs else None),
         ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
@@ -104,7 +106,12 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
     cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
     from ..envs import make_wrapped
-    make_wrapped(dom, cfg.env_kwargs, cfg.k_max).close()
+    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max)
+    env.close()
+    if cfg.init_from:  # a source whose members do not fit fails before a run directory exists
+        learned = int(cfg.k_schedule == "learned")
+        ckpt.init_source(cfg.init_from, env.observation_space.shape[0], env.action_space.shape[0] + learned,
+                         cfg.population)
     if ray is not None:
         _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
         return
