@@ -10,7 +10,9 @@ ones, and reported in the format of ``aac eval --json``.
 """
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -122,3 +124,21 @@ def oracle(domain: Domain, env_kwargs=None, episodes: int = 100, seed: int = 123
             "episodes": int(episodes), "seeds": [int(seed), int(seed) + int(episodes) - 1],
             **{k: v for k, v in summarize(returns).items() if k != "episodes"},
             "returns": [float(r) for r in returns]}
+
+
+def saved_baselines(run_dir: Path) -> list[dict[str, Any]]:
+    """What ``aac baseline --run RUN`` wrote into a run (tuned heuristics, the oracle), each with
+    a ``label`` for the readers to show beside the run's own policy."""
+    out = []
+    for path in sorted(Path(run_dir).glob("baseline-*.json")) + sorted(Path(run_dir).glob("oracle.json")):
+        try:
+            b = json.loads(path.read_text())
+            if "heuristic" in b:
+                params = ", ".join(f"{k}={v:.4g}" for k, v in b["params"].items())
+                label, extra = f"heuristic {b['heuristic']} ({params})", {"heuristic": b["heuristic"], "params": b["params"]}
+            else:
+                label, extra = "perfect-information bound", {}
+            out.append({"label": label, **extra, **{k: b[k] for k in ("mean", "std", "episodes", "seeds")}})
+        except (ValueError, KeyError, TypeError):
+            continue  # not one of ours: left alone
+    return out

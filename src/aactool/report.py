@@ -82,8 +82,10 @@ def _evaluation_section(pop, episodes: int, seed: int, sweep: dict | None) -> st
         for kwargs in ({"member": "best"}, {"member": None, "ensemble": True}):
             r = evaluate(pop=pop, episodes=episodes, seed=seed, **kwargs)
             found.append(({"name": "ensemble" if kwargs.get("ensemble") else "best", "label": r["label"]}, r))
+    from .baseline import saved_baselines
     rows = [[f"{p['name']}: {p['label']}", r["k"], r["mean"], r["std"], r["min"], r["max"], r["episodes"]]
             for p, r in found]
+    rows += [[b["label"], "-", b["mean"], b["std"], "-", "-", b["episodes"]] for b in saved_baselines(pop.path)]
     return ("<h2>Evaluation</h2><p>Deterministic policies at their tuned k, on seeds "
             f"{seed}..{seed + episodes - 1} (env units).</p>"
             + _table(["policy", "k", "mean", "std", "min", "max", "episodes"], rows))

@@ -115,8 +115,14 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
         r = _aac(["eval", str(run.path), "--episodes", "1", "--policy-map", bad], tmp_path)
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
+    r = _aac(["baseline", "--run", str(run.path), "--oracle", "--episodes", "3"], tmp_path)
+    assert r.returncode == 0 and (run.path / "oracle.json").exists(), r.stderr
+    r = _aac(["sweep-k", str(run.path), "--k-range", "1-2", "--episodes", "1"], tmp_path)
+    assert r.returncode == 0 and "beside it, heuristic base-stock" in r.stdout and "perfect-information" in r.stdout
     r = _aac(["report", str(run.path), "--episodes", "1", "--out", str(tmp_path / "r.html")], tmp_path)
-    assert r.returncode == 0 and "What the policy does" in (tmp_path / "r.html").read_text()
+    page = (tmp_path / "r.html").read_text()
+    assert r.returncode == 0 and "What the policy does" in page
+    assert "heuristic base-stock (z=" in page and "perfect-information bound" in page
 
 
 def test_the_lot_sizing_template_declares_s_S_and_it_tunes():

@@ -100,7 +100,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         return
     if vid is not None:
         res["videos"] = vid["videos"]
-    baselines = _baselines(Path(res["run"]))
+    from ..baseline import saved_baselines
+    baselines = saved_baselines(Path(res["run"]))
     if baselines:
         res["baselines"] = baselines
     if policy_map is not None:
@@ -129,9 +130,13 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     for p in (res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", [])
               + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)
-    for b in baselines:  # `aac baseline --run RUN` results, beside the run's own policy
-        params = ", ".join(f"{k}={v:.4g}" for k, v in b["params"].items())
-        console.print(f"beside it, heuristic {b['heuristic']} ({params}): mean {_fmt(b['mean'])} ± {_fmt_std(b['std'])} "
+    _print_baselines(console, baselines)
+
+
+def _print_baselines(console, baselines) -> None:
+    """`aac baseline --run RUN` results (tuned heuristics, the oracle), beside the run's own policy."""
+    for b in baselines:
+        console.print(f"beside it, {b['label']}: mean {_fmt(b['mean'])} ± {_fmt_std(b['std'])} "
                       f"over {b['episodes']} episodes (seeds {b['seeds'][0]}..{b['seeds'][1]})")
 
 
@@ -146,18 +151,6 @@ def _policy_map(run_dir: Path, feature: str, seed: int) -> str:
     out.mkdir(exist_ok=True)
     ckpt.atomic_write_text(out / f"policy-map-{pm['index']}.json", json.dumps(pm))
     return str(policy_map_plot(pm, out / f"policy-map-{pm['index']}.png"))
-
-
-def _baselines(run_dir: Path) -> list[dict[str, Any]]:
-    """The tuned heuristics written into the run by ``aac baseline --run RUN``."""
-    out = []
-    for path in sorted(run_dir.glob("baseline-*.json")):
-        try:
-            b = json.loads(path.read_text())
-            out.append({k: b[k] for k in ("heuristic", "params", "mean", "std", "episodes", "seeds")})
-        except (ValueError, KeyError):
-            continue  # not one of ours: left alone
-    return out
 
 
 def _print_seed_group(console, res) -> None:
@@ -197,6 +190,8 @@ def cmd_sweep_k(run, k_range, episodes, members, top, seed, json_out, console) -
                   f"in {res['seconds']:.1f}s")
     for f in files:
         console.print(f"wrote {f}", soft_wrap=True)
+    from ..baseline import saved_baselines
+    _print_baselines(console, saved_baselines(run_dir))
 
 
 def _print_sweep(console, res: dict[str, Any]) -> None:
