@@ -75,7 +75,9 @@ def test_orgym_base_stock_through_the_cli_and_bad_input(tmp_path):
     assert -4 <= res["params"]["z"] <= 4
     for args, text in ((["--domain", "newsvendor", "--heuristic", "nope"], "has no heuristic 'nope'"),
                        (["--domain", "gym:Pendulum-v1", "--heuristic", "x"], "declares no heuristics"),
-                       (["--heuristic", "base-stock"], "needs --domain NAME or --run RUN")):
+                       (["--heuristic", "base-stock"], "needs --domain NAME or --run RUN"),
+                       (["--domain", "gym:Pendulum-v1", "--oracle"], "declares no perfect-information oracle"),
+                       (["--domain", "newsvendor", "--oracle", "--heuristic", "base-stock"], "exactly one of")):
         r = _aac(["baseline", *args, "--out", "bad.json"], tmp_path)
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
