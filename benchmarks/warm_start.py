@@ -14,6 +14,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import aactool
 from aactool import checkpoint as ckpt
 from aactool.config import parse_assignments
@@ -29,16 +31,21 @@ def main() -> int:
     ap.add_argument("--epoch-steps", type=int, default=100)
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--source", default=None, help="an existing run to start from (default: train one first)")
+    ap.add_argument("--full-ranges", action="store_true", help="the paper's search ranges (default c<=8, a<=4)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     base = {"domain": "newsvendor", "population": args.population, "epoch_steps": args.epoch_steps,
             "total_steps": args.population * args.epoch_steps * args.epochs, "warmup_steps": 2000,
-            "search_space": {"c": {"max": 8}, "a": {"max": 4}}, "seed": args.seed, "device": "cpu",
+            "search_space": {} if args.full_ranges else {"c": {"max": 8}, "a": {"max": 4}}, "seed": args.seed,
+            "device": "cpu",
             "precision": "bf16"}
     change = parse_assignments([args.change], "--change")
-    runs = {}
+    runs = {"source": Path(args.source)} if args.source else {}
     for name, over in (("source", {}), ("warm", {"env_kwargs": change}), ("scratch", {"env_kwargs": change})):
+        if name in runs:
+            continue
         path = out / "runs" / name
         if not (path / ckpt.FINAL).exists() or json.loads((path / ckpt.RUN_JSON).read_text()).get("status") != "finished":
             import shutil
@@ -47,14 +54,22 @@ def main() -> int:
             print(f"training {name} ...", flush=True)
             aactool.train(cfg)
         runs[name] = path
-    results = {"args": vars(args), "runs": {}}
+    source = json.loads((runs["warm"] / ckpt.RUN_JSON).read_text())["init_from"]  # what the warm run started from
+    results = {"args": vars(args), "source": source, "runs": {}}
+    returns = {}
     for name in ("warm", "scratch"):
         m = ckpt.read_metrics(runs[name])
         best = evaluate(runs[name], member="best", episodes=args.episodes, seed=12345)
         ens = evaluate(runs[name], ensemble=True, episodes=args.episodes, seed=12345)
+        returns[name] = {"best": np.array(best["returns"]), "ensemble": np.array(ens["returns"])}
         results["runs"][name] = {"fitness_best_per_epoch": [r["fitness/best"] for r in m],
                                  "best": {k: best[k] for k in ("mean", "std", "episodes")},
                                  "ensemble": {k: ens[k] for k in ("mean", "std", "episodes")}}
+    results["paired"] = {}  # the same episode seeds for both: the difference per episode
+    for kind in ("best", "ensemble"):
+        d = returns["warm"][kind] - returns["scratch"][kind]
+        results["paired"][kind] = {"paired_mean_diff": float(d.mean()), "paired_se": float(d.std(ddof=1) / np.sqrt(len(d))),
+                                   "warm_better_episodes": int((d > 0).sum()), "ties": int((d == 0).sum())}
     (out / "results.json").write_text(json.dumps(results, indent=1))
     lines = [f"| run ({args.change}, {args.epochs} epochs x {args.epoch_steps} steps, population {args.population}) "
              f"| best fitness per epoch | best member, {args.episodes} fresh episodes | ensemble |", "| --- | --- | --- | --- |"]
@@ -62,6 +77,9 @@ def main() -> int:
         per = ", ".join(f"{v:.4g}" for v in r["fitness_best_per_epoch"])
         lines.append(f"| {name} | {per} | {r['best']['mean']:.4g} ± {r['best']['std']:.3g} | "
                      f"{r['ensemble']['mean']:.4g} ± {r['ensemble']['std']:.3g} |")
+    for kind, p in results["paired"].items():
+        lines.append(f"\nwarm - scratch, {kind}, paired over the same episodes: {p['paired_mean_diff']:.4g} "
+                     f"± {p['paired_se']:.3g} (standard error)")
     (out / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
