@@ -299,20 +299,9 @@ class Population:
         self._actor_lp.copy_(self.actor)
         self._critic_lp.copy_(self.critic)
 
-    def _member_tensors(self) -> list[torch.Tensor]:
-        """Every tensor with a leading member axis that outlives a training step."""
-        return [t for name, t in self._slotted().items() if name not in ("actor_lp", "critic_lp", "anchor")]
-
     def _slotted(self) -> dict[str, torch.Tensor]:
         """The tensors a step reorders (member axis first), by name: state, working copies, anchor."""
-        out = {"actor": self.actor, "critic": self.critic, "log_alpha": self.log_alpha, "gamma": self.gamma,
-               "target_entropy": self.target_entropy, "critic_updates": self.critic_updates}
-        if self.target is not None:
-            out["target"] = self.target
-        for name, opt in (("actor_opt", self.actor_opt), ("critic_opt", self.critic_opt),
-                          ("alpha_opt", self.alpha_opt)):
-            for k, v in opt.state().items():
-                out[f"{name}.{k}"] = v
+        out = self._state_tensors()
         for name, t in (("actor_lp", self._actor_lp), ("critic_lp", self._critic_lp), ("anchor", self.anchor)):
             if t is not None:
                 out[name] = t
