@@ -206,6 +206,28 @@ class TrainerState:
     """With a time budget: the epoch count fitted to it (updated after every epoch)."""
 
 
+class MetricSums:
+    """The epoch's per-member sums of the learner's metrics, added where the learner keeps them
+    (its device: no read-back per step) and read into the saved state (:attr:`TrainerState.
+    metric_sums`, which a mid-epoch resume starts from) only at an epoch's end or a checkpoint."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, torch.Tensor] = {}
+
+    def add(self, metrics: dict[str, Any], saved: dict[str, list[float]]) -> None:
+        for key, v in metrics.items():
+            v = torch.as_tensor(v).detach().double()
+            acc = self.sums.get(key)
+            if acc is None:
+                acc = self.sums[key] = (torch.zeros_like(v) if key not in saved else
+                                        torch.tensor(saved[key], dtype=torch.float64, device=v.device))
+            acc.add_(v)
+
+    def read_into(self, saved: dict[str, list[float]]) -> None:
+        for key, acc in self.sums.items():
+            saved[key] = acc.tolist()
+
+
 def trainer_state(t, learner: dict, buffer: dict, streams: dict, envs) -> dict[str, Any]:
     """Everything a resumed run needs: the loop's state of ``t`` (a
     :class:`~aactool.trainer.Trainer`) and its members' (``envs`` None: not picklable)."""
@@ -244,6 +266,20 @@ def load_trainer(t, st: dict[str, Any]) -> None:
     t.rng.bit_generator.state = st["rng"]
     # no env state (an unpicklable env, or a 0.1 checkpoint): the episodes restart, seeded
     t.members.load(st["learner"], st["buffer"], st["streams"], st.get("envs"), [int(h["k"]) for h in t.state.hparams])
+
+
+def warm_start(t, run: str) -> str:
+    """``--init-from RUN``: the source run's members (weights, Adam moments, alpha) and hparams
+    into a fresh trainer ``t``; the buffer and the epochs are its own. The lineage goes into
+    run.json; returns the line that says what was taken."""
+    src = init_source(run, t.obs_dim, t.act_dim, t.M)
+    t.members.load_learner(src["learner"])
+    if src["hparams"]:
+        k_hi = int(t.space["k"].max)
+        t.state.hparams = [{**h, "k": min(int(h["k"]), k_hi)} for h in src["hparams"]]
+    write_run_json(t.run_dir, init_from={k: src[k] for k in ("run", "epoch", "steps", "mid_epoch")})
+    return (f"warm start from {src['run']}: its population after {src['steps']:,} steps (epoch {src['epoch']}"
+            f"{', mid-epoch' if src['mid_epoch'] else ''}); fresh buffer and epochs")
 
 
 def save_final(t, epoch: int) -> None:

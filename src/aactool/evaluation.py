@@ -162,6 +162,19 @@ MAX_ENVS = 4096
 """Most envs alive at once in one evaluation; bigger sweeps run in chunks of groups."""
 
 
+def member_fitness(members, own_k: Sequence[int], k_max: int, episodes: int, rng: np.random.Generator,
+                   common: bool, all_k: bool):
+    """Every member's fitness (a :class:`~aactool.members.Members`): the mean return (env
+    units) over ``episodes`` at its own k, or with ``all_k`` (k-SAC's ``eval_all_k``) at every
+    k in 1..k_max, the best k's mean counting. Returns (fitness, each member's best k, the
+    returns' statistics per k); the last two None without ``all_k``."""
+    M, ks_all = len(own_k), list(range(1, k_max + 1))
+    ks = ks_all * M if all_k else [int(k) for k in own_k]
+    seeds = episode_seeds(rng, len(ks), episodes, common=common)
+    returns = members.episode_returns(ks, seeds, np.repeat(np.arange(M), len(ks_all)) if all_k else None)
+    return best_k_fitness(returns, M, ks_all) if all_k else (returns.mean(axis=1), None, None)
+
+
 def _refuse_learned_k(pop: TrainedPopulation, what: str) -> None:
     if pop.learned_k:
         raise UsageError(f"run {pop.path} learned its persistence as an action (k_schedule: learned): the policy "

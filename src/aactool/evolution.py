@@ -73,3 +73,14 @@ def selection_pairs(fitness, fraction: float, rng: np.random.Generator) -> list[
         if int(i) not in replaced and int(i) not in elite:
             pairs.append((int(i), int(elite[int(rng.integers(len(elite)))])))
     return pairs
+
+
+def inherit(state, pairs: list[tuple[int, int]], space: Mapping[str, HParamRange], rng: np.random.Generator,
+            fixed: Mapping[str, float] | None = None) -> None:
+    """After selection copied member ``src`` onto ``dst`` for each pair: ``dst`` takes ``src``'s
+    lineage and a perturbed copy of its hparams, and is healthy again (a
+    :class:`~aactool.checkpoint.TrainerState`'s ``hparams``, ``lineage``, ``diverged``)."""
+    for d, s in pairs:
+        state.hparams[d] = perturb_hparams(state.hparams[s], space, rng, fixed)
+        state.lineage[d] = state.lineage[s]
+        state.diverged[d] = False

@@ -26,6 +26,20 @@ def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
     return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
 
 
+def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:
+    """Algorithm 1's warm-up (:func:`~aactool.schedules.warmup_phases`): each phase's
+    transitions of uniform actions at its ks, ``M`` at a time; the raw simulator steps."""
+    if phases:
+        members.set_k(phases[0][0])
+    members.reset_all()
+    raw = 0
+    for ks, count in phases:
+        members.set_k(ks)
+        for done in range(0, count, members.M):
+            raw += members.warmup_step(ks, min(members.M, count - done))
+    return raw
+
+
 class Members(Protocol):
     """What Algorithm 1 does with the members, wherever they are held. Members are addressed by
     their global index 0..M-1; every per-member value is in member order."""

@@ -63,6 +63,38 @@ class TimeBudget:
         return epochs_within_budget(done, spent, per_epoch, self.seconds), per_epoch, max(0.0, self.seconds - spent)
 
 
+class Horizon:
+    """How long the run is, in epochs and training steps (a training step adds ``members``
+    steps): fixed by ``total_steps``, or under a time budget (``budget``, its text for
+    messages) fitted after every epoch to the run's wall ``clock``, open-ended until the first
+    fit. ``epochs``, ``train_steps`` and ``total_steps`` are the current plan."""
+
+    def __init__(self, total_steps: int, epoch_steps: int, members: int, budget: str | None, seconds: float | None):
+        self.epoch_steps, self.members, self.budget = epoch_steps, members, budget
+        self.clock = TimeBudget(seconds)
+        self._fixed_steps = max(1, total_steps // members)
+        self.set_epochs(10**6 if budget else max(1, math.ceil(self._fixed_steps / epoch_steps)))
+
+    def set_epochs(self, epochs: int) -> None:
+        self.epochs = epochs
+        self.train_steps = epochs * self.epoch_steps if self.budget else self._fixed_steps
+        self.total_steps = self.train_steps * self.members
+
+    def steps_in(self, epoch: int) -> int:
+        """Training steps of epoch ``epoch`` (0-based; the last one may be short)."""
+        return min(self.epoch_steps, self.train_steps - epoch * self.epoch_steps)
+
+    def fit(self, done: int, warmup_seconds: float, before: int | None) -> str | None:
+        """After ``done`` epochs under a budget: fit the epoch count (when the next epoch would
+        overrun, this one is the last); a line saying so when it differs from ``before``."""
+        epochs, per_epoch, left = self.clock.fit(done, warmup_seconds)
+        self.set_epochs(epochs)
+        if epochs == before:
+            return None
+        return (f"time budget {self.budget}: {per_epoch:.0f} s per epoch, {left / 60:.1f} min left -> {epochs} "
+                f"epochs in all ({self.total_steps} steps)")
+
+
 def warmup_phases(total: int, k_max: int, members: int, own_k: list[int] | None) -> list[tuple[list[int], int]]:
     """Algorithm 1's warm-up as (each member's k, transitions) phases: ``total`` transitions
     split evenly over k = 1..k_max, or, for a run whose members never change k (``own_k``

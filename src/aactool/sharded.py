@@ -53,58 +53,28 @@ def _slices(M: int, S: int) -> list[tuple[int, int]]:
     return out
 
 
-class Shard:
-    """Members ``lo..hi-1`` of one run (a :class:`~aactool.members.LocalMembers`) as a Ray
-    actor: what the driver calls on them, by name."""
+class Shard(LocalMembers):
+    """Members ``lo..hi-1`` of one run as a Ray actor: a :class:`~aactool.members.LocalMembers`
+    in the actor's process, plus what the driver needs of a replica it feeds (the transitions
+    come from the driver, so every replica appends the same ones) and of member state that
+    crosses shards."""
 
     def __init__(self, cfg_dict: dict[str, Any], lo: int, hi: int, device: str, threads: int):
         from .domains import resolve
 
         torch.set_num_threads(max(1, threads))
         cfg = RunConfig(**{**cfg_dict, "device": device})
-        self.lo = lo
-        self.members = m = LocalMembers(cfg, resolve(cfg.domain), lo, hi)
-        self.collector, self.learner, self.buffer = m.collector, m.learner, m.buffer  # the shard's own, in its process
+        super().__init__(cfg, resolve(cfg.domain), lo, hi)
 
     def info(self) -> dict[str, Any]:
-        return {"pid": os.getpid(), "obs_dim": self.members.obs_dim, "act_dim": self.members.act_dim}
-
-    # -- collection ----------------------------------------------------------------------
-    def set_k(self, ks: Sequence[int]) -> None:
-        self.collector.set_k(ks)
-
-    def reset_k_stats(self) -> None:
-        self.collector.reset_k_stats()
-
-    def k_chosen_mean(self) -> list[float | None]:
-        return self.collector.k_chosen_mean()
-
-    def reset_all(self) -> None:
-        self.members.reset_all()
-
-    def warmup_step(self, ks: Sequence[int], acting: int):
-        return self.members.warmup_actions(ks, acting)
-
-    def collect(self, where: str):
-        return self.members.act(where)
+        return {"pid": os.getpid(), "obs_dim": self.obs_dim, "act_dim": self.act_dim}
 
     def add(self, transitions) -> None:
         self.buffer.add(*transitions)
 
-    # -- learning ------------------------------------------------------------------------
-    def set_hparams(self, gamma: Sequence[float], target_entropy: Sequence[float]) -> None:
-        self.learner.set_hparams(gamma, target_entropy)
-
     def add_and_learn(self, transitions, c: Sequence[int], a: Sequence[int], beta: float | None, step: int):
         self.buffer.add(*transitions)
-        return {k: v.detach().double().cpu().numpy() for k, v in self.members.learn(c, a, beta, step).items()}
-
-    # -- evaluation and member state -----------------------------------------------------
-    def episode_returns(self, ks: Sequence[int], seeds: np.ndarray, members: Sequence[int] | None) -> np.ndarray:
-        return self.members.episode_returns(ks, seeds, members)
-
-    def nonfinite(self) -> np.ndarray:
-        return self.learner.nonfinite_members()
+        return {k: v.detach().double().cpu().numpy() for k, v in self.learn(c, a, beta, step).items()}
 
     def member_state(self, rows: Sequence[int]) -> dict[str, torch.Tensor]:
         return self.learner.member_state(list(rows))
@@ -112,25 +82,9 @@ class Shard:
     def load_member_state(self, rows: Sequence[int], state: dict[str, torch.Tensor]) -> None:
         self.learner.load_member_state(list(rows), state)
 
-    def load_learner(self, learner: dict) -> None:
-        self.members.load_learner(learner)
-
-    def copy_local(self, dst: Sequence[int], src: Sequence[int]) -> None:
-        self.learner.copy_member(list(dst), list(src))
-
     def tensor(self, name: str) -> torch.Tensor:
         """The learner's ``actor``, ``critic`` or ``log_alpha`` rows (for final.pt)."""
         return getattr(self.learner, name).detach().cpu()
-
-    # -- checkpoint ----------------------------------------------------------------------
-    def state(self, with_buffer: bool) -> dict[str, Any]:
-        return self.members.state(with_buffer)
-
-    def load(self, learner: dict, streams: dict, buffer: dict, envs: torch.Tensor | None, ks: Sequence[int]) -> None:
-        self.members.load(learner, buffer, streams, envs, ks)
-
-    def close(self) -> None:
-        self.members.close()
 
 
 # -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
@@ -254,7 +208,7 @@ class RayMembers:
 
     def warmup_step(self, ks: Sequence[int], acting: int) -> int:
         import ray
-        parts = self.fleet.all("warmup_step", per_shard=lambda s, lo, hi: (ks[lo:hi], acting))
+        parts = self.fleet.all("warmup_actions", per_shard=lambda s, lo, hi: (ks[lo:hi], acting))
         self.fleet.all("add", ray.put(_concat([p for p, _ in parts if p is not None])))
         return sum(raw for _, raw in parts)
 
@@ -262,7 +216,7 @@ class RayMembers:
         """Every shard acts for its members; the step's transitions go to the object store once
         (every replica appends that same object before the step's learning)."""
         import ray
-        parts = self.fleet.all("collect", where)
+        parts = self.fleet.all("act", where)
         self._pending = ray.put(_concat([t for t, _, _ in parts]))
         return sum(raw for _, raw, _ in parts), np.concatenate([bad for _, _, bad in parts])
 
@@ -303,7 +257,7 @@ class RayMembers:
         self.fleet.get(list(states.values()))  # all read before any write
         refs = [actors[ds].load_member_state.remote([dj for _, dj in rows], states[(ss, ds)])
                 for (ss, ds), rows in remote.items()]
-        refs += [actors[s].copy_local.remote([dj for _, dj in rows], [sj for sj, _ in rows])
+        refs += [actors[s].copy.remote([dj for _, dj in rows], [sj for sj, _ in rows])
                  for (s, _), rows in local.items()]
         self.fleet.get(refs)
 
@@ -329,7 +283,7 @@ class RayMembers:
         ks = [int(k) for k in ks]
 
         def args(s, lo, hi):
-            return _rows(learner, lo, hi), _rows(streams, lo, hi), buffer_ref, blobs[s], ks[lo:hi]
+            return _rows(learner, lo, hi), buffer_ref, _rows(streams, lo, hi), blobs[s], ks[lo:hi]
         self.fleet.all("load", per_shard=args)
 
     def close(self) -> None:

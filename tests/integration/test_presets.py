@@ -132,8 +132,8 @@ def test_warmup_k_split_for_aac_and_own_k_for_sac():
         cfg, dom = build_config([{"domain": "gym:Pendulum-v1", "algo": algo, **TINY, "warmup_steps": 90, **over}])
         t = Trainer(cfg, dom, tempfile.mkdtemp())
         t.warmup()
-        n = t.buffer.size
+        n = t.members.buffer.size
         assert n == 90
-        ks = set(t.buffer.obs[:n, 0].tolist())
-        assert set(t.buffer.n_steps[:n].tolist()) <= expect and ks == expect, (algo, ks)
+        ks = set(t.members.buffer.obs[:n, 0].tolist())
+        assert set(t.members.buffer.n_steps[:n].tolist()) <= expect and ks == expect, (algo, ks)
         t.close()

@@ -56,7 +56,7 @@ def test_nan_member_is_replaced_and_run_continues(tmp_path):
     def on_step(p):
         if p.steps == 3 * 25:  # inside epoch 2
             with torch.no_grad():
-                holder["t"].learner.actor[1].fill_(float("nan"))
+                holder["t"].members.learner.actor[1].fill_(float("nan"))
 
     t = make(tmp_path, "faulty_envs:ok", Callbacks(on_step=on_step, on_message=messages.append),
              total_steps=3 * 60)
@@ -66,10 +66,10 @@ def test_nan_member_is_replaced_and_run_continues(tmp_path):
     assert rows[1]["diverged"] == [1] and rows[1]["fitness"][1] is None
     assert any(d["dst"] == 1 for d in rows[1]["lineage"])  # replaced by an elite copy
     assert rows[2]["diverged"] == []
-    assert torch.isfinite(t.learner.actor).all()
+    assert torch.isfinite(t.members.learner.actor).all()
     assert any("member 1 diverged" in m for m in messages)
     # the shared buffer was never poisoned
-    assert torch.isfinite(t.buffer.action[: t.buffer.size]).all()
+    assert torch.isfinite(t.members.buffer.action[: t.members.buffer.size]).all()
 
 
 def test_all_members_diverged_is_a_clear_error(tmp_path):
@@ -79,7 +79,7 @@ def test_all_members_diverged_is_a_clear_error(tmp_path):
     def on_step(p):
         if p.steps == 3 * 25:
             with torch.no_grad():
-                holder["t"].learner.actor.fill_(float("nan"))
+                holder["t"].members.learner.actor.fill_(float("nan"))
 
     t = make(tmp_path, "faulty_envs:ok", Callbacks(on_step=on_step), total_steps=3 * 60)
     holder["t"] = t

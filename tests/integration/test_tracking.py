@@ -181,7 +181,7 @@ def test_a_failing_env_close_does_not_hide_the_runs_own_error(tmp_path):
 
     def bad_close():
         raise OSError("env close failed")
-    t.collector.close = bad_close
+    t.members.collector.close = bad_close
     with pytest.raises(ZeroDivisionError):
         t.run()
     assert ended == ["failed"]  # the trackers were still closed after the failing env close

@@ -67,20 +67,20 @@ def test_resume_is_bit_for_bit(tmp_path):
     resumed = _trainer(tmp_path / "staged")  # a fresh process' view: new objects, same dir
     resumed.run(resume=True)
     assert _metrics(tmp_path / "staged") == _metrics(tmp_path / "full")
-    a, b = full.learner.state_dict(), resumed.learner.state_dict()
+    a, b = full.members.learner.state_dict(), resumed.members.learner.state_dict()
     for k in a:
         assert torch.equal(a[k], b[k]), k
-    assert full.buffer.size == resumed.buffer.size
-    assert torch.equal(full.buffer.obs[: full.buffer.size], resumed.buffer.obs[: resumed.buffer.size])
+    assert full.members.buffer.size == resumed.members.buffer.size
+    assert torch.equal(full.members.buffer.obs[: full.members.buffer.size], resumed.members.buffer.obs[: resumed.members.buffer.size])
 
 
 def _same_run(a: Trainer, b: Trainer, dir_a: Path, dir_b: Path) -> None:
     assert _metrics(dir_a) == _metrics(dir_b)
-    sa, sb = a.learner.state_dict(), b.learner.state_dict()
+    sa, sb = a.members.learner.state_dict(), b.members.learner.state_dict()
     for k in sa:
         assert torch.equal(sa[k], sb[k]), k
-    assert a.buffer.size == b.buffer.size
-    assert torch.equal(a.buffer.obs[: a.buffer.size], b.buffer.obs[: b.buffer.size])
+    assert a.members.buffer.size == b.members.buffer.size
+    assert torch.equal(a.members.buffer.obs[: a.members.buffer.size], b.members.buffer.obs[: b.members.buffer.size])
 
 
 def test_mid_epoch_checkpoint_resumes_bit_for_bit(tmp_path):
@@ -118,7 +118,7 @@ def test_episodes_run_on_across_epochs(tmp_path):
     20 decisions x k 3 = 60): member 0's episode outlives the first epochs."""
     t = _trainer(tmp_path / "r")
     t.run(stop_after_epoch=2)
-    assert _elapsed_steps(t.collector.envs[0].env) > 60
+    assert _elapsed_steps(t.members.collector.envs[0].env) > 60
 
 
 def test_unpicklable_env_falls_back_with_one_warning(tmp_path):

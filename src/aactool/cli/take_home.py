@@ -98,8 +98,6 @@ def baseline(
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ):
     """Tune a domain's heuristic policy (e.g. base-stock) by simulation and evaluate it on fresh seeds."""
-    import json
-
     from .. import checkpoint as ckpt
     from ..baseline import evaluate_heuristic, heuristic_of, tune
     from ..domains import resolve
@@ -122,33 +120,32 @@ def baseline(
     heuristic_of(dom, heuristic)  # a bad name fails before any work
     tuned = tune(dom, heuristic, kwargs, trials=trials, tune_episodes=tune_episodes, seed=0)
     res = {**evaluate_heuristic(dom, heuristic, tuned["params"], kwargs, episodes, seed), "tuning": tuned}
-    path = out or ((ckpt.resolve_run(run) / f"baseline-{heuristic}.json") if run is not None
-                   else Path("baselines") / f"{ckpt.slug(domain)}-{heuristic}.json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ckpt.atomic_write_text(path, json.dumps(res, indent=1))
-    if json_out:
-        console.file.write(json.dumps(res, indent=2) + "\n")
-        return
     params = ", ".join(f"{k}={v:.4g}" for k, v in tuned["params"].items())
-    console.print(f"[bold]aac baseline[/]: {heuristic} on {domain}, tuned by CMA-ES over {tuned['trials']} candidates "
-                  f"x {tuned['tune_episodes']} common episodes ({tuned['seconds']:.1f} s): {params}")
-    console.print(f"on {episodes} fresh episodes (seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} "
-                  f"± {res['std']:.3g}, min {res['min']:.5g}, max {res['max']:.5g}, IQM {res['iqm']:.5g} -> {path}")
+    _save_baseline(res, heuristic, dom.name, out, run, json_out,
+                   f": {heuristic} on {domain}, tuned by CMA-ES over {tuned['trials']} candidates x "
+                   f"{tuned['tune_episodes']} common episodes ({tuned['seconds']:.1f} s): {params}\non {episodes} "
+                   "fresh episodes")
 
 
 def _write_oracle(dom, kwargs, episodes: int, seed: int, out, run, json_out: bool) -> None:
+    from ..baseline import oracle
+    _save_baseline(oracle(dom, kwargs, episodes, seed), "oracle", dom.name, out, run, json_out,
+                   f" --oracle: {dom.name} with its demand known in advance, {episodes} episodes")
+
+
+def _save_baseline(res: dict, name: str, domain: str, out, run, json_out: bool, what: str) -> None:
+    """Write a baseline's result (``--out``, else beside the run, else ``baselines/``), then
+    print it: as JSON, or ``what`` and its statistics in one line."""
     import json
 
     from .. import checkpoint as ckpt
-    from ..baseline import oracle
-    res = oracle(dom, kwargs, episodes, seed)
-    path = out or ((ckpt.resolve_run(run) / "oracle.json") if run is not None
-                   else Path("baselines") / f"{ckpt.slug(dom.name)}-oracle.json")
+    path = out or ((ckpt.resolve_run(run) / f"{'' if name == 'oracle' else 'baseline-'}{name}.json")
+                   if run is not None else Path("baselines") / f"{ckpt.slug(domain)}-{name}.json")
     path.parent.mkdir(parents=True, exist_ok=True)
     ckpt.atomic_write_text(path, json.dumps(res, indent=1))
     if json_out:
         console.file.write(json.dumps(res, indent=2) + "\n")
         return
-    console.print(f"[bold]aac baseline --oracle[/]: {dom.name} with its demand known in advance, {episodes} episodes "
-                  f"(seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} ± {res['std']:.3g}, "
-                  f"min {res['min']:.5g}, max {res['max']:.5g} -> {path}")
+    console.print(f"[bold]aac baseline[/]{what} (seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} "
+                  f"± {res['std']:.3g}, min {res['min']:.5g}, max {res['max']:.5g}"
+                  f"{', IQM ' + format(res['iqm'], '.5g') if 'iqm' in res else ''} -> {path}")
