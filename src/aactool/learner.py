@@ -76,9 +76,9 @@ class PopulationLearner(SACUpdates):
         measured slower). The permutations come from the host-side plans: no device sync."""
         order = tuple(order)
         live = self._slotted()
-        for name in (live if names is None else names):
-            t = live.get(name)
-            if t is None:
+        wanted = None if names is None else set(names)
+        for name, t in live.items():
+            if wanted is not None and name not in wanted and name.split(".")[0] not in wanted:
                 continue
             gather = gather_between(self._orders.get(name, self._identity), order)
             if gather == self._identity:
@@ -112,9 +112,13 @@ class PopulationLearner(SACUpdates):
             self._end_step()
 
     def _end_step(self) -> None:
-        self.anchor = None
-        self._orders.pop("anchor", None)
+        self._drop_anchor()
         self._arrange(self._identity)
+
+    def _drop_anchor(self) -> None:
+        self.anchor = None
+        for name in [n for n in self._orders if n.split(".")[0] == "anchor"]:
+            del self._orders[name]
 
     def _train_step(self, sample, c_plan: PhasePlan, a_plan: PhasePlan, draws, step: int):
         self._sync_working_copies()
@@ -123,8 +127,7 @@ class PopulationLearner(SACUpdates):
         self.snapshot_anchor()
         for r, rows, batch, eps in self._rounds(c_plan, _CRITIC, sample, draws, step):
             critic_loss[rows], sr_loss[rows] = self.critic_update(rows, batch, eps, sr=r > 0)
-        self.anchor = None  # the critic phase's; not carried through the actor phase's sort
-        self._orders.pop("anchor", None)
+        self._drop_anchor()  # the critic phase's; not carried through the actor phase's sort
         critic_loss, sr_loss = self._to_members(critic_loss), self._to_members(sr_loss)
         metrics = self._actor_rounds(sample, a_plan, draws, step)
         metrics["critic_loss"] = critic_loss

@@ -55,8 +55,7 @@ class MLPLayout:
         Differentiating w.r.t. per-layer leaves rather than the flat tensor avoids autograd's
         slice-backward, which zero-fills a full ``[A, n]`` gradient once per layer view.
         """
-        return [(w.detach().requires_grad_(True), b.detach().requires_grad_(True))
-                for w, b in self.layers(flat)]
+        return as_leaves(self.layers(flat))
 
     def flat_grad(self, layers, loss: torch.Tensor, dtype: torch.dtype | None = None,
                   out: torch.Tensor | None = None) -> torch.Tensor:
@@ -85,6 +84,57 @@ class MLPLayout:
         return flat.to(device)
 
 
+def as_leaves(layers) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Layer tensors as autograd leaves (sharing their storage), for :meth:`MLPLayout.flat_grad`."""
+    return [(w.detach().requires_grad_(True), b.detach().requires_grad_(True)) for w, b in layers]
+
+
+class WorkingCopy:
+    """Low-precision copies of a network's weights for every member, ONE contiguous tensor per
+    layer (``[P, copies, in, out]`` and ``[P, copies, 1, out]``), member axis first.
+
+    A weight view of the flat rows has a batch stride of the whole row, so a batched matmul
+    copies it to a compact buffer on every call, forward and backward; per-layer tensors are
+    compact for any prefix of slots. Measured at newsvendor's critic (32 networks, bf16): a
+    forward + backward 9-13 ms instead of 12-17 ms."""
+
+    def __init__(self, layout: MLPLayout, master: torch.Tensor, dtype=torch.bfloat16):
+        P, c = master.shape[0], layout.copies
+        self.layout = layout
+        self.tensors = [torch.empty(P, c, *t.shape[1:], dtype=dtype, device=master.device)
+                        for wb in layout.layers(master[:1]) for t in wb]
+
+    def layers(self, rows) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``[(W [A*copies, in, out], b [A*copies, 1, out]), ...]`` of slots ``rows`` (a slice:
+        views; a LongTensor: gathers)."""
+        ts = [t[rows].flatten(0, 1) for t in self.tensors]
+        return list(zip(ts[0::2], ts[1::2]))
+
+    @torch.no_grad()
+    def refresh(self, master: torch.Tensor, rows) -> None:
+        """Rows ``rows`` from the fp32 master rows (after their optimizer step)."""
+        src = [t for wb in self.layout.layers(master[rows]) for t in wb]
+        for t, m in zip(self.tensors, src):
+            m = m.view(-1, self.layout.copies, *m.shape[1:])
+            if isinstance(rows, slice):
+                t[rows].copy_(m)
+            else:
+                t[rows] = m.to(t.dtype)
+
+    def clone(self) -> "WorkingCopy":
+        out = WorkingCopy.__new__(WorkingCopy)
+        out.layout, out.tensors = self.layout, [t.clone() for t in self.tensors]
+        return out
+
+    def copy_(self, other: "WorkingCopy") -> None:
+        for t, o in zip(self.tensors, other.tensors):
+            t.copy_(o)
+
+    def named(self, name: str) -> dict[str, torch.Tensor]:
+        """The layer tensors by ``name.j`` (what the step reorders)."""
+        return {f"{name}.{j}": t for j, t in enumerate(self.tensors)}
+
+
 def actor_layout(obs_dim: int, act_dim: int, hidden: int, depth: int = 2) -> MLPLayout:
     """The actor, everywhere (training, evaluation, the ensemble, the export): ``depth`` ReLU
     layers of ``hidden`` units from the ``[k, *obs]`` state to the Gaussian's ``(mu, log_std)``."""
@@ -107,7 +157,7 @@ def mlp_forward(x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]
     for j, (w, b) in enumerate(layers):
         x = torch.baddbmm(b, x, w)  # [G, B, out_j]
         if j < last:
-            x = torch.relu(x)
+            x = torch.relu_(x)  # in place on the fresh matmul output: no new [G, B, out] tensor
     return x
 
 
@@ -264,8 +314,8 @@ class Population:
         self.gamma = torch.full((population,), 0.99, device=self.device)
         self.target_entropy = torch.full((population,), -float(act_dim), device=self.device)
         self.last_metrics: dict[str, torch.Tensor] = {}
-        self._actor_lp: torch.Tensor | None = None  # bf16 working copies (precision bf16)
-        self._critic_lp: torch.Tensor | None = None
+        self._actor_lp: WorkingCopy | None = None  # bf16 working copies (precision bf16)
+        self._critic_lp: WorkingCopy | None = None
         self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
         self._critic_grad = torch.empty_like(self.critic)
 
@@ -273,19 +323,18 @@ class Population:
         self.gamma.copy_(torch.as_tensor(gamma, dtype=torch.float32))
         self.target_entropy.copy_(torch.as_tensor(target_entropy, dtype=torch.float32))
 
-    def _work(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> torch.Tensor:
-        """Rows of the weights the matmuls read: the bf16 working copy where there is one."""
-        return (master if lowp is None else lowp)[rows]
+    def _work(self, master: torch.Tensor, lowp: WorkingCopy | None, rows) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """The layers of ``rows`` that the matmuls read: the bf16 working copy where there is one."""
+        if lowp is None:
+            layout = self.actor_layout if master is self.actor else self.critic_layout
+            return layout.layers(master[rows])
+        return lowp.layers(rows)
 
     @torch.no_grad()
-    def _refresh(self, master: torch.Tensor, lowp: torch.Tensor | None, rows) -> None:
+    def _refresh(self, master: torch.Tensor, lowp: WorkingCopy | None, rows) -> None:
         """Bring the bf16 working copy of ``rows`` up to date after their optimizer step."""
-        if lowp is None:
-            return
-        if isinstance(rows, slice):
-            lowp[rows].copy_(master[rows])
-        else:
-            lowp[rows] = master[rows].to(lowp.dtype)
+        if lowp is not None:
+            lowp.refresh(master, rows)
 
     @torch.no_grad()
     def _sync_working_copies(self) -> None:
@@ -294,16 +343,18 @@ class Population:
         if self.cfg.precision != "bf16":
             return
         if self._actor_lp is None:
-            self._actor_lp = torch.empty_like(self.actor, dtype=torch.bfloat16)
-            self._critic_lp = torch.empty_like(self.critic, dtype=torch.bfloat16)
-        self._actor_lp.copy_(self.actor)
-        self._critic_lp.copy_(self.critic)
+            self._actor_lp = WorkingCopy(self.actor_layout, self.actor)
+            self._critic_lp = WorkingCopy(self.critic_layout, self.critic)
+        self._actor_lp.refresh(self.actor, slice(None))
+        self._critic_lp.refresh(self.critic, slice(None))
 
     def _slotted(self) -> dict[str, torch.Tensor]:
         """The tensors a step reorders (member axis first), by name: state, working copies, anchor."""
         out = self._state_tensors()
         for name, t in (("actor_lp", self._actor_lp), ("critic_lp", self._critic_lp), ("anchor", self.anchor)):
-            if t is not None:
+            if isinstance(t, WorkingCopy):
+                out.update(t.named(name))
+            elif t is not None:
                 out[name] = t
         return out
 

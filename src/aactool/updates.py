@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from . import losses
-from .population import Population, deterministic_action, mlp_forward
+from .population import Population, WorkingCopy, as_leaves, deterministic_action, mlp_forward
 from .replay import Batch
 
 
@@ -133,7 +133,7 @@ class SACUpdates(Population):
             with torch.no_grad():
                 a_next, logp_next = self.actor_sample(self._work(self.actor, self._actor_lp, rows), batch.next_obs,
                                                       eps_next)
-        w = self.critic_layout.leaves(self._work(self.critic, self._critic_lp, rows))  # layer leaves [A, Nc]
+        w = as_leaves(self._work(self.critic, self._critic_lp, rows))  # layer leaves
         B = batch.obs.shape[1]
         if use_sr:
             # one pass over [(s, a); (s', a')]: Q(s', a') is needed with grad for Eq. 3
@@ -141,7 +141,8 @@ class SACUpdates(Population):
                                   torch.cat([batch.action, a_next], 1))  # [A, 2, 2B]
             q_sa, q_next = q_all[..., :B], q_all[..., B:]
             with torch.no_grad():
-                q_anchor = self.critic_q(self.anchor[rows], batch.next_obs, a_next)  # [A, 2, B]
+                anchor = self.anchor.layers(rows) if isinstance(self.anchor, WorkingCopy) else self.anchor[rows]
+                q_anchor = self.critic_q(anchor, batch.next_obs, a_next)  # [A, 2, B]
                 if held is None:
                     y = self.td_target(rows, batch, q_next.detach(), logp_next)  # [A, B]
         else:
@@ -177,7 +178,7 @@ class SACUpdates(Population):
         return torch.cat([o[0] for o in outs]), torch.cat([o[1] for o in outs])
 
     def _actor_update_block(self, rows, obs: torch.Tensor, eps: torch.Tensor):
-        w = self.actor_layout.leaves(self._work(self.actor, self._actor_lp, rows))  # layer leaves [A, Na]
+        w = as_leaves(self._work(self.actor, self._actor_lp, rows))  # layer leaves
         a_new, logp = self.actor_sample(w, obs, eps)  # [A, B, act], [A, B]
         q = self.critic_q(self._work(self.critic, self._critic_lp, rows), obs, a_new)  # [A, 2, B]
         alpha = self.log_alpha[rows].exp().detach()  # [A, 1]
@@ -192,7 +193,7 @@ class SACUpdates(Population):
         """The critics as they are at the start of the step (in the dtype the matmuls read)."""
         if self.cfg.sr_anchor == "step" and self.target is None:
             src = self.critic if self._critic_lp is None else self._critic_lp
-            if self.anchor is None or self.anchor.dtype != src.dtype:
+            if self.anchor is None or type(self.anchor) is not type(src):
                 self.anchor = src.clone()
             else:
                 self.anchor.copy_(src)
