@@ -6,6 +6,7 @@
 # their last checkpoint (every 300 s), a run with no checkpoint starts afresh.
 set -u
 cd "$(dirname "$0")/.."
+AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
 . benchmarks/resumable.sh
 P="--seed 0 --precision bf16"
 

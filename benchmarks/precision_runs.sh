@@ -7,6 +7,7 @@
 # Then `python benchmarks/precision_compare.py` evaluates them and writes the table.
 set -u
 cd "$(dirname "$0")/.."
+AAC=${AAC:-runs/paper-code/.venv/bin/aac}  # both precisions on the same pinned code (becab50)
 . benchmarks/resumable.sh
 
 for seed in 0 1 2; do
