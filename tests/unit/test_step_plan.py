@@ -119,3 +119,26 @@ def test_host_sync_free_train_step(monkeypatch, precision, kw):
         metrics = eng.train_step(BatchSource(buf, 16), C, A, draws, step=1)
     assert not torch.equal(before, eng.actor)  # it did train
     assert set(metrics) >= {"critic_loss", "actor_loss", "alpha", "entropy"}
+
+
+def test_bf16_working_copies_are_compact_per_layer_and_follow_the_masters():
+    """The matmuls read the bf16 working copy as one compact tensor per layer (a view of a flat
+    row would be copied by every batched matmul); after updates it equals the masters in bf16,
+    for a prefix of slots (views) and for gathered rows (SR-SAC's loop)."""
+    from aactool.population import WorkingCopy
+
+    L = PopulationLearner(5, 4, 2, LearnerConfig(hidden=16, precision="bf16"), seed=0)
+    L._sync_working_copies()
+    assert isinstance(L._critic_lp, WorkingCopy)
+    for (w, b), (mw, mb) in zip(L._critic_lp.layers(slice(0, 3)), L.critic_layout.layers(L.critic[:3])):
+        assert w.is_contiguous() and b.is_contiguous() and w.dtype == torch.bfloat16
+        assert torch.equal(w, mw.to(torch.bfloat16)) and torch.equal(b, mb.to(torch.bfloat16))
+    with torch.no_grad():
+        L.critic[1:3] += 0.5
+        L.critic[4] -= 0.25
+    L._refresh(L.critic, L._critic_lp, slice(1, 3))
+    L._refresh(L.critic, L._critic_lp, torch.tensor([4]))
+    for (w, _), (mw, _) in zip(L._critic_lp.layers(slice(None)), L.critic_layout.layers(L.critic)):
+        assert torch.equal(w, mw.to(torch.bfloat16))
+    gathered = L._critic_lp.layers(torch.tensor([4, 0]))
+    assert torch.equal(gathered[0][0], L.critic_layout.layers(L.critic[[4, 0]])[0][0].to(torch.bfloat16))
