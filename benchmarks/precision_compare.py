@@ -82,7 +82,9 @@ def main():
                      f"fp32 took {verdicts[domain]['wall_ratio_fp32_over_bf16']:.2f}x bf16's wall time.")
     (out / "precision.json").write_text(json.dumps({"runs": rows, "verdicts": verdicts}, indent=1))
     (out / "README.md").write_text("# fp32 vs bf16, same seeds (issue 23 item 7)\n\n"
-                                   "`bash benchmarks/precision_runs.sh`, then `python benchmarks/precision_compare.py`.\n\n"
+                                   "`bash benchmarks/precision_runs.sh`, then `python benchmarks/precision_compare.py`. "
+                                   "Wall times are of a shared machine (other runs, tests beside them): not a speed "
+                                   "measure (`benchmarks/train_throughput.py` is).\n\n"
                                    + "\n".join(lines) + "\n")
     print("\n".join(lines))
 
