@@ -1,0 +1,96 @@
+"""Package a finished paper run (issue 24) into ``benchmarks/results/paper/<name>/``, with the
+pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code``):
+
+* ``config.yaml``, ``metrics.jsonl``;
+* ``report.html`` (``aac report``);
+* ``eval.json``: best member and whole-population ensemble on fresh episodes (1,000 on
+  Newsvendor, 100 elsewhere) from seed 2**31 on: training draws every env and fitness seed from
+  [0, 2**31 - 1), so these are disjoint from all of them; with the max, as the paper's
+  Newsvendor table reports it, and the commit of the code that trained the run;
+* ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card names
+  the tuned k);
+* for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k``).
+
+    python benchmarks/paper_results.py newsvendor-aac-500k [--runs runs/paper] [--episodes N]
+
+Checkpoints are never copied.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+FRESH_SEED = 2**31
+
+
+def pinned_aac(runs: Path, name: str) -> Path:
+    record = runs / f".code-{name}"
+    aac = Path(record.read_text().strip()) if record.exists() else Path("runs/paper-code/.venv/bin/aac")
+    return aac if aac.is_absolute() else ROOT / aac
+
+
+def run_json(aac: Path, *args: str) -> dict:
+    out = subprocess.run([str(aac), *args, "--json"], capture_output=True, text=True, check=True).stdout
+    return json.loads(out)
+
+
+def summary(res: dict) -> dict:
+    return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"]}
+
+
+def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_episodes: int) -> Path:
+    run = runs / name
+    info = json.loads((run / "run.json").read_text())
+    if info.get("status") != "finished":
+        raise SystemExit(f"{run} is {info.get('status')!r}, not finished: resume it first (benchmarks/paper_runs.sh)")
+    aac = pinned_aac(runs, name)
+    code = aac.parent.parent.parent  # <worktree>/.venv/bin/aac
+    commit = subprocess.run(["git", "-C", str(code), "rev-parse", "HEAD"], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    domain, algo = info.get("domain"), info.get("algo")
+    episodes = episodes or (1000 if domain == "newsvendor" else 100)
+    out = out_root / name
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ("config.yaml", "metrics.jsonl"):
+        shutil.copy2(run / f, out / f)
+    ev = ["eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED)]
+    best, ens = run_json(aac, *ev), run_json(aac, *ev, "--ensemble")
+    last = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()][-1]
+    result = {"domain": domain, "algo": algo, "steps": last["steps"], "seed": int(cfg["seed"]),
+              "best": summary(best), "ensemble": summary(ens), "eval_seeds": FRESH_SEED, "commit": commit,
+              "env_kwargs": cfg.get("env_kwargs") or {}}
+    (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
+    subprocess.run([str(aac), "ensemble", str(run), "--out", str(out / "policy.onnx")], check=True,
+                   capture_output=True)
+    if algo == "aac":
+        subprocess.run([str(aac), "sweep-k", str(run), "--episodes", str(sweep_episodes), "--json"], check=True,
+                       capture_output=True)
+        for f in ("sweep-k.json", "sweep-k.png"):
+            if (run / f).exists():
+                shutil.copy2(run / f, out / f)
+    subprocess.run([str(aac), "report", str(run), "--out", str(out / "report.html"), "--episodes",
+                    str(sweep_episodes)], check=True, capture_output=True)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("names", nargs="+", help="run names under --runs, e.g. newsvendor-aac-500k")
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper"))
+    ap.add_argument("--episodes", type=int, default=None, help="default 1,000 on newsvendor, else 100")
+    ap.add_argument("--sweep-episodes", type=int, default=10)
+    args = ap.parse_args()
+    for name in args.names:
+        print(package(Path(args.runs), name, Path(args.out), args.episodes, args.sweep_episodes))
+
+
+if __name__ == "__main__":
+    main()
