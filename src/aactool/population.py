@@ -49,17 +49,9 @@ class MLPLayout:
             out.append((w, b))
         return out
 
-    def leaves(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Layer views of ``flat`` as autograd leaves (sharing its storage).
-
-        Differentiating w.r.t. per-layer leaves rather than the flat tensor avoids autograd's
-        slice-backward, which zero-fills a full ``[A, n]`` gradient once per layer view.
-        """
-        return as_leaves(self.layers(flat))
-
     def flat_grad(self, layers, loss: torch.Tensor, dtype: torch.dtype | None = None,
                   out: torch.Tensor | None = None) -> torch.Tensor:
-        """Gradient of ``loss`` w.r.t. the leaves from :meth:`leaves`, as one ``[A, n]`` tensor
+        """Gradient of ``loss`` w.r.t. the leaves from :func:`as_leaves`, as one ``[A, n]`` tensor
         (of ``dtype``, default the leaves' own: bf16 leaves give fp32 gradients for fp32 Adam).
         ``out``: a reusable buffer with at least A rows (a fresh multi-MB tensor per update
         costs page faults that show up as slow copies)."""
@@ -85,7 +77,10 @@ class MLPLayout:
 
 
 def as_leaves(layers) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """Layer tensors as autograd leaves (sharing their storage), for :meth:`MLPLayout.flat_grad`."""
+    """Layer tensors (views of flat rows, or a :class:`WorkingCopy`'s) as autograd leaves
+    sharing their storage, for :meth:`MLPLayout.flat_grad`. Differentiating w.r.t. per-layer
+    leaves rather than the flat tensor avoids autograd's slice-backward, which zero-fills a
+    full ``[A, n]`` gradient once per layer view."""
     return [(w.detach().requires_grad_(True), b.detach().requires_grad_(True)) for w, b in layers]
 
 
