@@ -82,10 +82,6 @@ class Shard(LocalMembers):
     def load_member_state(self, rows: Sequence[int], state: dict[str, torch.Tensor]) -> None:
         self.learner.load_member_state(list(rows), state)
 
-    def tensor(self, name: str) -> torch.Tensor:
-        """The learner's ``actor``, ``critic`` or ``log_alpha`` rows (for final.pt)."""
-        return getattr(self.learner, name).detach().cpu()
-
 
 # -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
 class _Fleet:
@@ -262,7 +258,8 @@ class RayMembers:
         self.fleet.get(refs)
 
     def tensors(self) -> dict[str, torch.Tensor]:
-        return {k: torch.cat(self.fleet.all("tensor", k)) for k in ("actor", "critic", "log_alpha")}
+        parts = self.fleet.all("tensors")  # each shard's LocalMembers.tensors, in member order
+        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
 
     def load_learner(self, learner: dict) -> None:
         self.fleet.all("load_learner", per_shard=lambda s, lo, hi: (_rows(learner, lo, hi),))
