@@ -62,12 +62,11 @@ class Run:
         cfg = self.config
         if shards is not None or ray_address is not None:
             from .config import finalize
-            from .trainer import write_config
             ray = {**cfg.ray, **({"shards": int(shards)} if shards is not None else {}),
                    **({"address": ray_address} if ray_address is not None else {})}
             cfg.ray = ray
             cfg = finalize(cfg)
-            write_config(self.path, cfg)  # later resumes keep the new layout
+            ckpt.write_config(self.path, cfg)  # later resumes keep the new layout
         return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks)
 
 

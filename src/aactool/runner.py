@@ -34,25 +34,49 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
 
 
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Path:
-    """Start (or resume) the run in ``run_dir``; returns the run directory."""
-    from .trainer import write_config
-    domain = resolve(cfg.domain)
-    if not resume:
-        if (Path(run_dir) / ckpt.RUN_JSON).exists():
-            raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
-                              f"{run_dir}`, or choose another --run-dir")
-        write_config(run_dir, cfg)
-        ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
-        ckpt.point_latest(run_dir)
-    else:
+    """Start (or resume) the run in ``run_dir``; returns the run directory.
+
+    The trainer (its envs, buffer and learner) is built before the run directory is marked as
+    holding a run, so a config this machine cannot hold fails with the directory left free for
+    the corrected command."""
+    run_dir = Path(run_dir)
+    if resume:
         info = ckpt.read_run_json(run_dir)
         if info.get("domain") != cfg.domain:
             raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
                               "resume a run with its own config")
-        ckpt.write_run_json(run_dir, status="running")
-    trainer = make_trainer(cfg, domain, run_dir, callbacks)
+    else:
+        _check_free(run_dir)
+    trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
+    try:
+        if resume:
+            ckpt.write_run_json(run_dir, status="running")
+        else:
+            ckpt.write_config(run_dir, cfg)
+            ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
+            ckpt.point_latest(run_dir)
+    except BaseException:
+        trainer.close()
+        raise
     trainer.run(resume=resume)
-    return Path(run_dir)
+    return run_dir
+
+
+def _check_free(run_dir: Path) -> None:
+    """A fresh run may use ``run_dir`` unless it holds a run with something to lose: a checkpoint,
+    or no checkpoint yet while it may still be warming up (status running)."""
+    if not (run_dir / ckpt.RUN_JSON).exists():
+        return
+    status = ckpt.read_run_json(run_dir).get("status")
+    if (run_dir / ckpt.CHECKPOINT).exists():
+        raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
+                          f"{run_dir}`, or choose another --run-dir")
+    if status == "running":
+        raise RunDirError(f"{run_dir} already holds a run that has written no checkpoint yet (status running)",
+                          "if no process is training it, delete the directory; else choose another --run-dir")
+    # it failed before its first checkpoint: nothing to resume, the new run replaces it
+    for name in (ckpt.RUN_JSON, ckpt.METRICS):
+        (run_dir / name).unlink(missing_ok=True)
 
 
 def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None):

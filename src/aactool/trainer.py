@@ -111,12 +111,13 @@ class Trainer:
                 self._finish(status)
 
     def _finish(self, status: str) -> None:
-        """Mark a finished or stopped run so in run.json (an interrupt marked it at its
+        """Mark the run finished, stopped or failed in run.json (an interrupt marked it at its
         checkpoint), close the envs, then the callbacks; their errors surface only when the run
         itself has none on its way (a finished or stopped run)."""
-        if status in ("finished", "stopped"):
-            ckpt.write_run_json(self.run_dir, status=status)
-        for step in (self.close, lambda: self.cb.on_end(status)):
+        steps = [self.close, lambda: self.cb.on_end(status)]
+        if status != "interrupted":
+            steps.insert(0, lambda: ckpt.write_run_json(self.run_dir, status=status))
+        for step in steps:
             try:
                 step()
             except Exception:

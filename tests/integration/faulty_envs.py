@@ -45,6 +45,10 @@ def raises():
     return Faulty("raise", at=100)
 
 
+def raises_in_warmup():
+    return Faulty("raise", at=5)
+
+
 def nan_obs():
     return Faulty("nan_obs", at=100)
 

@@ -139,6 +139,51 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     assert ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"] > first
 
 
+def _tiny_train(domain: str, run_dir: str, *extra: str) -> list[str]:
+    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", domain, "--quiet", "--run-dir", run_dir,
+           "--steps", str(3 * 40), "--population", "3", *extra]
+    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
+                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
+        cmd += ["--set", f"{k}={v}"]
+    return cmd
+
+
+def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tmp_path):
+    """What a user types: a command that fails (a buffer this machine cannot hold; a simulator
+    that crashes in warm-up), then the corrected command with the same relative --run-dir. The
+    second must train, not answer that the directory already holds a run it cannot resume."""
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+    def aac(cmd):
+        return subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+
+    out = aac(_tiny_train("faulty_envs:ok", "r", "--set", f"buffer_size={10**12}"))
+    assert out.returncode != 0 and "GiB" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "r" / ckpt.RUN_JSON).exists()  # the members are built before the run dir is claimed
+    out = aac(_tiny_train("faulty_envs:raises_in_warmup", "r"))
+    assert out.returncode != 0 and "simulator crashed" in out.stderr, out.stderr
+    assert json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())["status"] == "failed"
+    assert not (tmp_path / "r" / ckpt.CHECKPOINT).exists()
+    out = aac(_tiny_train("faulty_envs:ok", "r"))
+    assert out.returncode == 0, out.stderr
+    info = json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())
+    assert info["status"] == "finished" and info["domain"] == "faulty_envs:ok"
+    assert len(ckpt.read_metrics(tmp_path / "r")) == 2
+    out = aac(_tiny_train("faulty_envs:ok", "r"))  # a run with a checkpoint is never replaced
+    assert out.returncode != 0 and "already holds a run" in out.stderr
+
+
+def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
+    run_dir = tmp_path / "r"
+    run_dir.mkdir()
+    ckpt.write_run_json(run_dir, domain="faulty_envs:ok", status="running")
+    cfg, _ = build_config([{**BASE, "domain": "faulty_envs:ok"}])
+    from aactool.errors import RunDirError
+    from aactool.runner import run_trainer
+    with pytest.raises(RunDirError, match="written no checkpoint yet"):
+        run_trainer(cfg, run_dir, resume=False)
+
+
 def test_full_disk_is_clear_and_keeps_old_file(tmp_path, monkeypatch):
     import errno
     from aactool.checkpoint import DiskError, atomic_torch_save
