@@ -345,6 +345,28 @@ def write_run_json(run_dir: Path, **fields: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True))
 
 
+def check_free(run_dir: Path) -> None:
+    """A fresh run may use ``run_dir`` unless it holds a run with something to lose: a checkpoint,
+    or none yet while it may still be warming up (status running). A run that failed before
+    its first checkpoint has nothing to resume: the new run replaces it."""
+    if not (Path(run_dir) / RUN_JSON).exists():
+        return
+    if (Path(run_dir) / CHECKPOINT).exists():
+        raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
+                          f"{run_dir}`, or choose another --run-dir")
+    if read_run_json(run_dir).get("status") == "running":
+        raise RunDirError(f"{run_dir} already holds a run that has written no checkpoint yet (status running)",
+                          "if no process is training it, delete the directory; else choose another --run-dir")
+    clear_unstarted(run_dir)
+
+
+def clear_unstarted(run_dir: Path) -> None:
+    """Remove what a run left in ``run_dir`` before its first checkpoint (nothing to resume)."""
+    if not (Path(run_dir) / CHECKPOINT).exists():
+        for name in (RUN_JSON, METRICS):
+            (Path(run_dir) / name).unlink(missing_ok=True)
+
+
 def resolve_run(run: str | Path | None, runs_root: str | Path = "runs") -> Path:
     """RUN argument -> run directory; defaults to ``runs/latest``."""
     if run is None:

@@ -501,7 +501,8 @@ def _validate_ray(ray: Mapping[str, Any]) -> None:
 
 
 def finalize(cfg: RunConfig) -> RunConfig:
-    """Cross-field checks once everything is merged."""
+    """Cross-field checks once everything is merged, then the precision that ``auto`` stands for
+    on the run's device."""
     for name in ("population", "epoch_steps", "batch_size", "eval_episodes", "warmup_steps",
                  "reward_scale", "k_max"):
         if getattr(cfg, name) is None:
@@ -517,14 +518,6 @@ def finalize(cfg: RunConfig) -> RunConfig:
     if cfg.k_schedule not in ("evolved", "fixed") and cfg.evolve:
         raise ConfigError(f"k_schedule {cfg.k_schedule!r} is a k-SAC schedule and needs evolve: false",
                           "use --algo k-sac, or k_schedule: evolved for AAC")
-    from .hardware import auto_precision, resolve_device
-    try:
-        resolve_device(cfg.device)
-    except RuntimeError as exc:  # torch's word on a device string it cannot read
-        raise ConfigError(f"config field 'device' is {cfg.device!r}, not a device",
-                          "use auto, cpu, cuda or cuda:N") from exc
-    if cfg.precision == "auto":  # the run directory records what it ran with
-        cfg.precision = auto_precision(cfg.device)
     _validate_ray(cfg.ray)
     if cfg.ray.get("shards", 1) > cfg.population:
         raise ConfigError(f"ray.shards = {cfg.ray['shards']} exceeds the population ({cfg.population})",
@@ -535,6 +528,14 @@ def finalize(cfg: RunConfig) -> RunConfig:
     if cfg.total_steps < cfg.population:
         raise ConfigError(f"total_steps {cfg.total_steps} is fewer than one step per member ({cfg.population})",
                           "raise --steps")
+    from .hardware import auto_precision, resolve_device
+    try:
+        resolve_device(cfg.device)
+    except RuntimeError as exc:  # torch's word on a device string it cannot read
+        raise ConfigError(f"config field 'device' is {cfg.device!r}, not a device",
+                          "use auto, cpu, cuda or cuda:N") from exc
+    if cfg.precision == "auto":  # the run directory records what it ran with
+        cfg.precision = auto_precision(cfg.device)
     return cfg
 
 

@@ -16,7 +16,7 @@ from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import ConfigError
 from .evaluation import EnvGrid, action_of_k, run_episodes
-from .learner import PopulationLearner, resolve_device
+from .learner import PopulationLearner
 from .replay import BatchSource, ReplayBuffer
 from .streams import CounterDraws, MemberStreams, init_generators
 
@@ -77,20 +77,20 @@ class LocalMembers:
     def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
         self.learned_k = cfg.k_schedule == "learned"
-        self.streams = MemberStreams(cfg.seed, range(lo, hi))
         self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
         # learned persistence: the policy has one more action dimension, which chooses k
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
-        if resolve_device(cfg.device).type == "cpu":  # this machine's memory holds the buffer
+        self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
+                                         init_generators=init_generators(cfg.seed, range(lo, hi)))
+        if self.learner.device.type == "cpu":  # this machine's memory holds the buffer
             try:
                 ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
             except ConfigError:
                 self.collector.close()
                 raise
-        self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
-                                         init_generators=init_generators(cfg.seed, range(lo, hi)))
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
         self.draws = CounterDraws(cfg.seed, range(lo, hi), self.learner.device)  # the learner's batches and noise
+        self.streams = MemberStreams(cfg.seed, range(lo, hi))  # env seeds and host-side action draws
         self.grid: EnvGrid | None = None
 
     def make_env(self) -> PersistenceWrapper:

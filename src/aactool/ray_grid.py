@@ -96,9 +96,7 @@ def _trial(config: dict[str, Any]) -> None:
         return
     attempt = int(info.get("attempts", 0)) + 1  # Tune restarts a trial whose worker or node died
     resume = (run_dir / ckpt.CHECKPOINT).exists()
-    if not resume:  # killed before its first checkpoint: nothing to resume, start it afresh
-        for name in (ckpt.RUN_JSON, ckpt.METRICS):
-            (run_dir / name).unlink(missing_ok=True)
+    ckpt.clear_unstarted(run_dir)  # killed before its first checkpoint: nothing to resume, start it afresh
     try:
         run_trainer(cfg, run_dir, resume=resume, callbacks=[_Attempt(run_dir, attempt), Callbacks(on_epoch=report)])
     except AacError as exc:  # permanent (bad config, a crashing env, divergence): no retry, the message ends it

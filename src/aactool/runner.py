@@ -46,7 +46,7 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
             raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
                               "resume a run with its own config")
     else:
-        _check_free(run_dir)
+        ckpt.check_free(run_dir)
     trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
     try:
         if resume:
@@ -60,23 +60,6 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         raise
     trainer.run(resume=resume)
     return run_dir
-
-
-def _check_free(run_dir: Path) -> None:
-    """A fresh run may use ``run_dir`` unless it holds a run with something to lose: a checkpoint,
-    or no checkpoint yet while it may still be warming up (status running)."""
-    if not (run_dir / ckpt.RUN_JSON).exists():
-        return
-    status = ckpt.read_run_json(run_dir).get("status")
-    if (run_dir / ckpt.CHECKPOINT).exists():
-        raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
-                          f"{run_dir}`, or choose another --run-dir")
-    if status == "running":
-        raise RunDirError(f"{run_dir} already holds a run that has written no checkpoint yet (status running)",
-                          "if no process is training it, delete the directory; else choose another --run-dir")
-    # it failed before its first checkpoint: nothing to resume, the new run replaces it
-    for name in (ckpt.RUN_JSON, ckpt.METRICS):
-        (run_dir / name).unlink(missing_ok=True)
 
 
 def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None):
