@@ -65,8 +65,7 @@ class Run:
             ray = {**cfg.ray, **({"shards": int(shards)} if shards is not None else {}),
                    **({"address": ray_address} if ray_address is not None else {})}
             cfg.ray = ray
-            cfg = finalize(cfg)
-            ckpt.write_config(self.path, cfg)  # later resumes keep the new layout
+            cfg = finalize(cfg)  # the runner writes it to config.yaml once it runs: later resumes keep it
         return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks)
 
 

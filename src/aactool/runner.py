@@ -36,9 +36,10 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Path:
     """Start (or resume) the run in ``run_dir``; returns the run directory.
 
-    The trainer (its envs, buffer and learner) is built before the run directory is marked as
-    holding a run, so a config this machine cannot hold fails with the directory left free for
-    the corrected command."""
+    The trainer (its envs, buffer and learner) is built before config.yaml and run.json are
+    written, so a config this machine cannot hold fails with the directory left free for the
+    corrected command, and a resume that re-shards keeps its old layout if the new one cannot
+    start."""
     run_dir = Path(run_dir)
     if resume:
         info = ckpt.read_run_json(run_dir)
@@ -49,11 +50,9 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         ckpt.check_free(run_dir)
     trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
     try:
-        if resume:
-            ckpt.write_run_json(run_dir, status="running")
-        else:
-            ckpt.write_config(run_dir, cfg)
-            ckpt.write_run_json(run_dir, domain=cfg.domain, algo=cfg.algo, status="running")
+        ckpt.write_config(run_dir, cfg)  # a resume that re-shards records the layout it now runs with
+        ckpt.write_run_json(run_dir, status="running", **({} if resume else {"domain": cfg.domain, "algo": cfg.algo}))
+        if not resume:
             ckpt.point_latest(run_dir)
     except BaseException:
         trainer.close()

@@ -184,6 +184,22 @@ def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
         run_trainer(cfg, run_dir, resume=False)
 
 
+def test_a_reshard_that_cannot_start_keeps_the_old_layout(tmp_path, monkeypatch):
+    import aactool
+    from aactool import runner
+    sys.path.insert(0, str(HERE))
+    run = aactool.train({**BASE, "domain": "faulty_envs:ok", "run_dir": str(tmp_path / "r")})
+    before = (run.path / ckpt.CONFIG).read_text()
+
+    def no_cluster(*a, **k):
+        raise ConfigError("no Ray cluster at that address", "start one")
+    monkeypatch.setattr(runner, "make_trainer", no_cluster)
+    with pytest.raises(ConfigError, match="no Ray cluster"):
+        aactool.resume(run.path, shards=2, ray_address="10.0.0.1:6379")
+    assert (run.path / ckpt.CONFIG).read_text() == before  # a plain resume still runs in one process
+    assert aactool.load_run(run.path).config.ray.get("shards", 1) == 1
+
+
 def test_full_disk_is_clear_and_keeps_old_file(tmp_path, monkeypatch):
     import errno
     from aactool.checkpoint import DiskError, atomic_torch_save
