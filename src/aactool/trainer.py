@@ -111,13 +111,11 @@ class Trainer:
                 self._finish(status)
 
     def _finish(self, status: str) -> None:
-        """Mark the run finished, stopped or failed in run.json (an interrupt marked it at its
-        checkpoint), close the envs, then the callbacks; their errors surface only when the run
-        itself has none on its way (a finished or stopped run)."""
-        steps = [self.close, lambda: self.cb.on_end(status)]
-        if status != "interrupted":
-            steps.insert(0, lambda: ckpt.write_run_json(self.run_dir, status=status))
-        for step in steps:
+        """Mark the run's status in run.json (finished, stopped, interrupted or failed), close the
+        envs, then the callbacks; their errors surface only when the run itself has none on its
+        way (a finished or stopped run)."""
+        for step in (lambda: ckpt.write_run_json(self.run_dir, status=status), self.close,
+                     lambda: self.cb.on_end(status)):
             try:
                 step()
             except Exception:
