@@ -6,10 +6,11 @@
 # their last checkpoint (every 300 s), a run with no checkpoint starts afresh.
 #
 # The headline run goes alone on both cores. The rest go in two lanes side by side, each run on
-# one torch thread: on this 2-core machine two 1-thread AAC trainings side by side made 1.22x
-# the steps of one 2-thread training (newsvendor, bf16: 0.973 + 0.997 vs 1.631 and 1.598
-# steps/s, `train_throughput.py --shapes newsvendor --precisions bf16 --steps 20 --loop-steps 0`
-# under OMP_NUM_THREADS=1 and 2). A run keeps its thread count on resume (config.yaml).
+# one torch thread: on this 2-core machine two 1-thread AAC trainings side by side made 1.03x,
+# 1.18x and 1.22x the steps of one 2-thread training in three rounds (newsvendor, bf16;
+# `python benchmarks/thread_lanes.py --repeats 2`, benchmarks/results/throughput/thread-lanes-s7.jsonl,
+# plus one round by hand), and a 1-member SAC run gains less from a second thread than AAC's
+# 20 members. A run keeps its thread count on resume (config.yaml).
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
