@@ -9,8 +9,7 @@
 # one torch thread: on this 2-core machine two 1-thread AAC trainings side by side made 1.03x,
 # 1.18x and 1.22x the steps of one 2-thread training in three rounds (newsvendor, bf16;
 # `python benchmarks/thread_lanes.py --repeats 2`, benchmarks/results/throughput/thread-lanes-s7.jsonl,
-# plus one round by hand), and a 1-member SAC run gains less from a second thread than AAC's
-# 20 members. A run keeps its thread count on resume (config.yaml).
+# plus one round by hand; 1-member SAC runs not measured). A run keeps its thread count on resume (config.yaml).
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
