@@ -124,5 +124,6 @@ def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> 
 def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_address: str | None = None) -> Run:
     """Continue a run from its last checkpoint (``shards``/``ray_address``: re-shard it)."""
     run = load_run(path)
+    ckpt.check_started(run.path, run.info)
     ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work
     return run.resume(callbacks, shards=shards, ray_address=ray_address)

@@ -367,6 +367,23 @@ def clear_unstarted(run_dir: Path) -> None:
             (Path(run_dir) / name).unlink(missing_ok=True)
 
 
+def check_started(run_dir: Path, info: dict[str, Any]) -> None:
+    """For a run with no checkpoint: the error that says why, by its status (running: in its
+    warm-up, or killed there; failed: before its first checkpoint). Any other status had a
+    checkpoint, so its files were lost and the readers' own error about the missing file stands."""
+    if (Path(run_dir) / CHECKPOINT).exists():
+        return
+    status = info.get("status", "?")
+    if status == "running":
+        raise RunDirError(f"run {run_dir} has written no checkpoint yet (status running: in its warm-up, or "
+                          "killed there)", "wait for its warm-up to end; if no process trains it, delete the "
+                          "directory and start the run again")
+    if status == "failed":
+        raise RunDirError(f"run {run_dir} failed before its first checkpoint: it holds no population",
+                          "run the `aac train` command that started it again: with the same --run-dir it "
+                          "replaces this run")
+
+
 def resolve_run(run: str | Path | None, runs_root: str | Path = "runs") -> Path:
     """RUN argument -> run directory; defaults to ``runs/latest``."""
     if run is None:
@@ -513,6 +530,8 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     """Read a run's final population (RUN defaults to ``runs/latest``), with clear errors."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
+    if not (path / FINAL).exists():
+        check_started(path, info)
     if not (path / FINAL).exists() and (path / CHECKPOINT).exists():
         st = _population_of_checkpoint(path)  # stopped before final.pt: the checkpoint's members
     else:

@@ -23,7 +23,7 @@ from .envs import PersistenceWrapper
 from .errors import EnvFault
 from .evaluation import k_of_action
 
-_KEEP = "fix the environment; the last checkpoint is kept"
+_KEEP = "fix the environment; the run's last checkpoint, if it wrote one, is kept"
 
 
 class Collector:

@@ -164,6 +164,10 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
     assert out.returncode != 0 and "simulator crashed" in out.stderr, out.stderr
     assert json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())["status"] == "failed"
     assert not (tmp_path / "r" / ckpt.CHECKPOINT).exists()
+    for cmd in (["train", "--resume", "r"], ["eval", "r"]):  # what a user tries next: one line saying what to do
+        out = aac([sys.executable, "-m", "aactool.cli", *cmd])
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+        assert "failed before its first checkpoint" in out.stderr and "command that started it again" in out.stderr
     out = aac(_tiny_train("faulty_envs:ok", "r"))
     assert out.returncode == 0, out.stderr
     info = json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())
@@ -176,12 +180,17 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
 def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
     run_dir = tmp_path / "r"
     run_dir.mkdir()
-    ckpt.write_run_json(run_dir, domain="faulty_envs:ok", status="running")
     cfg, _ = build_config([{**BASE, "domain": "faulty_envs:ok"}])
+    write_config(run_dir, cfg)  # what the runner writes before the warm-up
+    ckpt.write_run_json(run_dir, domain="faulty_envs:ok", status="running")
     from aactool.errors import RunDirError
     from aactool.runner import run_trainer
     with pytest.raises(RunDirError, match="written no checkpoint yet"):
         run_trainer(cfg, run_dir, resume=False)
+    import aactool
+    for read in (aactool.resume, ckpt.load_population):
+        with pytest.raises(RunDirError, match="written no checkpoint yet .status running"):
+            read(run_dir)
 
 
 def test_a_reshard_that_cannot_start_keeps_the_old_layout(tmp_path, monkeypatch):
