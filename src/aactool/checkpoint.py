@@ -41,6 +41,8 @@ FINAL = "final.pt"
 CONFIG = "config.yaml"
 METRICS = "metrics.jsonl"
 RUN_JSON = "run.json"
+SEEDS = "seeds.yaml"
+"""A seed group's plan: each seed run's resolved config, so the group can resume runs not yet started."""
 
 
 _UMASK = os.umask(0)
@@ -622,6 +624,29 @@ def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> l
     if not runs:
         raise RunDirError(f"seed group {path} lists no runs", "train it again with --seeds N")
     return runs
+
+
+def write_seed_group(group: Path, configs: dict[str, Any], **fields: Any) -> None:
+    """A ``--seeds N`` group directory: its plan (every seed run's config, by run name) and its
+    run.json (kind seed-group, the run names, status running until every run has finished)."""
+    atomic_write_text(Path(group) / SEEDS, yaml.safe_dump({name: cfg.to_dict() for name, cfg in configs.items()},
+                                                          sort_keys=False))
+    write_run_json(group, kind="seed-group", runs=list(configs), status="running", **fields)
+
+
+def read_seed_group(group: Path) -> dict[str, dict[str, Any]]:
+    """A seed group's plan (:func:`write_seed_group`): run name -> its config mapping."""
+    path = Path(group) / SEEDS
+    if not path.exists():
+        raise RunDirError(f"seed group {group} has no {SEEDS} (made by an older aactool)",
+                          f"resume each of its runs with `aac train --resume {group}/seed-N`")
+    try:
+        plan = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise RunDirError(f"{path} is corrupt: {exc}", "restore it, or resume each run on its own") from exc
+    if not isinstance(plan, dict) or not all(isinstance(v, dict) for v in plan.values()):
+        raise RunDirError(f"{path} is not a seed group's plan", "restore it, or resume each run on its own")
+    return plan
 
 
 def finite_or_none(x: float) -> float | None:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+import aactool
 from aactool import checkpoint as ckpt
 from aactool.api import build_config
 from aactool.errors import ConfigError, EnvFault
@@ -177,6 +178,45 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
     assert out.returncode != 0 and "already holds a run" in out.stderr
 
 
+def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
+    """`aac train --seeds 3`, Ctrl-C in the second seed, then `aac train --resume GROUP`: the
+    first seed is skipped, the second resumes from its checkpoint, the third starts."""
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    group = tmp_path / "g"
+    cmd = _tiny_train("faulty_envs:ok", "g", "--seeds", "3")
+    cmd[cmd.index("--steps") + 1] = str(3 * 20 * 8)
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 180
+    while not (group / "seed-1" / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (out, err)
+    assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "running"
+    assert json.loads((group / "seed-1" / ckpt.RUN_JSON).read_text())["status"] == "interrupted"
+    assert not (group / "seed-2").exists()
+    seed0 = (group / "seed-0" / ckpt.METRICS).read_text()
+
+    def resume():
+        return subprocess.run([sys.executable, "-m", "aactool.cli", "train", "--resume", "g", "--quiet"], env=env,
+                              cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    out = resume()
+    assert out.returncode == 0, out.stderr
+    assert "seed-0: finished, skipped" in out.stdout
+    assert (group / "seed-0" / ckpt.METRICS).read_text() == seed0  # not trained again
+    for name, seed in (("seed-1", 1), ("seed-2", 2)):
+        rows = ckpt.read_metrics(group / name)
+        assert [r["epoch"] for r in rows] == list(range(1, 9)), name
+        assert aactool.load_run(group / name).config.seed == seed
+    assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "finished"
+    out = resume()  # all finished: nothing trains
+    assert out.returncode == 0 and out.stdout.count("finished, skipped") == 3, out.stdout
+    (group / ckpt.SEEDS).unlink()  # a group made before the plan file: one line saying what to do
+    out = resume()
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+    assert "--resume " in out.stderr and "/g/seed-N`" in out.stderr
+
+
 def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
     run_dir = tmp_path / "r"
     run_dir.mkdir()
@@ -187,14 +227,12 @@ def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
     from aactool.runner import run_trainer
     with pytest.raises(RunDirError, match="written no checkpoint yet"):
         run_trainer(cfg, run_dir, resume=False)
-    import aactool
     for read in (aactool.resume, ckpt.load_population):
         with pytest.raises(RunDirError, match="written no checkpoint yet .status running"):
             read(run_dir)
 
 
 def test_a_reshard_that_cannot_start_keeps_the_old_layout(tmp_path, monkeypatch):
-    import aactool
     from aactool import runner
     sys.path.insert(0, str(HERE))
     run = aactool.train({**BASE, "domain": "faulty_envs:ok", "run_dir": str(tmp_path / "r")})

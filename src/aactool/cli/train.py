@@ -63,8 +63,15 @@ def train(
                 or seeds != 1 or (ray is not None and shards is None)):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
                              "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
+        path = ckpt.resolve_run(resume)
+        if ckpt.seed_group_runs(path) is not None:
+            if shards is not None or ray is not None:
+                raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
+                                 f"resume the group without them, or one run with `--resume {path}/seed-N`")
+            _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers)
+            return
         with _callbacks(quiet, trackers) as cb:
-            run = api.resume(ckpt.resolve_run(resume), callbacks=cb.callbacks, shards=shards, ray_address=ray)
+            run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray)
         _print_done(run)
         return
     if seeds < 1:
@@ -117,14 +124,9 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         return
     if seeds > 1:
         group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
-        for i, (_, run_layers) in enumerate(runs):
-            seed_cfg, _ = api.build_config(run_layers)
-            console.print(f"[bold]seed {seed_cfg.seed}[/] ({i + 1}/{seeds})")
-            _train_one(api, ckpt, seed_cfg, Path(seed_cfg.run_dir), quiet, trackers)
-        ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
-                            runs=[name for name, _ in runs], status="finished")
-        ckpt.point_latest(group)
-        console.print(f"[green]seed group[/]: {group} ({seeds} runs)")
+        configs = {name: api.build_config(run_layers)[0] for name, run_layers in runs}
+        ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
+        _run_seed_group(api, ckpt, group, configs, quiet, trackers)
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers))
@@ -140,19 +142,42 @@ def _seed_group(ckpt, cfg, layers, flags, seeds: int):
     return group, runs
 
 
+def _group_configs(ckpt, group: Path) -> dict:
+    from ..config import RunConfig, validate_mapping
+    return {name: RunConfig(**validate_mapping(c)) for name, c in ckpt.read_seed_group(group).items()}
+
+
+def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers: list[str]) -> None:
+    """The group's seed runs one after another: a finished one is skipped, one with a checkpoint
+    resumes, the others start (so an interrupted group continues with `aac train --resume
+    GROUP`, or with the command that started it, as a Ray grid does)."""
+    for i, (name, cfg) in enumerate(configs.items()):
+        run_path = Path(group) / name
+        console.print(f"[bold]seed {cfg.seed}[/] ({i + 1}/{len(configs)})")
+        if (run_path / ckpt.RUN_JSON).exists() and ckpt.read_run_json(run_path).get("status") == "finished":
+            console.print(f"{name}: finished, skipped")
+        elif (run_path / ckpt.CHECKPOINT).exists():
+            with _callbacks(quiet, trackers) as cb:
+                api.resume(run_path, callbacks=cb.callbacks)
+        else:
+            _train_one(api, ckpt, cfg, run_path, quiet, trackers)
+    ckpt.write_run_json(group, status="finished")
+    ckpt.point_latest(group)
+    console.print(f"[green]seed group[/]: {group} ({len(configs)} runs)")
+
+
 def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) -> None:
     """``--seeds N --ray ADDRESS``: every seed a Ray Tune trial, laid out as a seed group."""
     from .. import ray_grid
     group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
-    jobs = []
+    jobs, configs = [], {}
     for name, run_layers in runs:
-        api.build_config(run_layers)  # every trial's config is valid before Ray starts
+        configs[name], _ = api.build_config(run_layers)  # every trial's config is valid before Ray starts
         jobs.append(ray_grid.Job(name, run_layers, group / name))
     storage = Path(cfg.ray.get("storage_path") or group / "ray")
     console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {seeds} seeds as Ray Tune "
                   f"trials ({address}) -> {group}")
-    ckpt.write_run_json(group, kind="seed-group", domain=cfg.domain, algo=cfg.algo,
-                        runs=[j.name for j in jobs], status="running")
+    ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
 
     def show(name, metrics):
         console.print(f"{name}: epoch {metrics.get('epoch')}, best fitness {metrics.get('fitness_best')}")
