@@ -532,6 +532,10 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     """Read a run's final population (RUN defaults to ``runs/latest``), with clear errors."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
+    if info.get("kind") == "seed-group":
+        names = info.get("runs") or ["seed-N"]
+        raise RunDirError(f"{path} is a seed group of {len(names)} runs; this reads one run",
+                          f"pass one of them, e.g. {path / names[0]} (`aac eval` takes the whole group)")
     if not (path / FINAL).exists():
         check_started(path, info)
     if not (path / FINAL).exists() and (path / CHECKPOINT).exists():
@@ -614,8 +618,13 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) ->
             "steps": int(state.get("steps", 0)), "mid_epoch": bool(state.get("epoch_step"))}
 
 
+def is_seed_group(path: Path) -> bool:
+    return read_run_json(path).get("kind") == "seed-group"
+
+
 def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:
-    """The seed runs of a ``--seeds N`` group directory, or None for an ordinary run."""
+    """The seed runs of a ``--seeds N`` group directory (every one of them trained or training),
+    or None for an ordinary run."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
     if info.get("kind") != "seed-group":
@@ -623,6 +632,11 @@ def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> l
     runs = [path / name for name in info.get("runs", [])]
     if not runs:
         raise RunDirError(f"seed group {path} lists no runs", "train it again with --seeds N")
+    missing = [r.name for r in runs if not (r / RUN_JSON).exists()]
+    if missing:
+        raise RunDirError(f"seed group {path} has not trained {', '.join(missing)} yet (status "
+                          f"{info.get('status', '?')})", f"finish it with `aac train --resume {path}`, or read "
+                          "one of its runs on its own")
     return runs
 
 

@@ -64,7 +64,7 @@ def train(
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
                              "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
         path = ckpt.resolve_run(resume)
-        if ckpt.seed_group_runs(path) is not None:
+        if ckpt.is_seed_group(path):
             if shards is not None or ray is not None:
                 raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
                                  f"resume the group without them, or one run with `--resume {path}/seed-N`")
