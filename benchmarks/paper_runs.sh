@@ -18,14 +18,19 @@ P="--seed 0 --precision bf16"
 
 one runs/paper newsvendor-aac-500k --domain newsvendor --steps 500000 $P
 
-L="$P --threads 1"
+L="$P --threads 1"  # a lane's failed run ends that lane only; the script's exit says whether any failed
 (   one runs/paper inventory-aac-500k --domain inventory --steps 500000 $L
     for sp in 70 100; do
         one runs/paper ib$sp-aac-100k --domain industrial-benchmark --env-kwargs setpoint=$sp --steps 100000 $L
     done ) &
+aac=$!
 (   one runs/paper newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000 $L
     one runs/paper inventory-sac-500k --domain inventory --algo sac --steps 500000 $L
     for sp in 70 100; do
         one runs/paper ib$sp-sac-100k --domain industrial-benchmark --env-kwargs setpoint=$sp --algo sac --steps 100000 $L
     done ) &
-wait
+sac=$!
+rc=0
+wait $aac || rc=1
+wait $sac || rc=1
+exit $rc

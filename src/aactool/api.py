@@ -123,6 +123,9 @@ def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> 
 
 def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_address: str | None = None) -> Run:
     """Continue a run from its last checkpoint (``shards``/``ray_address``: re-shard it)."""
+    if ckpt.is_seed_group(ckpt.resolve_run(path)):
+        raise RunDirError(f"{path} is a seed group; this resumes one run", f"resume the group with `aac train "
+                          f"--resume {path}`, or one of its runs: resume('{path}/seed-N')")
     run = load_run(path)
     ckpt.check_started(run.path, run.info)
     ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work

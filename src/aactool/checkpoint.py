@@ -347,41 +347,54 @@ def write_run_json(run_dir: Path, **fields: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True))
 
 
+def ended_unstarted(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a run that ended (failed, or interrupted in its warm-up) before
+    its first checkpoint: it has nothing to resume or read, and a fresh run may replace it."""
+    d = Path(run_dir)
+    if not (d / RUN_JSON).exists() or (d / CHECKPOINT).exists() or (d / FINAL).exists():
+        return False
+    info = read_run_json(d)
+    return info.get("kind") != "seed-group" and info.get("status") in ("failed", "interrupted")
+
+
 def check_free(run_dir: Path) -> None:
-    """A fresh run may use ``run_dir`` unless it holds a run with something to lose: a checkpoint,
-    or none yet while it may still be warming up (status running). A run that failed before
-    its first checkpoint has nothing to resume: the new run replaces it."""
-    if not (Path(run_dir) / RUN_JSON).exists():
+    """A fresh run may use ``run_dir`` if it holds no run, or one that ended before its first
+    checkpoint (:func:`ended_unstarted`); anything else is refused in one line that says what to
+    do with what is there."""
+    d = Path(run_dir)
+    if not (d / RUN_JSON).exists() or ended_unstarted(d):
         return
-    if (Path(run_dir) / CHECKPOINT).exists():
-        raise RunDirError(f"{run_dir} already holds a run", "continue it with `aac train --resume "
-                          f"{run_dir}`, or choose another --run-dir")
-    if read_run_json(run_dir).get("status") == "running":
-        raise RunDirError(f"{run_dir} already holds a run that has written no checkpoint yet (status running)",
-                          "if no process is training it, delete the directory; else choose another --run-dir")
-    clear_unstarted(run_dir)
+    info = read_run_json(d)
+    if info.get("kind") == "seed-group":
+        raise RunDirError(f"{d} holds a seed group", f"continue it with `aac train --resume {d}`, or choose "
+                          "another --run-dir")
+    if info.get("status") == "running" and not (d / CHECKPOINT).exists() and not (d / FINAL).exists():
+        raise RunDirError(f"{d} already holds a run that has written no checkpoint yet (status running: in "
+                          "its warm-up, or killed there)", "wait for it, or choose another --run-dir")
+    raise RunDirError(f"{d} already holds a run", f"continue it with `aac train --resume {d}`, or choose "
+                      "another --run-dir")
 
 
 def clear_unstarted(run_dir: Path) -> None:
     """Remove what a run left in ``run_dir`` before its first checkpoint (nothing to resume)."""
-    if not (Path(run_dir) / CHECKPOINT).exists():
+    if not (Path(run_dir) / CHECKPOINT).exists() and not (Path(run_dir) / FINAL).exists():
         for name in (RUN_JSON, METRICS):
             (Path(run_dir) / name).unlink(missing_ok=True)
 
 
 def check_started(run_dir: Path, info: dict[str, Any]) -> None:
     """For a run with no checkpoint: the error that says why, by its status (running: in its
-    warm-up, or killed there; failed: before its first checkpoint). Any other status had a
-    checkpoint, so its files were lost and the readers' own error about the missing file stands."""
+    warm-up, or killed there; failed or interrupted: before its first checkpoint). A finished or
+    stopped run had a checkpoint, so its files were lost and the readers' own error stands."""
     if (Path(run_dir) / CHECKPOINT).exists():
         return
     status = info.get("status", "?")
     if status == "running":
         raise RunDirError(f"run {run_dir} has written no checkpoint yet (status running: in its warm-up, or "
-                          "killed there)", "wait for its warm-up to end; if no process trains it, delete the "
-                          "directory and start the run again")
-    if status == "failed":
-        raise RunDirError(f"run {run_dir} failed before its first checkpoint: it holds no population",
+                          "killed there)", "wait for its warm-up to end; if no process trains it, start the run "
+                          "again with another --run-dir")
+    if status in ("failed", "interrupted"):
+        raise RunDirError(f"run {run_dir} ended ({status}) before its first checkpoint: it holds no population",
                           "run the `aac train` command that started it again: with the same --run-dir it "
                           "replaces this run")
 
@@ -604,7 +617,11 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) ->
     """A warm start's source (``--init-from RUN``): its checkpoint's learner state and hparams,
     after checking that its members fit this run (a clear error otherwise, before any work)."""
     src = resolve_run(run)
-    read_run_json(src)
+    info = read_run_json(src)
+    if info.get("kind") == "seed-group":
+        raise RunDirError(f"--init-from {src} is a seed group", "start from one of its runs, e.g. --init-from "
+                          f"{src / (info.get('runs') or ['seed-N'])[0]}")
+    check_started(src, info)
     st = load_state(src / CHECKPOINT, "checkpoint", mmap=True)
     for key, mine in (("obs_dim", obs_dim), ("act_dim", act_dim), ("population", population)):
         if st.get(key) != mine:

@@ -50,6 +50,8 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         ckpt.check_free(run_dir)
     trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
     try:
+        if not resume:
+            ckpt.clear_unstarted(run_dir)  # a run that ended before its first checkpoint: replaced
         ckpt.write_config(run_dir, cfg)  # a resume that re-shards records the layout it now runs with
         ckpt.write_run_json(run_dir, status="running", **({} if resume else {"domain": cfg.domain, "algo": cfg.algo}))
         if not resume:

@@ -168,7 +168,7 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
     for cmd in (["train", "--resume", "r"], ["eval", "r"]):  # what a user tries next: one line saying what to do
         out = aac([sys.executable, "-m", "aactool.cli", *cmd])
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
-        assert "failed before its first checkpoint" in out.stderr and "command that started it again" in out.stderr
+        assert "ended (failed) before its first checkpoint" in out.stderr and "command that started it again" in out.stderr
     out = aac(_tiny_train("faulty_envs:ok", "r"))
     assert out.returncode == 0, out.stderr
     info = json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())
@@ -234,6 +234,45 @@ def test_a_run_dir_still_in_its_warm_up_is_not_taken(tmp_path):
     for read in (aactool.resume, ckpt.load_population):
         with pytest.raises(RunDirError, match="written no checkpoint yet .status running"):
             read(run_dir)
+
+
+def test_which_run_dirs_a_fresh_run_may_take(tmp_path):
+    """Only a run that ended before its first checkpoint is replaced; a run with a checkpoint or
+    only a final.pt (its checkpoint deleted to save disk), a seed group, and a run still in its
+    warm-up are refused, and nothing in them is touched."""
+    from aactool.errors import RunDirError
+
+    def run_dir(name, status, *files, **fields):
+        d = tmp_path / name
+        d.mkdir()
+        ckpt.write_run_json(d, status=status, **fields)
+        (d / ckpt.METRICS).write_text("")
+        for f in files:
+            (d / f).write_bytes(b"x")
+        return d
+    for d, msg in ((run_dir("ckpt", "finished", ckpt.CHECKPOINT, ckpt.FINAL), "already holds a run"),
+                   (run_dir("final-only", "finished", ckpt.FINAL), "already holds a run"),
+                   (run_dir("group", "finished", kind="seed-group", runs=["seed-0"]), "holds a seed group"),
+                   (run_dir("warming", "running"), "written no checkpoint yet")):
+        before = sorted(p.name for p in d.iterdir())
+        with pytest.raises(RunDirError, match=msg):
+            ckpt.check_free(d)
+        assert sorted(p.name for p in d.iterdir()) == before
+    for status in ("failed", "interrupted"):
+        d = run_dir(status, status)
+        ckpt.check_free(d)  # free: nothing to resume
+        with pytest.raises(RunDirError, match=f"ended .{status}. before its first checkpoint"):
+            ckpt.check_started(d, ckpt.read_run_json(d))
+
+
+def test_a_seed_group_does_not_take_over_a_run(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    (tmp_path / "r").mkdir()
+    ckpt.write_run_json(tmp_path / "r", status="finished", domain="faulty_envs:ok")
+    out = subprocess.run(_tiny_train("faulty_envs:ok", "r", "--seeds", "2"), env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "holds a single run, not a seed group" in out.stderr, out.stderr
+    assert ckpt.read_run_json(tmp_path / "r").get("kind") is None and not (tmp_path / "r" / ckpt.SEEDS).exists()
 
 
 def test_a_reshard_that_cannot_start_keeps_the_old_layout(tmp_path, monkeypatch):

@@ -135,6 +135,9 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
 def _seed_group(ckpt, cfg, layers, flags, seeds: int):
     """A seed group's directory, and each seed's name and config layers (``GROUP/seed-<s>``)."""
     group = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, f"{cfg.domain}-{cfg.algo}")
+    if (group / ckpt.RUN_JSON).exists() and not ckpt.is_seed_group(group):
+        raise UsageError(f"--run-dir {group} holds a single run, not a seed group", "choose another --run-dir "
+                         "for the group")
     group.mkdir(parents=True, exist_ok=True)
     runs = []
     for s in range(cfg.seed, cfg.seed + seeds):
