@@ -205,7 +205,7 @@ _FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
 _CHOICES = choices_of(RunConfig)
 _POSITIVE_INT = ("threads", "total_steps", "population", "epoch_steps", "batch_size", "eval_episodes", "k_max",
                  "buffer_size", "hidden", "target_delay", "checkpoint_every", "max_critic_updates", "member_chunk")
-_NONNEG_INT = ("warmup_steps",)
+_NONNEG_INT = ("warmup_steps", "seed")
 _POSITIVE_FLOAT = ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "checkpoint_seconds", "chunk_bytes")
 
 

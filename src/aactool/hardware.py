@@ -8,7 +8,13 @@ import torch
 def resolve_device(device: str) -> torch.device:
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    dev = torch.device(device)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        from .errors import ConfigError
+        raise ConfigError(f"device {device!r}, but this torch sees no CUDA device"
+                          f"{'' if torch.version.cuda else ' (it is a CPU build)'}",
+                          "use --device cpu (or auto), or run on a machine with a GPU and a CUDA build of torch")
+    return dev
 
 
 def cpu_flags() -> dict[str, bool]:

@@ -60,6 +60,15 @@ def test_bad_fields_are_named(layer, match):
         resolve(layer)
 
 
+def test_a_negative_seed_and_a_missing_cuda_are_named():
+    import torch
+    with pytest.raises(ConfigError, match="'seed' must be >= 0, got -1"):
+        resolve({"seed": -1})
+    if not torch.cuda.is_available():  # a CUDA device asked of a machine without one: one line, before any work
+        with pytest.raises(ConfigError, match="device 'cuda', but this torch sees no CUDA device.*--device cpu"):
+            resolve({"device": "cuda"})
+
+
 def test_yaml_errors(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("population: [1, 2\n")
