@@ -113,7 +113,7 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
         config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
     cfg, _ = build_config([dict(config)])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt.make_run_dir(run_dir)
     return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks)
 
 

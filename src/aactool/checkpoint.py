@@ -321,6 +321,20 @@ def new_run_dir(root: str | Path, domain: str) -> Path:
     return path
 
 
+def make_run_dir(path: Path) -> Path:
+    """``--run-dir``: make the directory (and its parents), or one line saying why it cannot be."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise RunDirError(f"--run-dir {path}: a file is in the way (a run directory must be a directory)",
+                          "choose another --run-dir") from None
+    except OSError as exc:
+        raise RunDirError(f"cannot create the run directory {path}: {exc.strerror}",
+                          "choose a writable --run-dir") from exc
+    return path
+
+
 def point_latest(run_dir: Path) -> None:
     """Make ``<root>/latest`` a symlink to ``run_dir`` (atomically replaced)."""
     latest = run_dir.parent / "latest"

@@ -116,7 +116,7 @@ def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_t
     # Tune runs each trial in a working directory of its own: a relative path would land there
     jobs = [Job(j.name, [absolute_paths(layer) for layer in j.layers], Path(j.run_dir).resolve()) for j in jobs]
     for job in jobs:
-        job.run_dir.mkdir(parents=True, exist_ok=True)
+        ckpt.make_run_dir(job.run_dir)
     check_gpus(address, gpus_per_trial, "ray.gpus_per_trial")
     space = {"job": tune.grid_search([j.name for j in jobs])}
     by_name = {j.name: j for j in jobs}

@@ -324,6 +324,10 @@ def test_run_dir_errors(tmp_path):
     torch.save({"format_version": 99}, tmp_path / "future" / ckpt.CHECKPOINT)
     with pytest.raises(RunDirError, match="newer"):
         ckpt.load_state(tmp_path / "future" / ckpt.CHECKPOINT, "checkpoint")
+    (tmp_path / "afile").write_text("")
+    for where in ("afile", "afile/sub"):  # --run-dir onto a file: one line, not FileExistsError
+        with pytest.raises(RunDirError, match=f"--run-dir .*{where}: a file is in the way"):
+            ckpt.make_run_dir(tmp_path / where)
 
 
 def test_resume_cli_errors_are_one_line(tmp_path):

@@ -138,7 +138,7 @@ def _seed_group(ckpt, cfg, layers, flags, seeds: int):
     if (group / ckpt.RUN_JSON).exists() and not ckpt.is_seed_group(group):
         raise UsageError(f"--run-dir {group} holds a single run, not a seed group", "choose another --run-dir "
                          "for the group")
-    group.mkdir(parents=True, exist_ok=True)
+    ckpt.make_run_dir(group)
     runs = []
     for s in range(cfg.seed, cfg.seed + seeds):
         runs.append((f"seed-{s}", layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]))
@@ -193,7 +193,7 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
 
 
 def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str]):
-    run_path.mkdir(parents=True, exist_ok=True)
+    ckpt.make_run_dir(run_path)
     cfg.run_dir = str(run_path)
     if not quiet:
         epochs = -(-max(1, cfg.total_steps // cfg.population) // cfg.epoch_steps)
