@@ -335,15 +335,20 @@ def make_run_dir(path: Path) -> Path:
     return path
 
 
-def point_latest(run_dir: Path) -> None:
-    """Make ``<root>/latest`` a symlink to ``run_dir`` (atomically replaced)."""
-    latest = run_dir.parent / "latest"
-    tmp = run_dir.parent / f".latest.{os.getpid()}"
+def point_latest(run_dir: Path, runs_root: str | Path = "runs") -> None:
+    """Make ``<runs_root>/latest``, where the readers look for a run by default, a relative
+    symlink to ``run_dir`` (atomically replaced), wherever ``--run-dir`` put the run. A run of a
+    seed group leaves it to the group."""
+    run_dir, root = Path(run_dir), Path(runs_root)
+    if (run_dir.parent / SEEDS).exists():
+        return
+    tmp = root / f".latest.{os.getpid()}"
     try:
+        root.mkdir(parents=True, exist_ok=True)
         if tmp.is_symlink() or tmp.exists():
             tmp.unlink()
-        tmp.symlink_to(run_dir.name)
-        os.replace(tmp, latest)
+        tmp.symlink_to(os.path.relpath(run_dir.resolve(), root.resolve()))
+        os.replace(tmp, root / "latest")
     except OSError:
         pass  # a missing 'latest' link only costs the default RUN argument
 

@@ -55,7 +55,7 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         ckpt.write_config(run_dir, cfg)  # a resume that re-shards records the layout it now runs with
         ckpt.write_run_json(run_dir, status="running", **({} if resume else {"domain": cfg.domain, "algo": cfg.algo}))
         if not resume:
-            ckpt.point_latest(run_dir)
+            ckpt.point_latest(run_dir, cfg.runs_root)
     except BaseException:
         trainer.close()
         raise

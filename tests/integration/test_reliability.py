@@ -173,6 +173,9 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
     assert out.returncode == 0, out.stderr
     info = json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())
     assert info["status"] == "finished" and info["domain"] == "faulty_envs:ok"
+    # the readers' default run is runs/latest, wherever --run-dir put the run
+    assert (tmp_path / "runs" / "latest").resolve() == (tmp_path / "r").resolve()
+    assert not (tmp_path / "latest").exists()
     assert len(ckpt.read_metrics(tmp_path / "r")) == 2
     out = aac(_tiny_train("faulty_envs:ok", "r"))  # a run with a checkpoint is never replaced
     assert out.returncode != 0 and "already holds a run" in out.stderr
@@ -192,6 +195,9 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (out, err)
+    assert "resume the group with `aac train --resume g`" in err
+    assert (tmp_path / "runs" / "latest").resolve() == group.resolve()  # the group, from its start
+    assert not (group / "latest").exists()
     assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "running"
     assert json.loads((group / "seed-1" / ckpt.RUN_JSON).read_text())["status"] == "interrupted"
     assert not (group / "seed-2").exists()
@@ -215,6 +221,12 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "finished"
     out = resume()  # all finished: nothing trains
     assert out.returncode == 0 and out.stdout.count("finished, skipped") == 3, out.stdout
+    for f in (ckpt.CHECKPOINT, ckpt.FINAL, ckpt.METRICS):  # seed-2 as a kill in its warm-up leaves it
+        (group / "seed-2" / f).unlink()
+    ckpt.write_run_json(group / "seed-2", status="running")
+    out = resume()
+    assert out.returncode == 0, out.stderr
+    assert [r["epoch"] for r in ckpt.read_metrics(group / "seed-2")] == list(range(1, 9))
     (group / ckpt.SEEDS).unlink()  # a group made before the plan file: one line saying what to do
     out = resume()
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1

@@ -126,6 +126,7 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
         configs = {name: api.build_config(run_layers)[0] for name, run_layers in runs}
         ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
+        ckpt.point_latest(group, cfg.runs_root)  # `aac eval` finds the group while it trains
         _run_seed_group(api, ckpt, group, configs, quiet, trackers)
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
@@ -154,18 +155,22 @@ def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers
     """The group's seed runs one after another: a finished one is skipped, one with a checkpoint
     resumes, the others start (so an interrupted group continues with `aac train --resume
     GROUP`, or with the command that started it, as a Ray grid does)."""
+    from ..errors import Interrupted
     for i, (name, cfg) in enumerate(configs.items()):
         run_path = Path(group) / name
         console.print(f"[bold]seed {cfg.seed}[/] ({i + 1}/{len(configs)})")
-        if (run_path / ckpt.RUN_JSON).exists() and ckpt.read_run_json(run_path).get("status") == "finished":
-            console.print(f"{name}: finished, skipped")
-        elif (run_path / ckpt.CHECKPOINT).exists():
-            with _callbacks(quiet, trackers) as cb:
-                api.resume(run_path, callbacks=cb.callbacks)
-        else:
-            _train_one(api, ckpt, cfg, run_path, quiet, trackers)
+        try:
+            if (run_path / ckpt.RUN_JSON).exists() and ckpt.read_run_json(run_path).get("status") == "finished":
+                console.print(f"{name}: finished, skipped")
+            elif (run_path / ckpt.CHECKPOINT).exists():
+                with _callbacks(quiet, trackers) as cb:
+                    api.resume(run_path, callbacks=cb.callbacks)
+            else:  # not started, or stopped before its first checkpoint (killed in warm-up, say): afresh
+                ckpt.clear_unstarted(run_path)
+                _train_one(api, ckpt, cfg, run_path, quiet, trackers)
+        except Interrupted as exc:  # the group goes on from here, not only this seed
+            raise Interrupted(exc.message, f"resume the group with `aac train --resume {group}`") from None
     ckpt.write_run_json(group, status="finished")
-    ckpt.point_latest(group)
     console.print(f"[green]seed group[/]: {group} ({len(configs)} runs)")
 
 
@@ -181,6 +186,7 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
     console.print(f"[bold]aac train[/] {cfg.algo} on [cyan]{escape(cfg.domain)}[/]: {seeds} seeds as Ray Tune "
                   f"trials ({address}) -> {group}")
     ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
+    ckpt.point_latest(group, cfg.runs_root)
 
     def show(name, metrics):
         console.print(f"{name}: epoch {metrics.get('epoch')}, best fitness {metrics.get('fitness_best')}")
@@ -188,7 +194,6 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
                       gpus_per_trial=float(cfg.ray.get("gpus_per_trial", 0)), name=group.name, on_result=show,
                       rerun=f"run the same command with --run-dir {group}")
     ckpt.write_run_json(group, status="finished")
-    ckpt.point_latest(group)
     console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
 
 
