@@ -221,6 +221,10 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "finished"
     out = resume()  # all finished: nothing trains
     assert out.returncode == 0 and out.stdout.count("finished, skipped") == 3, out.stdout
+    other = list(cmd)
+    other[other.index("--steps") + 1] = str(3 * 20 * 9)  # the start command with other settings: refused
+    out = subprocess.run(other, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "was started with total_steps = 480, this command has 540" in out.stderr, out.stderr
     for f in (ckpt.CHECKPOINT, ckpt.FINAL, ckpt.METRICS):  # seed-2 as a kill in its warm-up leaves it
         (group / "seed-2" / f).unlink()
     ckpt.write_run_json(group / "seed-2", status="running")

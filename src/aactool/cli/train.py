@@ -125,6 +125,7 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
     if seeds > 1:
         group, runs = _seed_group(ckpt, cfg, layers, flags, seeds)
         configs = {name: api.build_config(run_layers)[0] for name, run_layers in runs}
+        _check_same_plan(ckpt, group, configs)
         ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
         ckpt.point_latest(group, cfg.runs_root)  # `aac eval` finds the group while it trains
         _run_seed_group(api, ckpt, group, configs, quiet, trackers)
@@ -144,6 +145,19 @@ def _seed_group(ckpt, cfg, layers, flags, seeds: int):
     for s in range(cfg.seed, cfg.seed + seeds):
         runs.append((f"seed-{s}", layers[:-1] + [{**flags, "seed": s, "run_dir": str(group / f"seed-{s}")}]))
     return group, runs
+
+
+def _check_same_plan(ckpt, group: Path, configs: dict) -> None:
+    """The same command again continues a group; one with other settings would mix them in it."""
+    if not (group / ckpt.SEEDS).exists():
+        return
+    for name, old in ckpt.read_seed_group(group).items():
+        new = configs[name].to_dict() if name in configs else None
+        if new is not None and new != old:
+            key = next(k for k in new if new.get(k) != old.get(k))
+            raise UsageError(f"seed group {group} was started with {key} = {old.get(key)!r}, this command has "
+                             f"{new[key]!r}", f"continue it with `aac train --resume {group}`, or start the new "
+                             "settings in another --run-dir")
 
 
 def _group_configs(ckpt, group: Path) -> dict:
