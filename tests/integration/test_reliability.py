@@ -202,8 +202,8 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     assert json.loads((group / "seed-1" / ckpt.RUN_JSON).read_text())["status"] == "interrupted"
     assert not (group / "seed-2").exists()
     seed0 = (group / "seed-0" / ckpt.METRICS).read_text()
-    for cmd, msg in ((["eval", "g"], "has not trained seed-2 yet"), (["sweep-k", "g"], "is a seed group of 3 runs")):
-        out = subprocess.run([sys.executable, "-m", "aactool.cli", *cmd], env=env, cwd=tmp_path, capture_output=True,
+    for reader, msg in ((["eval", "g"], "has not trained seed-2 yet"), (["sweep-k", "g"], "is a seed group of 3 runs")):
+        out = subprocess.run([sys.executable, "-m", "aactool.cli", *reader], env=env, cwd=tmp_path, capture_output=True,
                              text=True, timeout=120)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and msg in out.stderr, out.stderr
 
