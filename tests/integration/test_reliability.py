@@ -203,6 +203,7 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     assert not (group / "seed-2").exists()
     seed0 = (group / "seed-0" / ckpt.METRICS).read_text()
     for reader, msg in ((["eval", "g"], "has not trained seed-2 yet"), (["sweep-k", "g"], "is a seed group of 3 runs")):
+        # (the group is incomplete here; a complete group's one-run flags are checked after the resume)
         out = subprocess.run([sys.executable, "-m", "aactool.cli", *reader], env=env, cwd=tmp_path, capture_output=True,
                              text=True, timeout=120)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and msg in out.stderr, out.stderr
@@ -219,6 +220,9 @@ def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
         assert [r["epoch"] for r in rows] == list(range(1, 9)), name
         assert aactool.load_run(group / name).config.seed == seed
     assert json.loads((group / ckpt.RUN_JSON).read_text())["status"] == "finished"
+    out = subprocess.run([sys.executable, "-m", "aactool.cli", "eval", "g", "--trajectory", "t.csv"], env=env,
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "--trajectory reads one run" in out.stderr and not (tmp_path / "t.csv").exists()
     out = resume()  # all finished: nothing trains
     assert out.returncode == 0 and out.stdout.count("finished, skipped") == 3, out.stdout
     other = list(cmd)

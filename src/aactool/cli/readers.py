@@ -87,6 +87,12 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
+    one_run = [flag for flag, value in (("--trajectory", trajectory), ("--plots", plots or None),
+                                        ("--policy-map", policy_map)) if value is not None]
+    if group is not None and one_run:
+        raise UsageError(f"{' and '.join(one_run)} read{'s' if len(one_run) == 1 else ''} one run; "
+                         f"{group[0].parent} is a seed group",
+                         f"pass one of its runs, e.g. {group[0]}")
     if video is not None and (group is not None or misleading_k is not None):
         raise UsageError("--video renders one run's policy at its true k",
                          "pass a single run (not a seed group) and drop --misleading-k")
