@@ -77,7 +77,10 @@ def test_orgym_base_stock_through_the_cli_and_bad_input(tmp_path):
                        (["--domain", "gym:Pendulum-v1", "--heuristic", "x"], "declares no heuristics"),
                        (["--heuristic", "base-stock"], "needs --domain NAME or --run RUN"),
                        (["--domain", "gym:Pendulum-v1", "--oracle"], "declares no perfect-information oracle"),
-                       (["--domain", "newsvendor", "--oracle", "--heuristic", "base-stock"], "exactly one of")):
+                       (["--domain", "newsvendor", "--oracle", "--heuristic", "base-stock"], "exactly one of"),
+                       (["--domain", "newsvendor", "--heuristic", "base-stock", "--episodes", "0"],
+                        "--episodes must be >= 1, got 0"),
+                       (["--domain", "newsvendor", "--oracle", "--trials", "-1"], "--trials must be >= 1")):
         r = _aac(["baseline", *args, "--out", "bad.json"], tmp_path)
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr

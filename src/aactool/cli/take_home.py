@@ -103,8 +103,14 @@ def baseline(
     from ..domains import resolve
     from ..errors import UsageError
     from .app import env_kwargs as parse_env_kwargs
+    from ..evaluation import _check_int, _check_seed
+    for value, flag in ((trials, "--trials"), (tune_episodes, "--tune-episodes"), (episodes, "--episodes")):
+        _check_int(value, flag)  # before any tuning work
+    _check_seed(seed)
     kwargs = parse_env_kwargs(env_kwargs) if env_kwargs else {}
     if run is not None:
+        if ckpt.is_seed_group(ckpt.resolve_run(run)):
+            raise UsageError(f"--run {run} is a seed group", f"pass one of its runs, e.g. --run {run}/seed-0")
         cfg = ckpt.read_config(ckpt.resolve_run(run))
         if domain is not None and domain != cfg["domain"]:
             raise UsageError(f"--domain {domain} differs from the run's domain {cfg['domain']!r}", "drop --domain")
