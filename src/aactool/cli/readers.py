@@ -243,7 +243,8 @@ def cmd_ensemble(run, out, top, member, console, format=None) -> None:
     what = (f"member {card['members'][0]}" if card["policy"] == "member"
             else f"{card['label']} (members {', '.join(map(str, card['members']))})")
     console.print(f"wrote {res['policy_file']} ({res['format']}, {what}, {res['bytes'] / 1e6:.2f} MB) "
-                  f"and its model card {res['model_card']}", soft_wrap=True)
+                  f"and its model card {res['model_card']}", soft_wrap=True, markup=False)
     k_note = ("the policy chooses k: repeat each action k_next times" if card["persistence"]["learned"]
               else f"repeat each action k times (tuned k={card['k_tuned']})")
-    console.print(f"use: {card['usage'].replace('PATH', repr(res['policy_file']))}; {k_note}", soft_wrap=True)
+    console.print(f"use: {card['usage'].replace('PATH', repr(res['policy_file']))}; {k_note}", soft_wrap=True,
+                  markup=False)  # the usage line's [B, obs_dim] is text, not Rich markup
