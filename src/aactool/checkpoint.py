@@ -32,7 +32,7 @@ import torch
 import yaml
 
 from .config import gamma_of, target_entropy_of
-from .errors import AacError, RunDirError
+from .errors import AacError, RunDirError, UsageError
 from .population import MLPLayout, actor_layout
 
 FORMAT_VERSION = 1
@@ -79,8 +79,21 @@ def atomic_write_bytes(path: Path, data) -> None:
         what = {errno.ENOSPC: "the disk is full", errno.EACCES: "permission denied",
                 errno.EROFS: "the file system is read-only", errno.EDQUOT: "the disk quota is exceeded"}
         reason = what.get(exc.errno, exc.strerror or str(exc))
-        raise DiskError(f"cannot write {path}: {reason}; earlier files in the run are intact",
-                        "free disk space or fix permissions, then resume with `aac train --resume`") from exc
+        raise DiskError(f"cannot write {path}: {reason}; the files written before it are intact",
+                        "free disk space or fix permissions (a training run then continues with `aac train "
+                        "--resume RUN`)") from exc
+
+
+def check_out_file(path: str | Path | None, flag: str, example: str = "out") -> None:
+    """An output file a reader will write (``--out``, ``--trajectory``): refused in one line
+    before any work when it is a directory or its directory does not exist."""
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"{flag} {str(path)!r} is a directory", f"pass a file name in it, e.g. {flag} {path / example}")
+    if not path.parent.exists():
+        raise UsageError(f"the directory of {flag} {str(path)!r} does not exist", "create it first")
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -31,7 +31,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from .checkpoint import TrainedPopulation, finite_or_none, load_population
+from .checkpoint import TrainedPopulation, check_out_file, finite_or_none, load_population
 from .envs import PersistenceWrapper
 from .errors import AacError, AacWarning, EnvFault, RunDirError, UsageError
 from .population import deterministic_action, mlp_forward
@@ -428,8 +428,7 @@ def evaluate(run: str | Path | None = None, member: str | int | None = "best", e
     if sel.dropped:
         warnings.warn(f"left members {', '.join(map(str, sel.dropped))} out of the ensemble (non-finite weights)",
                       AacWarning, stacklevel=2)
-    if trajectory is not None and not Path(trajectory).parent.exists():
-        raise UsageError(f"the directory of --trajectory {str(trajectory)!r} does not exist", "create it first")
+    check_out_file(trajectory, "--trajectory", "trajectory.csv")
     writer = TrajectoryWriter() if trajectory is not None else None
     t0 = time.monotonic()
     returns = evaluate_groups(pop, [Group(tuple(sel.members), k_eval, misleading_k)], episodes, seed,

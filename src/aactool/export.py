@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from . import checkpoint as ckpt
-from .checkpoint import TrainedPopulation, finite_or_none, load_population
+from .checkpoint import TrainedPopulation, check_out_file, finite_or_none, load_population
 from .errors import AacWarning, UsageError
 from .population import MLPLayout
 
@@ -309,10 +309,9 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
     if out.suffix.lower() == ".json":
         raise UsageError(f"--out {str(out)!r} ends in .json, the model card's suffix",
                          "name the policy file e.g. policy.pt (the card goes to policy.json)")
-    if out.exists() and out.is_dir():
+    if out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a directory", "pass a file name, e.g. --out policy.pt")
-    if not out.parent.exists():
-        raise UsageError(f"the directory of --out {str(out)!r} does not exist", "create it first")
+    check_out_file(out, "--out")
     pop = pop or load_population(run)
     if member is not None and top is not None:
         raise UsageError("--member and --top exclude each other",

@@ -117,6 +117,7 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     from .evaluation import _check_int, _check_seed
     _check_int(episodes, "--episodes")
     _check_seed(seed)
+    ckpt.check_out_file(out, "--out", "report.html")  # before the episodes, not after
     plots.require_matplotlib()
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp_name, warnings.catch_warnings(record=True) as caught:

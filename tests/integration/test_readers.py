@@ -255,6 +255,9 @@ def _bad_runs(root: Path, tmp: Path) -> dict[str, Path]:
     ("root", ["ensemble", "--member", "5"], "member 5 does not exist"),
     ("root", ["ensemble", "--member", "1", "--top", "2"], "exclude each other"),
     ("root", ["ensemble", "--out", "card.json"], "ends in .json"),
+    ("root", ["report", "--no-eval", "--out", "runs"], "--out 'runs' is a directory"),
+    ("root", ["report", "--no-eval", "--out", "nosuch/r.html"], "the directory of --out 'nosuch/r.html' does not exist"),
+    ("root", ["eval", "--episodes", "1", "--trajectory", "runs"], "--trajectory 'runs' is a directory"),
 ])
 def test_errors_exit_2_with_one_line(root, tmp_path, monkeypatch, capsys, where, args, msg):
     dirs = _bad_runs(root, tmp_path) if where != "root" else {}

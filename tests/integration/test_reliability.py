@@ -319,7 +319,7 @@ def test_full_disk_is_clear_and_keeps_old_file(tmp_path, monkeypatch):
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
     monkeypatch.setattr(os, "replace", full)
-    with pytest.raises(DiskError, match="the disk is full; earlier files in the run are intact"):
+    with pytest.raises(DiskError, match="the disk is full; the files written before it are intact"):
         atomic_torch_save(target, {"format_version": 1, "v": 2})
     monkeypatch.undo()
     assert ckpt.load_state(target, "checkpoint")["v"] == 1
