@@ -379,6 +379,46 @@ def write_run_json(run_dir: Path, **fields: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True))
 
 
+def _start_time(pid: int) -> str | None:
+    """A process's start time (Linux: /proc/PID/stat field 22), which tells it from a later
+    process given the same pid; None where there is no /proc or no such process."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def owner_fields() -> dict[str, Any]:
+    """What run.json records of the process training a run (see :func:`live_owner`)."""
+    import socket
+    return {"pid": os.getpid(), "host": socket.gethostname(), "pid_start": _start_time(os.getpid())}
+
+
+def live_owner(info: dict[str, Any]) -> int | None:
+    """The pid of another process of this machine that is training the run (status running, its
+    pid alive with the same start time), else None. A run trained on another host is not known."""
+    import socket
+    pid = info.get("pid")
+    if info.get("status") != "running" or not isinstance(pid, int) or pid == os.getpid() \
+            or info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass  # alive, another user's
+    started = info.get("pid_start")
+    return pid if started is None or _start_time(pid) in (None, started) else None
+
+
+def check_not_training(run_dir: Path, info: dict[str, Any]) -> None:
+    pid = live_owner(info)
+    if pid is not None:
+        raise RunDirError(f"run {run_dir} is being trained by process {pid} on this machine",
+                          f"let it finish, or stop it (kill -INT {pid}: it checkpoints) and resume then")
+
+
 def ended_unstarted(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds a run that ended (failed, or interrupted in its warm-up) before
     its first checkpoint: it has nothing to resume or read, and a fresh run may replace it."""
@@ -386,7 +426,9 @@ def ended_unstarted(run_dir: Path) -> bool:
     if not (d / RUN_JSON).exists() or (d / CHECKPOINT).exists() or (d / FINAL).exists():
         return False
     info = read_run_json(d)
-    return info.get("kind") != "seed-group" and info.get("status") in ("failed", "interrupted")
+    killed = info.get("status") == "running" and "pid" in info and live_owner(info) is None \
+        and info.get("host") == owner_fields()["host"]  # its process on this machine is gone
+    return info.get("kind") != "seed-group" and (info.get("status") in ("failed", "interrupted") or killed)
 
 
 def check_free(run_dir: Path) -> None:
@@ -415,20 +457,21 @@ def clear_unstarted(run_dir: Path) -> None:
 
 
 def check_started(run_dir: Path, info: dict[str, Any]) -> None:
-    """For a run with no checkpoint: the error that says why, by its status (running: in its
-    warm-up, or killed there; failed or interrupted: before its first checkpoint). A finished or
-    stopped run had a checkpoint, so its files were lost and the readers' own error stands."""
+    """For a run with no checkpoint: the error that says why, by its status (failed,
+    interrupted, or its process gone, before its first checkpoint; running: in its warm-up). A
+    finished or stopped run had a checkpoint, so its files were lost and the readers' own error
+    stands."""
     if (Path(run_dir) / CHECKPOINT).exists():
         return
     status = info.get("status", "?")
-    if status == "running":
-        raise RunDirError(f"run {run_dir} has written no checkpoint yet (status running: in its warm-up, or "
-                          "killed there)", "wait for its warm-up to end; if no process trains it, start the run "
-                          "again with another --run-dir")
-    if status in ("failed", "interrupted"):
-        raise RunDirError(f"run {run_dir} ended ({status}) before its first checkpoint: it holds no population",
+    if ended_unstarted(run_dir):
+        how = status if status in ("failed", "interrupted") else "its process was killed"
+        raise RunDirError(f"run {run_dir} ended ({how}) before its first checkpoint: it holds no population",
                           "run the `aac train` command that started it again: with the same --run-dir it "
                           "replaces this run")
+    if status == "running":
+        raise RunDirError(f"run {run_dir} has written no checkpoint yet (status running: in its warm-up)",
+                          "wait for its warm-up to end")
 
 
 def resolve_run(run: str | Path | None, runs_root: str | Path = "runs") -> Path:

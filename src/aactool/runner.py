@@ -46,6 +46,7 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         if info.get("domain") != cfg.domain:
             raise RunDirError(f"run {run_dir} is from domain {info.get('domain')!r}, not {cfg.domain!r}",
                               "resume a run with its own config")
+        ckpt.check_not_training(run_dir, info)
     else:
         ckpt.check_free(run_dir)
     trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
@@ -53,7 +54,8 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
         if not resume:
             ckpt.clear_unstarted(run_dir)  # a run that ended before its first checkpoint: replaced
         ckpt.write_config(run_dir, cfg)  # a resume that re-shards records the layout it now runs with
-        ckpt.write_run_json(run_dir, status="running", **({} if resume else {"domain": cfg.domain, "algo": cfg.algo}))
+        ckpt.write_run_json(run_dir, status="running", **ckpt.owner_fields(),
+                            **({} if resume else {"domain": cfg.domain, "algo": cfg.algo}))
         if not resume:
             ckpt.point_latest(run_dir, cfg.runs_root)
     except BaseException:

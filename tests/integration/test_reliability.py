@@ -285,6 +285,32 @@ def test_which_run_dirs_a_fresh_run_may_take(tmp_path):
             ckpt.check_started(d, ckpt.read_run_json(d))
 
 
+def test_a_run_being_trained_is_not_resumed_twice_and_a_killed_warm_up_is_free(tmp_path):
+    from aactool.errors import RunDirError
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    cmd = _tiny_train("faulty_envs:ok", "r")
+    cmd[cmd.index("--steps") + 1] = str(3 * 20 * 1000)
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "r" / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with pytest.raises(RunDirError, match=f"is being trained by process {proc.pid} on this machine"):
+            aactool.resume(tmp_path / "r")  # a second trainer would overwrite the first one's checkpoints
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=120)
+    assert ckpt.read_run_json(tmp_path / "r")["status"] == "interrupted"
+    # a run whose process died in its warm-up (SIGKILL, OOM): its pid is gone, so it is free
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / "w").mkdir()
+    ckpt.write_run_json(tmp_path / "w", status="running", **{**ckpt.owner_fields(), "pid": dead.pid})
+    with pytest.raises(RunDirError, match="ended .its process was killed. before its first checkpoint"):
+        ckpt.check_started(tmp_path / "w", ckpt.read_run_json(tmp_path / "w"))
+    ckpt.check_free(tmp_path / "w")
+
+
 def test_a_seed_group_does_not_take_over_a_run(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     (tmp_path / "r").mkdir()
