@@ -66,13 +66,15 @@ class TimeBudget:
 
 
 def parse_duration(text: str) -> float:
-    """``"90m"``, ``"2h"``, ``"1.5h"``, ``"5400s"`` or ``"5400"`` -> seconds (> 0)."""
+    """``"90m"``, ``"2h"``, ``"1.5h"``, ``"1h30m"``, ``"5400s"`` or ``"5400"`` -> seconds (> 0)."""
     import re
-    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?)\s*([smhd]?)\s*", str(text))
-    if not m or float(m.group(1)) <= 0:
+    parts = re.findall(r"(\d+(?:\.\d*)?)\s*([smhd]?)", str(text))
+    spelled = re.fullmatch(r"\s*(?:\d+(?:\.\d*)?\s*[smhd]\s*)+|\s*\d+(?:\.\d*)?\s*", str(text))
+    seconds = sum(float(n) * {"": 1, "s": 1, "m": 60, "h": 3600, "d": 86400}[u] for n, u in parts)
+    if not spelled or seconds <= 0:
         raise ConfigError(f"config field 'time_budget' is {text!r}, not a duration",
-                          "use e.g. --time-budget 90m (units s, m, h, d)")
-    return float(m.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600, "d": 86400}[m.group(2)]
+                          "use e.g. --time-budget 90m or 1h30m (units s, m, h, d)")
+    return seconds
 
 
 class Horizon:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 
 
 class StopSignals:
@@ -21,6 +22,10 @@ class StopSignals:
         if self.pending is not None:
             raise KeyboardInterrupt
         self.pending = signum
+        # said at once: in the warm-up or an evaluation the next step boundary can be a while off
+        sys.stderr.write(f"\n{signal.Signals(signum).name}: stopping at the next training step with a checkpoint "
+                         "(again to stop at once, without one)\n")
+        sys.stderr.flush()
 
     def __enter__(self) -> "StopSignals":
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -122,6 +122,7 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (out, err)
     assert "resume with `aac train --resume" in err and "Traceback" not in err
+    assert "SIGINT: stopping at the next training step" in err  # said when the signal came, not only at the stop
     st = ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")
     assert st["epoch"] >= 1
     assert json.loads((run_dir / "run.json").read_text())["status"] == "interrupted"

@@ -171,3 +171,17 @@ def test_precision_auto_is_resolved_from_the_cpu_and_recorded(monkeypatch, tmp_p
     L = PopulationLearner(2, 3, 1, LearnerConfig(hidden=8, precision="auto"), seed=0)
     L._sync_working_copies()
     assert L.cfg.precision == want and (L._critic_lp is not None) == (want == "bf16")
+
+
+@pytest.mark.parametrize("text, seconds", [("90m", 5400), ("1.5h", 5400), ("1h30m", 5400), ("1h 30m", 5400),
+                                           ("5400s", 5400), ("5400", 5400), ("1d2h", 93600)])
+def test_time_budgets_read_as_users_write_them(text, seconds):
+    from aactool.schedules import parse_duration
+    assert parse_duration(text) == seconds
+
+
+@pytest.mark.parametrize("text", ["", "0", "abc", "1x", "1h30", "-5m", "0m0s"])
+def test_a_time_budget_that_is_no_duration_is_named(text):
+    from aactool.schedules import parse_duration
+    with pytest.raises(ConfigError, match="not a duration.*1h30m"):
+        parse_duration(text)
