@@ -5,11 +5,18 @@
 # Run it again at the start of every session: finished runs are skipped, the others resume from
 # their last checkpoint (every 300 s), a run with no checkpoint starts afresh.
 #
-# The headline run goes alone on both cores. The rest go in two lanes side by side, each run on
-# one torch thread: on this 2-core machine two 1-thread AAC trainings side by side made 1.03x,
-# 1.18x and 1.22x the steps of one 2-thread training in three rounds (newsvendor, bf16;
-# `python benchmarks/thread_lanes.py --repeats 2`, benchmarks/results/throughput/thread-lanes-s7.jsonl,
-# plus one round by hand; 1-member SAC runs not measured). A run keeps its thread count on resume (config.yaml).
+# The headline run goes alone on both cores. The other seven then go through one queue served by
+# two workers side by side, each run on one torch thread: on this 2-core machine two 1-thread AAC
+# trainings side by side made 1.03x, 1.18x and 1.22x the steps of one 2-thread training in three
+# rounds (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
+# benchmarks/results/throughput/thread-lanes-s7.jsonl, plus one round by hand). A run keeps its
+# thread count on resume (config.yaml), which bit-exact resume needs.
+# A worker takes the next run in QUEUE that no worker of this invocation has taken, so the long
+# AAC inventory run goes to one worker while the other works through the shorter ones (two fixed
+# lanes left one 1-thread run alone for most of its length once the cheap 1-member SAC runs were
+# done). A worker whose run fails stops; the other goes on; the exit says whether any failed.
+# Because every run before them is finished, the runs in progress at a stop are the first two
+# unfinished ones in QUEUE: the next invocation resumes exactly those.
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
@@ -18,19 +25,32 @@ P="--seed 0 --precision bf16"
 
 one runs/paper newsvendor-aac-500k --domain newsvendor --steps 500000 $P
 
-L="$P --threads 1"  # a lane's failed run ends that lane only; the script's exit says whether any failed
-(   one runs/paper inventory-aac-500k --domain inventory --steps 500000 $L
-    for sp in 70 100; do
-        one runs/paper ib$sp-aac-100k --domain industrial-benchmark --env-kwargs setpoint=$sp --steps 100000 $L
-    done ) &
-aac=$!
-(   one runs/paper newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000 $L
-    one runs/paper inventory-sac-500k --domain inventory --algo sac --steps 500000 $L
-    for sp in 70 100; do
-        one runs/paper ib$sp-sac-100k --domain industrial-benchmark --env-kwargs setpoint=$sp --algo sac --steps 100000 $L
-    done ) &
-sac=$!
+L="$P --threads 1"
+IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
+QUEUE=(
+    "inventory-aac-500k --domain inventory --steps 500000"
+    "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
+    "inventory-sac-500k --domain inventory --algo sac --steps 500000"
+    "ib70-aac-100k $IB=70"
+    "ib100-aac-100k $IB=100"
+    "ib70-sac-100k $IB=70 --algo sac"
+    "ib100-sac-100k $IB=100 --algo sac"
+)
+claims=runs/paper/.claims-$$
+mkdir -p "$claims"
+worker() {
+    local job name
+    for job in "${QUEUE[@]}"; do
+        set -- $job
+        name=$1; shift
+        mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
+        one runs/paper "$name" "$@" $L
+    done
+}
+worker & w1=$!
+worker & w2=$!
 rc=0
-wait $aac || rc=1
-wait $sac || rc=1
+wait $w1 || rc=1
+wait $w2 || rc=1
+rm -rf "$claims"
 exit $rc
