@@ -57,6 +57,9 @@ def default_search_space(k_max: int) -> dict[str, HParamRange]:
 # Choices: each a Literal, read by the validator (and by the learner's own check)
 Algo = Literal["aac", "sac", "k-sac", "sr-sac", "rand-sac"]
 SrAnchor = Literal["step", "none"]
+LogStdBound = Literal["clamp", "tanh"]
+WeightInit = Literal["linear", "orthogonal"]
+AlphaGrad = Literal["log-alpha", "alpha"]
 Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
@@ -92,6 +95,15 @@ class LearnerConfig:
     """Initial SAC temperature."""
     sr_anchor: SrAnchor = "step"
     """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
+    log_std_bound: LogStdBound = "clamp"
+    """How the actor's log-std is held in [-10, 2]: clamp (the paper's text), or tanh (the
+    published code: -10 + 6 (tanh(x) + 1), smooth, so its gradient never vanishes at a bound)."""
+    weight_init: WeightInit = "linear"
+    """Network init: linear (nn.Linear's default, U(+-1/sqrt(fan_in)) for weights and biases), or
+    orthogonal (orthogonal weights of gain 1, zero biases: the published code)."""
+    alpha_grad: AlphaGrad = "log-alpha"
+    """Temperature loss: log-alpha (-log(alpha) (log pi + H), whose gradient in log alpha is
+    -(log pi + H)), or alpha (-alpha (log pi + H), the published code: alpha times that)."""
     target_tau: float | None = None
     """Polyak rate for target critics; null = no target networks (AAC)."""
     target_delay: int = 2

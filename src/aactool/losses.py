@@ -15,11 +15,21 @@ _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _LOG2 = math.log(2.0)
 
 
-def squashed_gaussian(out: torch.Tensor, eps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def bound_log_std(log_std: torch.Tensor, how: str = "clamp") -> torch.Tensor:
+    """The actor's raw log-std held in [LOG_STD_MIN, LOG_STD_MAX]: clamped (the paper), or mapped
+    through tanh (the published code), which keeps a gradient at the bounds."""
+    if how == "tanh":
+        return LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1.0)
+    return log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+
+def squashed_gaussian(out: torch.Tensor, eps: torch.Tensor, log_std_bound: str = "clamp"
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
     """Reparameterized tanh-Gaussian sample and its log-prob from the actor's output
-    ``[A, B, 2*act]`` (mu, log_std; log_std clamped) and standard normals ``eps [A, B, act]``."""
+    ``[A, B, 2*act]`` (mu, log_std; log_std bounded by :func:`bound_log_std`) and standard
+    normals ``eps [A, B, act]``."""
     mu, log_std = out.float().chunk(2, dim=-1)  # [A, B, act] each
-    log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+    log_std = bound_log_std(log_std, log_std_bound)
     u = mu + log_std.exp() * eps  # [A, B, act]
     # log N(u; mu, std) - log(1 - tanh(u)^2), the latter in its stable form
     logp = (-0.5 * eps.pow(2) - log_std - _HALF_LOG_2PI).sum(-1)  # [A, B]
@@ -56,6 +66,10 @@ def actor_loss(alpha: torch.Tensor, logp: torch.Tensor, q: torch.Tensor) -> torc
     return (alpha * logp - q.min(dim=1).values).mean(-1)
 
 
-def temperature_grad(logp_mean: torch.Tensor, target_entropy: torch.Tensor) -> torch.Tensor:
-    """Gradient of ``-log_alpha (log pi + H)`` w.r.t. log alpha, batch mean: ``[A, 1]``."""
-    return -(logp_mean + target_entropy)[:, None]
+def temperature_grad(logp_mean: torch.Tensor, target_entropy: torch.Tensor,
+                     alpha: torch.Tensor | None = None) -> torch.Tensor:
+    """Gradient w.r.t. log alpha of the temperature loss, batch mean: ``[A, 1]``. Without
+    ``alpha`` ``[A, 1]``, of ``-log_alpha (log pi + H)``; with it, of ``-alpha (log pi + H)``
+    (the published code's loss), which is alpha times the former."""
+    g = -(logp_mean + target_entropy)[:, None]
+    return g if alpha is None else alpha * g

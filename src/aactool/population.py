@@ -68,13 +68,20 @@ class MLPLayout:
             view.copy_(g)
         return out
 
-    def init(self, rows: int, generator: torch.Generator, device, dtype=torch.float32) -> torch.Tensor:
-        """``nn.Linear``'s default init per member: U(-1/sqrt(in), 1/sqrt(in)) for W and b."""
+    def init(self, rows: int, generator: torch.Generator, device, dtype=torch.float32,
+             scheme: str = "linear") -> torch.Tensor:
+        """Each network's init. ``linear``: ``nn.Linear``'s default, U(-1/sqrt(in), 1/sqrt(in))
+        for W and b; ``orthogonal``: each W orthogonal (gain 1) and b zero, as the published code."""
         flat = torch.empty(rows, self.numel, dtype=dtype)
         for w, b in self.layers(flat):
-            bound = 1.0 / math.sqrt(w.shape[1])
-            w.uniform_(-bound, bound, generator=generator)
-            b.uniform_(-bound, bound, generator=generator)
+            if scheme == "orthogonal":
+                for g in range(w.shape[0]):  # one draw per network, in row order
+                    torch.nn.init.orthogonal_(w[g], generator=generator)
+                b.zero_()
+            else:
+                bound = 1.0 / math.sqrt(w.shape[1])
+                w.uniform_(-bound, bound, generator=generator)
+                b.uniform_(-bound, bound, generator=generator)
         return flat.to(device)
 
 
@@ -289,13 +296,13 @@ class Population:
         if init_generators is not None:
             if len(init_generators) != population:
                 raise ValueError(f"{len(init_generators)} init generators for {population} members")
-            rows = [(self.actor_layout.init(1, g, self.device), self.critic_layout.init(1, g, self.device))
-                    for g in init_generators]
+            rows = [(self.actor_layout.init(1, g, self.device, scheme=cfg.weight_init),
+                     self.critic_layout.init(1, g, self.device, scheme=cfg.weight_init)) for g in init_generators]
             self.actor = torch.cat([a for a, _ in rows])  # [P, Na]
             self.critic = torch.cat([c for _, c in rows])  # [P, Nc]
         else:
-            self.actor = self.actor_layout.init(population, gen, self.device)  # [P, Na]
-            self.critic = self.critic_layout.init(population, gen, self.device)  # [P, Nc]
+            self.actor = self.actor_layout.init(population, gen, self.device, scheme=cfg.weight_init)  # [P, Na]
+            self.critic = self.critic_layout.init(population, gen, self.device, scheme=cfg.weight_init)  # [P, Nc]
         self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
         self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
         self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)

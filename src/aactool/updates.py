@@ -35,7 +35,7 @@ class SACUpdates(Population):
     def actor_sample(self, actor, obs: torch.Tensor, eps: torch.Tensor):
         """Sample a~ ~ pi(.|s) for rows of ``actor`` (flat ``[A, Na]`` or its layer list)."""
         layers = self.actor_layout.layers(actor) if isinstance(actor, torch.Tensor) else actor
-        return losses.squashed_gaussian(self._mlp(obs, layers), eps)  # out [A, B, 2*act]
+        return losses.squashed_gaussian(self._mlp(obs, layers), eps, self.cfg.log_std_bound)  # out [A, B, 2*act]
 
     def actor_mean(self, actor_flat: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic action tanh(mu) ``[A, B, act]``."""
@@ -186,7 +186,8 @@ class SACUpdates(Population):
         self.actor_opt.step(rows, self.actor_layout.flat_grad(w, loss.sum(), out=self._actor_grad))
         self._refresh(self.actor, self._actor_lp, rows)
         logp_mean = logp.detach().mean(-1)  # [A]
-        self.alpha_opt.step(rows, losses.temperature_grad(logp_mean, self.target_entropy[rows]))
+        self.alpha_opt.step(rows, losses.temperature_grad(logp_mean, self.target_entropy[rows],
+                                                          alpha if self.cfg.alpha_grad == "alpha" else None))
         return loss.detach(), logp_mean
 
     def snapshot_anchor(self) -> None:

@@ -15,13 +15,17 @@ OBS, ACT, K, B, H = 5, 2, 4, 16, 32
 
 
 class RefActor(nn.Module):
-    def __init__(self):
+    def __init__(self, published: bool = False):
         super().__init__()
         self.net = nn.Sequential(nn.Linear(OBS, H), nn.ReLU(), nn.Linear(H, H), nn.ReLU(), nn.Linear(H, 2 * ACT))
+        self.published = published
 
     def sample(self, obs, eps):
         mu, log_std = self.net(obs).chunk(2, -1)
-        log_std = log_std.clamp(-10, 2)
+        if self.published:  # deep_control's nets.py: tanh, then mapped onto [low, high]
+            log_std = -10.0 + 0.5 * (2.0 - -10.0) * (torch.tanh(log_std) + 1)
+        else:
+            log_std = log_std.clamp(-10, 2)
         std = log_std.exp()
         u = mu + std * eps
         dist = torch.distributions.Normal(mu, std)
@@ -45,8 +49,9 @@ def load_linear_stack(seq: nn.Sequential, layers):
 
 
 class RefMember:
-    def __init__(self, engine: PopulationLearner, i: int, sr: bool):
-        self.actor = RefActor()
+    def __init__(self, engine: PopulationLearner, i: int, sr: bool, published: bool = False):
+        self.actor = RefActor(published)
+        self.published = published
         load_linear_stack(self.actor.net, [(w[i], b[i]) for w, b in engine.actor_layout.layers(engine.actor)])
         self.q = [ref_critic(), ref_critic()]
         layers = engine.critic_layout.layers(engine.critic)  # [2P, ...]
@@ -94,7 +99,10 @@ class RefMember:
         self.aopt.zero_grad()
         loss.backward()
         self.aopt.step()
-        aloss = -(self.log_alpha * (logp.detach() + self.H)).mean()
+        if self.published:  # deep_control's aac.py: -(exp(log_alpha) * (logp + H)).mean()
+            aloss = (-self.log_alpha.exp() * (logp.detach() + self.H)).mean()
+        else:
+            aloss = -(self.log_alpha * (logp.detach() + self.H)).mean()
         self.alopt.zero_grad()
         aloss.backward()
         self.alopt.step()
@@ -113,13 +121,16 @@ def make_sampler(P, record, gen):
     return sample
 
 
-def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None):
+PUBLISHED = {"log_std_bound": "tanh", "alpha_grad": "alpha"}  # the published code's maths
+
+
+def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None, published=False):
     P = len(c)
-    eng = PopulationLearner(P, OBS, ACT, LearnerConfig(hidden=H, sr_anchor=sr_anchor, member_chunk=member_chunk),
-                            seed=3)
+    cfg = LearnerConfig(hidden=H, sr_anchor=sr_anchor, member_chunk=member_chunk, **(PUBLISHED if published else {}))
+    eng = PopulationLearner(P, OBS, ACT, cfg, seed=3)
     gammas = [1 - math.exp(g) for g in (-2.0, -4.5, -1.0, -6.0)][:P]
     eng.set_hparams(gammas, [-ACT * h for h in (0.5, 1.0, 1.75, 0.25)][:P])
-    refs = [RefMember(eng, i, sr=sr_anchor == "step") for i in range(P)]
+    refs = [RefMember(eng, i, sr=sr_anchor == "step", published=published) for i in range(P)]
     record, noise = [], []
     orig_noise = eng._noise
 
@@ -173,6 +184,47 @@ def test_engine_matches_per_member_reference(sr_anchor, member_chunk):
     assert not torch.allclose(fresh.critic, eng.critic)
     assert not torch.allclose(fresh.actor[1], eng.actor[1])
     assert torch.equal(fresh.actor[2], eng.actor[2])  # a_2 = 0: actor untouched
+
+
+def test_published_log_std_and_temperature_loss_match_their_reference():
+    """log_std_bound=tanh and alpha_grad=alpha against a reference written as the published code
+    writes them; and the tanh bound does change the training (the clamp is inactive here)."""
+    c, a = [3, 1, 2, 3], [1, 2, 0, 2]
+    eng, refs = run_engine_and_reference("step", c, a, steps=2, published=True)
+    assert_match(eng, refs)
+    paper, _ = run_engine_and_reference("step", c, a, steps=2)
+    assert not torch.allclose(paper.actor[1], eng.actor[1])
+
+
+def test_alpha_grad_alpha_scales_the_temperature_gradient_by_alpha():
+    """Adam hides a constant factor in its steps, so look at the gradient it was given: its first
+    moment after one actor update is (1 - beta1) * grad, alpha times the paper's with alpha_grad=alpha."""
+    moments = {}
+    for how in ("log-alpha", "alpha"):
+        eng = PopulationLearner(3, OBS, ACT, LearnerConfig(hidden=H, alpha_grad=how, init_alpha=0.25), seed=2)
+        eng.train_step(make_sampler(3, [], torch.Generator().manual_seed(1)), [1, 1, 1], [1, 1, 1],
+                       generator=torch.Generator().manual_seed(4))
+        moments[how] = eng.alpha_opt.exp_avg.clone()
+    assert moments["log-alpha"].abs().min() > 0
+    torch.testing.assert_close(moments["alpha"], 0.25 * moments["log-alpha"], rtol=1e-5, atol=0)
+
+
+@pytest.mark.parametrize("seeded", ["one generator", "per member"])
+def test_orthogonal_init_gives_orthogonal_weights_and_zero_biases(seeded):
+    gens = [torch.Generator().manual_seed(i) for i in range(3)] if seeded == "per member" else None
+    eng = PopulationLearner(3, OBS, ACT, LearnerConfig(hidden=H, weight_init="orthogonal"), seed=0,
+                            init_generators=gens)
+    for layout, flat in ((eng.actor_layout, eng.actor), (eng.critic_layout, eng.critic)):
+        for w, b in layout.layers(flat):  # W [G, in, out]: orthonormal columns (in >= out) or rows
+            gram = w.transpose(1, 2) @ w if w.shape[1] >= w.shape[2] else w @ w.transpose(1, 2)
+            eye = torch.eye(gram.shape[-1]).expand_as(gram)
+            torch.testing.assert_close(gram, eye, atol=1e-5, rtol=0)
+            assert torch.equal(b, torch.zeros_like(b))
+    assert not torch.allclose(eng.actor[0], eng.actor[1])  # each network its own draw
+    default = PopulationLearner(3, OBS, ACT, LearnerConfig(hidden=H), seed=0, init_generators=gens and [
+        torch.Generator().manual_seed(i) for i in range(3)])
+    w0 = default.actor_layout.layers(default.actor)[1][0]
+    assert not torch.allclose(w0.transpose(1, 2) @ w0, torch.eye(H).expand(3, H, H), atol=1e-2)
 
 
 def test_member_isolation_bit_for_bit():
