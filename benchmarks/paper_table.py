@@ -1,0 +1,97 @@
+"""Fill the "ours" cells of the README's Paper results table (issue 24) from the runs: a
+finished run's committed ``benchmarks/results/paper/<name>/eval.json`` (made by
+``paper_results.py``), else where the run stands in ``runs/paper/<name>`` (epochs done and the
+best member's training fitness, which is not the final evaluation), else "queued".
+
+    python benchmarks/paper_table.py            # print the cells
+    python benchmarks/paper_table.py --write    # and rewrite them in README.md
+
+Only the SAC and AAC rows are ours to fill; the other rows (random policy, heuristics, oracle)
+come from their own commands and are left as they are.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+# (domain cell prefix, row cell prefix) -> the runs in that cell, "/"-separated, and the scale
+ROWS = {
+    ("Newsvendor", "SAC, 500k steps"): (["newsvendor-sac-500k"], 1e-4),
+    ("Newsvendor", "AAC, 500k steps"): (["newsvendor-aac-500k"], 1e-4),
+    ("InvManagement-v1", "SAC / AAC, 500k steps"): (["inventory-sac-500k", "inventory-aac-500k"], 1.0),
+    ("Industrial Benchmark", "SAC / AAC, setpoint 70"): (["ib70-sac-100k", "ib70-aac-100k"], 1e-3),
+    ("Industrial Benchmark", "SAC / AAC, setpoint 100"): (["ib100-sac-100k", "ib100-aac-100k"], 1e-3),
+}
+PARTIAL = {"ib70-sac-100k", "ib70-aac-100k", "ib100-sac-100k", "ib100-aac-100k"}
+
+
+def _num(x: float, scale: float) -> str:
+    v = x * scale
+    return f"{v:,.2f}" if abs(v) < 100 else f"{v:,.1f}"
+
+
+def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> str:
+    ev = results / name / "eval.json"
+    if ev.exists():
+        e = json.loads(ev.read_text())
+        ens, best = e["ensemble"], e["best"]
+        return (f"ensemble {_num(ens['mean'], scale)} ± {_num(ens['std'], scale)}, max {_num(ens['max'], scale)}; "
+                f"best member {_num(best['mean'], scale)} ± {_num(best['std'], scale)} "
+                f"({ens['episodes']:,} episodes, k {ens['k']})")
+    metrics = runs / name / "metrics.jsonl"
+    if not metrics.exists():
+        return "queued"
+    rows = [json.loads(x) for x in metrics.read_text().splitlines() if x.strip()]
+    cfg = (runs / name / "config.yaml").read_text() if (runs / name / "config.yaml").exists() else ""
+    total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
+    epochs = f"{len(rows)} of {total // (rows[0]['steps'])}" if total and rows else str(len(rows))
+    if not rows:
+        return "running, in its first epoch"
+    tail = rows[-last:]
+    span = f"{tail[0]['epoch']}-{tail[-1]['epoch']}" if len(tail) > 1 else f"{tail[0]['epoch']}"
+    fits = ", ".join(f"{r['fitness/best'] * scale:+.2f}" if scale != 1 else f"{r['fitness/best']:+.1f}" for r in tail)
+    return f"running, {epochs} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
+
+
+def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
+    out, changed, domain = [], [], ""
+    start = readme.index("## Paper results")
+    head, body = readme[:start], readme[start:]
+    for line in body.split("\n"):
+        parts = line.split(" | ")
+        if line.startswith("| ") and len(parts) == 5 and not line.startswith("| ---"):
+            domain = parts[0][2:].strip() or domain
+            for (dom, row), (names, scale) in ROWS.items():
+                if domain.startswith(dom) and parts[1].startswith(row):
+                    parts[3] = " / ".join(cell(n, scale, results, runs) for n in names)
+                    if set(names) & PARTIAL:
+                        parts[3] += " (100k steps: a partial budget)"
+                    line = " | ".join(parts)
+                    changed.append(f"{dom} {row}: {parts[3]}")
+        out.append(line)
+        if line.startswith("## ") and not line.startswith("## Paper results"):
+            domain = ""
+    return head + "\n".join(out), changed
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--readme", default=str(ROOT / "README.md"))
+    ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "paper"))
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
+    ap.add_argument("--write", action="store_true", help="rewrite the cells in --readme")
+    args = ap.parse_args()
+    readme = Path(args.readme).read_text()
+    new, changed = fill(readme, Path(args.results), Path(args.runs))
+    if len(changed) != len(ROWS):
+        raise SystemExit(f"found {len(changed)} of the {len(ROWS)} rows to fill in {args.readme}: "
+                         "its Paper results table changed shape; update ROWS in this script")
+    print("\n".join(changed))
+    if args.write and new != readme:
+        Path(args.readme).write_text(new)
+
+
+if __name__ == "__main__":
+    main()
