@@ -1,8 +1,13 @@
-"""What this machine computes on: the device a run's ``device: auto`` means, and whether its
-bf16 matmuls are fast enough for ``precision: auto`` to mean bf16."""
+"""What this machine computes on: the device a run's ``device: auto`` means, whether its
+bf16 matmuls are fast enough for ``precision: auto`` to mean bf16, and the CPU's handling of
+float32 denormals."""
 from __future__ import annotations
 
+import warnings
+
 import torch
+
+_PROBE = 1 << 20  # elements: far above torch's parallel grain, so every intra-op thread takes a share
 
 
 def resolve_device(device: str) -> torch.device:
@@ -37,3 +42,31 @@ def auto_precision(device: str) -> str:
     if dev.type == "cpu":
         return "bf16" if any(cpu_flags().values()) else "fp32"
     return "fp32"
+
+
+def flush_denormals() -> bool:
+    """Treat float32 denormals as zero on this process's CPU threads (FTZ/DAZ), and say whether
+    every torch intra-op thread does.
+
+    A long run leaves Adam moments of dead units decaying into the denormal range (a quarter to
+    a half of them after 200k steps on Newsvendor), where x86 arithmetic runs ~25x slower: the
+    batched Adam step over those rows took 27.6 ms instead of 1.1 ms, which made a training step
+    about 2x slower (``python benchmarks/denormals.py``). Flushing them changes values below
+    1.2e-38 only. The mode is per thread and a new thread inherits its creator's, so it holds on
+    torch's worker threads only when set before torch's first parallel op: the CLI sets it
+    first, the trainer and the Ray processes again (the main thread at least). False where the
+    workers started before it (or the CPU has no such mode): training is then slower, not wrong."""
+    if not torch.set_flush_denormal(True):
+        return False
+    # the smallest denormal, written as bits: a float scalar would itself be flushed on the way in
+    tiny = torch.ones(_PROBE, dtype=torch.int32).view(torch.float32)
+    return bool((tiny * 1.0).count_nonzero() == 0)  # a thread that keeps denormals keeps its share
+
+
+def warn_if_denormals_kept(device: torch.device) -> None:
+    """One warning per process when a CPU run's worker threads keep denormals (see
+    :func:`flush_denormals`)."""
+    if device.type == "cpu" and not flush_denormals():
+        warnings.warn("torch's CPU worker threads started before aactool could flush float32 denormals, "
+                      "which can make long CPU runs ~2x slower; call aactool.hardware.flush_denormals() "
+                      "before other torch work (the `aac` command does)", RuntimeWarning, stacklevel=2)

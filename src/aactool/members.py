@@ -16,6 +16,7 @@ from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import ConfigError
 from .evaluation import EnvGrid, action_of_k, run_episodes
+from .hardware import resolve_device, warn_if_denormals_kept
 from .learner import PopulationLearner
 from .replay import BatchSource, ReplayBuffer
 from .streams import CounterDraws, MemberStreams, init_generators
@@ -75,6 +76,7 @@ class Members(Protocol):
 
 class LocalMembers:
     def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
+        warn_if_denormals_kept(resolve_device(cfg.device))  # the process that trains these members
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
         self.learned_k = cfg.k_schedule == "learned"
         self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)

@@ -72,3 +72,26 @@ class Unpicklable(Faulty):
 
 def unpicklable():
     return Unpicklable()
+
+
+class DenormalProbe(Faulty):
+    """A well-behaved env that, at its first step in a process, writes to the file named by
+    $AAC_TEST_DENORMAL_PROBE how many of 2**20 smallest-denormal floats a torch multiply (split
+    over every intra-op thread) kept, and the thread count: 0 when every thread flushes them."""
+
+    probed = False
+
+    def step(self, action):
+        if not DenormalProbe.probed:
+            import os
+
+            import torch
+            DenormalProbe.probed = True
+            tiny = torch.ones(1 << 20, dtype=torch.int32).view(torch.float32)
+            with open(os.environ["AAC_TEST_DENORMAL_PROBE"], "w") as f:
+                f.write(f"{int((tiny * 1.0).count_nonzero())} {torch.get_num_threads()}")
+        return super().step(action)
+
+
+def denormal_probe():
+    return DenormalProbe("ok")

@@ -13,6 +13,7 @@ import traceback
 from rich.markup import escape
 
 from ..errors import AacError
+from ..hardware import flush_denormals
 from . import train  # noqa: F401,I001  (each module registers its commands on the app, in this order)
 from . import take_home  # noqa: F401,E402
 from . import domains  # noqa: F401,E402
@@ -42,6 +43,7 @@ _CLICK_ABORT = _click_classes("Abort")
 
 
 def main(argv: list[str] | None = None) -> None:
+    flush_denormals()  # before torch's first parallel op, so its worker threads inherit the mode
     args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args
     try:

@@ -1,0 +1,54 @@
+"""Float32 denormals are flushed on every torch thread of a CPU training process (FTZ/DAZ): in a
+long run Adam's moments of dead units decay into them, and x86 arithmetic on them is ~25x slower
+(benchmarks/denormals.py)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent.parent / "integration"
+
+
+def _python(code: str) -> str:
+    r = subprocess.run([sys.executable, "-W", "always", "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip() + "|" + r.stderr.strip()
+
+
+KEPT = ("tiny = torch.ones(1 << 20, dtype=torch.int32).view(torch.float32); "
+        "print(int((tiny * 1.0).count_nonzero()), flush=True)")
+
+
+def test_flushed_on_every_thread_when_set_before_torchs_first_parallel_op():
+    out = _python("import torch; torch.set_num_threads(2); from aactool.hardware import flush_denormals; "
+                  f"print(flush_denormals()); torch.ones(512, 512) @ torch.ones(512, 512); {KEPT}")
+    assert out.split("|")[0].split() == ["True", "0"], out
+
+
+def test_workers_started_first_keep_denormals_and_the_trainer_warns():
+    """The probe is not trivially true: with torch's worker threads already running, setting the
+    mode reaches the main thread only; a CPU run then warns once."""
+    out = _python("import torch; torch.set_num_threads(2); torch.ones(512, 512) @ torch.ones(512, 512); "
+                  "from aactool.hardware import flush_denormals, warn_if_denormals_kept; "
+                  f"print(flush_denormals()); {KEPT}; warn_if_denormals_kept(torch.device('cpu'))")
+    printed, err = out.split("|", 1)
+    flushed, kept = printed.split()
+    assert flushed == "False" and 0 < int(kept) < 1 << 20, out
+    assert "RuntimeWarning: torch's CPU worker threads started before aactool" in err
+
+
+def test_aac_train_flushes_denormals_on_all_its_threads(tmp_path):
+    probe = tmp_path / "probe.txt"
+    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+           "AAC_TEST_DENORMAL_PROBE": str(probe)}
+    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:denormal_probe", "--quiet",
+           "--run-dir", str(tmp_path / "r"), "--steps", "120", "--population", "3", "--threads", "2"]
+    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
+                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
+        cmd += ["--set", f"{k}={v}"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert probe.read_text().split() == ["0", "2"]
+    assert "RuntimeWarning" not in r.stderr
