@@ -43,6 +43,8 @@ METRICS = "metrics.jsonl"
 RUN_JSON = "run.json"
 SEEDS = "seeds.yaml"
 """A seed group's plan: each seed run's resolved config, so the group can resume runs not yet started."""
+SEED_GROUP = "seed-group"
+"""The run.json kind of a ``--seeds N`` group directory."""
 
 
 _UMASK = os.umask(0)
@@ -419,16 +421,17 @@ def check_not_training(run_dir: Path, info: dict[str, Any]) -> None:
                           f"let it finish, or stop it (kill -INT {pid}: it checkpoints) and resume then")
 
 
-def ended_unstarted(run_dir: Path) -> bool:
+def ended_unstarted(run_dir: Path, info: dict[str, Any] | None = None) -> bool:
     """Whether ``run_dir`` holds a run that ended (failed, or interrupted in its warm-up) before
-    its first checkpoint: it has nothing to resume or read, and a fresh run may replace it."""
+    its first checkpoint: it has nothing to resume or read, and a fresh run may replace it.
+    ``info``: its run.json, where the caller has read it."""
     d = Path(run_dir)
     if not (d / RUN_JSON).exists() or (d / CHECKPOINT).exists() or (d / FINAL).exists():
         return False
-    info = read_run_json(d)
+    info = read_run_json(d) if info is None else info
     killed = info.get("status") == "running" and "pid" in info and live_owner(info) is None \
         and info.get("host") == owner_fields()["host"]  # its process on this machine is gone
-    return info.get("kind") != "seed-group" and (info.get("status") in ("failed", "interrupted") or killed)
+    return not _is_group(info) and (info.get("status") in ("failed", "interrupted") or killed)
 
 
 def check_free(run_dir: Path) -> None:
@@ -436,10 +439,12 @@ def check_free(run_dir: Path) -> None:
     checkpoint (:func:`ended_unstarted`); anything else is refused in one line that says what to
     do with what is there."""
     d = Path(run_dir)
-    if not (d / RUN_JSON).exists() or ended_unstarted(d):
+    if not (d / RUN_JSON).exists():
         return
     info = read_run_json(d)
-    if info.get("kind") == "seed-group":
+    if ended_unstarted(d, info):
+        return
+    if _is_group(info):
         raise RunDirError(f"{d} holds a seed group", f"continue it with `aac train --resume {d}`, or choose "
                           "another --run-dir")
     if info.get("status") == "running" and not (d / CHECKPOINT).exists() and not (d / FINAL).exists():
@@ -620,7 +625,7 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
     """Read a run's final population (RUN defaults to ``runs/latest``), with clear errors."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
-    if info.get("kind") == "seed-group":
+    if _is_group(info):
         names = info.get("runs") or ["seed-N"]
         raise RunDirError(f"{path} is a seed group of {len(names)} runs; this reads one run",
                           f"pass one of them, e.g. {path / names[0]} (`aac eval` takes the whole group)")
@@ -693,7 +698,7 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) ->
     after checking that its members fit this run (a clear error otherwise, before any work)."""
     src = resolve_run(run)
     info = read_run_json(src)
-    if info.get("kind") == "seed-group":
+    if _is_group(info):
         raise RunDirError(f"--init-from {src} is a seed group", "start from one of its runs, e.g. --init-from "
                           f"{src / (info.get('runs') or ['seed-N'])[0]}")
     check_started(src, info)
@@ -710,8 +715,13 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) ->
             "steps": int(state.get("steps", 0)), "mid_epoch": bool(state.get("epoch_step"))}
 
 
+def _is_group(info: dict[str, Any]) -> bool:
+    """Whether a run.json mapping is a ``--seeds N`` group's (:func:`write_seed_group`)."""
+    return info.get("kind") == SEED_GROUP
+
+
 def is_seed_group(path: Path) -> bool:
-    return read_run_json(path).get("kind") == "seed-group"
+    return _is_group(read_run_json(path))
 
 
 def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> list[Path] | None:
@@ -719,7 +729,7 @@ def seed_group_runs(run: str | Path | None, runs_root: str | Path = "runs") -> l
     or None for an ordinary run."""
     path = resolve_run(run, runs_root)
     info = read_run_json(path)
-    if info.get("kind") != "seed-group":
+    if not _is_group(info):
         return None
     runs = [path / name for name in info.get("runs", [])]
     if not runs:
@@ -737,7 +747,7 @@ def write_seed_group(group: Path, configs: dict[str, Any], **fields: Any) -> Non
     run.json (kind seed-group, the run names, status running until every run has finished)."""
     atomic_write_text(Path(group) / SEEDS, yaml.safe_dump({name: cfg.to_dict() for name, cfg in configs.items()},
                                                           sort_keys=False))
-    write_run_json(group, kind="seed-group", runs=list(configs), status="running", **fields)
+    write_run_json(group, kind=SEED_GROUP, runs=list(configs), status="running", **fields)
 
 
 def read_seed_group(group: Path) -> dict[str, dict[str, Any]]:
