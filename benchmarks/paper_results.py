@@ -6,7 +6,8 @@ pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code
 * ``eval.json``: best member and whole-population ensemble on fresh episodes (1,000 on
   Newsvendor, 100 elsewhere) from seed 2**31 on: training draws every env and fitness seed from
   [0, 2**31 - 1), so these are disjoint from all of them; with the max, as the paper's
-  Newsvendor table reports it, and the commit of the code that trained the run;
+  Newsvendor table reports it, and the commit of the code that trained the run (and, for a run
+  resumed on other code, ``code_history`` from ``runs/paper/.history-<name>``);
 * ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card names
   the tuned k);
 * for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k``).
@@ -66,6 +67,9 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
     result = {"domain": domain, "algo": algo, "steps": last["steps"], "seed": int(cfg["seed"]),
               "best": summary(best), "ensemble": summary(ens), "eval_seeds": FRESH_SEED, "commit": commit,
               "env_kwargs": cfg.get("env_kwargs") or {}}
+    history = runs / f".history-{name}"  # a run resumed on other code: which commit trained which steps
+    if history.exists():
+        result["code_history"] = [ln.strip() for ln in history.read_text().splitlines() if ln.strip()]
     (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
     subprocess.run([str(aac), "ensemble", str(run), "--out", str(out / "policy.onnx")], check=True,
                    capture_output=True)
