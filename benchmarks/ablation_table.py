@@ -14,16 +14,19 @@ import json
 import subprocess
 from pathlib import Path
 
+from aactool.checkpoint import metric, read_metrics
+
 ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
 
 
 def rows(runs: Path, episodes: int):
     for run in sorted(p for p in runs.iterdir() if (p / "metrics.jsonl").exists()):
-        metrics = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+        metrics = read_metrics(run)  # a torn last line (a kill mid-write) is skipped
         status = json.loads((run / "run.json").read_text()).get("status", "?")
+        best = [metric(m, "fitness/best") for m in metrics]  # None: every member diverged that epoch
         row = {"run": run.name, "status": status, "epochs": len(metrics), "steps": metrics[-1]["steps"] if metrics else 0,
-               "best_fitness": [round(m["fitness/best"], 2) for m in metrics]}
+               "best_fitness": [None if b is None else round(b, 2) for b in best]}
         if episodes and status == "finished":
             record = runs / f".code-{run.name}"
             aac = Path(record.read_text().strip()) if record.exists() else Path(".venv/bin/aac")
@@ -49,7 +52,7 @@ def main():
     for r in found:
         ev = r.get("eval")
         cell = f"{ev['mean']:.1f} ± {ev['std']:.1f} ({ev['episodes']} episodes, k {ev['k']})" if ev else "–"
-        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {', '.join(f'{f:g}' for f in r['best_fitness'])} | {cell} |")
+        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {', '.join('–' if f is None else f'{f:g}' for f in r['best_fitness'])} | {cell} |")
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in found))
 

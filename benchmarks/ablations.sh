@@ -7,8 +7,9 @@
 # Industrial Benchmark (setpoint 70) reward_scale: its epochs are 1,000 steps, so 5 epochs would
 # be the paper run's whole 100k budget; ABLATION_IB_EPOCHS (default 2) sets how many.
 # Run it when no paper run is training (one long job at a time on 2 cores); like paper_runs.sh
-# it skips finished runs and resumes the others, from pinned code: a worktree at 75429d9 or later
-# (the commit that made the published choices settings), with its venv:
+# it skips finished runs and resumes the others, from pinned code: a worktree at c711aeb or later
+# (75429d9 made the published choices settings, c711aeb flushes denormals as the paper runs do),
+# with its venv:
 #   git worktree add runs/ablation-code <commit> && (cd runs/ablation-code && python -m venv .venv &&
 #     . .venv/bin/activate && pip install torch==2.13.0 && pip install -e . -e domains/aac-orgym \
 #     -e domains/aac-industrial-benchmark)
@@ -16,6 +17,7 @@ set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/ablation-code/.venv/bin/aac}
 . benchmarks/resumable.sh
+hold runs/ablations
 P="--seed 0 --precision bf16"
 R=runs/ablations
 INV="--domain inventory --steps $((5 * 20 * 500)) $P"

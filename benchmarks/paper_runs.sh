@@ -15,12 +15,14 @@
 # AAC inventory run goes to one worker while the other works through the shorter ones (two fixed
 # lanes left one 1-thread run alone for most of its length once the cheap 1-member SAC runs were
 # done). A worker whose run fails stops; the other goes on; the exit says whether any failed.
-# Because every run before them is finished, the runs in progress at a stop are the first two
-# unfinished ones in QUEUE: the next invocation resumes exactly those.
+# Unless a run failed, the runs in progress at a stop are the first two unfinished ones in
+# QUEUE, so the next invocation resumes exactly those. One invocation at a time (`hold`: a
+# second one, started while the first still trains, says so and exits).
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
 . benchmarks/resumable.sh
+hold runs/paper
 P="--seed 0 --precision bf16"
 
 one runs/paper newsvendor-aac-500k --domain newsvendor --steps 500000 $P

@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+from aactool.checkpoint import metric, read_metrics
+
 ROOT = Path(__file__).resolve().parent.parent
 # (domain cell prefix, row cell prefix) -> the runs in that cell, "/"-separated, and the scale
 ROWS = {
@@ -40,10 +42,9 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
         return (f"ensemble {_num(ens['mean'], scale)} ± {_num(ens['std'], scale)}, max {_num(ens['max'], scale)}; "
                 f"best member {_num(best['mean'], scale)} ± {_num(best['std'], scale)} "
                 f"({ens['episodes']:,} episodes, k {ens['k']})")
-    metrics = runs / name / "metrics.jsonl"
-    if not metrics.exists():
+    if not (runs / name / "metrics.jsonl").exists():
         return "queued"
-    rows = [json.loads(x) for x in metrics.read_text().splitlines() if x.strip()]
+    rows = read_metrics(runs / name)  # a torn last line (a kill mid-write) is skipped
     cfg = (runs / name / "config.yaml").read_text() if (runs / name / "config.yaml").exists() else ""
     total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
     epochs = f"{len(rows)} of {total // (rows[0]['steps'])}" if total and rows else str(len(rows))
@@ -51,7 +52,10 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
         return "running, in its first epoch"
     tail = rows[-last:]
     span = f"{tail[0]['epoch']}-{tail[-1]['epoch']}" if len(tail) > 1 else f"{tail[0]['epoch']}"
-    fits = ", ".join(f"{r['fitness/best'] * scale:+.2f}" if scale != 1 else f"{r['fitness/best']:+.1f}" for r in tail)
+    def fit(r) -> str:
+        best = metric(r, "fitness/best")  # None: every member diverged that epoch
+        return "–" if best is None else f"{best * scale:+.2f}" if scale != 1 else f"{best:+.1f}"
+    fits = ", ".join(fit(r) for r in tail)
     return f"running, {epochs} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
 
 

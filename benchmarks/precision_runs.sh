@@ -9,6 +9,7 @@ set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code/.venv/bin/aac}  # both precisions on the same pinned code (becab50)
 . benchmarks/resumable.sh
+hold runs/precision
 
 for seed in 0 1 2; do
     for p in bf16 fp32; do

@@ -1,10 +1,19 @@
-# Sourced by the long-run scripts (paper_runs.sh, precision_runs.sh): `one ROOT NAME ARGS...`
-# finishes the run ROOT/NAME: skipped when finished, resumed from its last checkpoint (exact),
-# else started with ARGS and a checkpoint every 300 s. An error stops the script.
+# Sourced by the long-run scripts (paper_runs.sh, precision_runs.sh, ablations.sh):
+# `hold ROOT` makes this invocation the only one working in ROOT (a second would resume or
+# restart runs the first is training: it says so and exits 0);
+# `one ROOT NAME ARGS...` finishes the run ROOT/NAME: skipped when finished, resumed from its
+# last checkpoint (exact), else started with ARGS and a checkpoint every 300 s. An error stops
+# the script (or the worker subshell that called it).
 # A run keeps the code it started with: ROOT/.code-NAME names that pinned `aac` (a worktree's
 # venv), so a later pin for new runs never resumes an older run on other code.
 AAC=${AAC:-runs/paper-code/.venv/bin/aac}
 [ -x "$AAC" ] || { echo "no pinned code at $AAC: git worktree add <dir> <commit> and make its venv"; exit 2; }
+
+hold() {
+    mkdir -p "$1"
+    exec 9>"$1/.lock"  # inherited by the trainings, so it is held while any of them lives
+    flock -n 9 || { echo "$(date -u +%FT%TZ) $1 is in use by another invocation (its .lock is held): nothing to do"; exit 0; }
+}
 
 one() {
     local dir=$1/$2 name=$2 record=$1/.code-$2; shift 2
@@ -18,6 +27,11 @@ one() {
     if [ -f "$dir/checkpoint.pt" ]; then
         "$aac" train --resume "$dir" -q || rc=$?
     else
+        local pid
+        pid=$(grep -so '"pid": [0-9]*' "$dir/run.json" | grep -o '[0-9]*$')
+        if [ -n "$pid" ] && grep -qs '"status": "running"' "$dir/run.json" && kill -0 "$pid" 2>/dev/null; then
+            echo "$(date -u +%FT%TZ) $name: its training (pid $pid) is still alive, in its warm-up: left alone"; exit 1
+        fi
         rm -rf "$dir"
         echo "$aac" > "$record"
         "$aac" train "$@" --set checkpoint_seconds=300 --run-dir "$dir" -q || rc=$?
