@@ -56,17 +56,21 @@ def flush_denormals() -> bool:
     torch's worker threads only when set before torch's first parallel op: the CLI sets it
     first, the trainer and the Ray processes again (the main thread at least). False where the
     workers started before it (or the CPU has no such mode): training is then slower, not wrong."""
-    if not torch.set_flush_denormal(True):
-        return False
-    # the smallest denormal, written as bits: a float scalar would itself be flushed on the way in
+    return torch.set_flush_denormal(True) and _every_thread_flushes()
+
+
+def _every_thread_flushes() -> bool:
+    # the smallest denormal, written as bits (a float scalar would itself be flushed on the way
+    # in), multiplied in parallel; the products read back as bits too (a float comparison would
+    # read a kept denormal as 0 on a flushing thread)
     tiny = torch.ones(_PROBE, dtype=torch.int32).view(torch.float32)
-    return bool((tiny * 1.0).count_nonzero() == 0)  # a thread that keeps denormals keeps its share
+    return bool((tiny * 1.0).view(torch.int32).count_nonzero() == 0)
 
 
 def warn_if_denormals_kept(device: torch.device) -> None:
     """One warning per process when a CPU run's worker threads keep denormals (see
-    :func:`flush_denormals`)."""
-    if device.type == "cpu" and not flush_denormals():
+    :func:`flush_denormals`); none on a CPU without the mode, where nothing can be done."""
+    if device.type == "cpu" and torch.set_flush_denormal(True) and not _every_thread_flushes():
         warnings.warn("torch's CPU worker threads started before aactool could flush float32 denormals, "
                       "which can make long CPU runs ~2x slower; call aactool.hardware.flush_denormals() "
                       "before other torch work (the `aac` command does)", RuntimeWarning, stacklevel=2)

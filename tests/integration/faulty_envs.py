@@ -89,7 +89,7 @@ class DenormalProbe(Faulty):
             DenormalProbe.probed = True
             tiny = torch.ones(1 << 20, dtype=torch.int32).view(torch.float32)
             with open(os.environ["AAC_TEST_DENORMAL_PROBE"], "w") as f:
-                f.write(f"{int((tiny * 1.0).count_nonzero())} {torch.get_num_threads()}")
+                f.write(f"{int((tiny * 1.0).view(torch.int32).count_nonzero())} {torch.get_num_threads()}")
         return super().step(action)
 
 

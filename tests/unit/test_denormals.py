@@ -18,7 +18,7 @@ def _python(code: str) -> str:
 
 
 KEPT = ("tiny = torch.ones(1 << 20, dtype=torch.int32).view(torch.float32); "
-        "print(int((tiny * 1.0).count_nonzero()), flush=True)")
+        "print(int((tiny * 1.0).view(torch.int32).count_nonzero()), flush=True)")
 
 
 def test_flushed_on_every_thread_when_set_before_torchs_first_parallel_op():
@@ -52,3 +52,15 @@ def test_aac_train_flushes_denormals_on_all_its_threads(tmp_path):
     assert r.returncode == 0, r.stderr
     assert probe.read_text().split() == ["0", "2"]
     assert "RuntimeWarning" not in r.stderr
+
+
+def test_the_cli_flushes_before_it_parses_anything(monkeypatch):
+    """`aac` sets the mode before any of its commands runs torch (the trainer's own call comes
+    too late where torch ran first, e.g. in `aac eval`)."""
+    import aactool.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "flush_denormals", lambda: calls.append("flush") or True)
+    monkeypatch.setattr(cli, "app", lambda **kw: calls.append("app") or 0)
+    cli.main(["domains"])
+    assert calls == ["flush", "app"]

@@ -194,6 +194,15 @@ def test_published_log_std_and_temperature_loss_match_their_reference():
     assert_match(eng, refs)
     paper, _ = run_engine_and_reference("step", c, a, steps=2)
     assert not torch.allclose(paper.actor[1], eng.actor[1])
+    only_tanh = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H, log_std_bound="tanh"), seed=3)
+    only_tanh.set_hparams(paper.gamma, paper.target_entropy)
+    only_tanh.train_step(make_sampler(4, [], torch.Generator().manual_seed(11)), c, a,
+                         generator=torch.Generator().manual_seed(5))
+    clamp = PopulationLearner(4, OBS, ACT, LearnerConfig(hidden=H), seed=3)
+    clamp.set_hparams(paper.gamma, paper.target_entropy)
+    clamp.train_step(make_sampler(4, [], torch.Generator().manual_seed(11)), c, a,
+                     generator=torch.Generator().manual_seed(5))
+    assert not torch.allclose(clamp.actor[1], only_tanh.actor[1])  # the bound alone changes the training
 
 
 def test_alpha_grad_alpha_scales_the_temperature_gradient_by_alpha():
