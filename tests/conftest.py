@@ -12,3 +12,15 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _ieee_denormals():
+    """Each test starts and ends with IEEE denormals on the main thread: a test that builds
+    members without closing them must not leave the flush aactool sets to the next test."""
+    torch.set_flush_denormal(False)
+    yield
+    torch.set_flush_denormal(False)

@@ -54,9 +54,24 @@ def flush_denormals() -> bool:
     about 2x slower (``python benchmarks/denormals.py``). Flushing them changes values below
     1.2e-38 only. The mode is per thread and a new thread inherits its creator's, so it holds on
     torch's worker threads only when set before torch's first parallel op: the CLI sets it
-    first, the trainer and the Ray processes again (the main thread at least). False where the
+    first, the trainer and the Ray processes again (the main thread at least), and each gives the
+    calling thread its mode back when it is done (:func:`restore_denormals`). False where the
     workers started before it (or the CPU has no such mode): training is then slower, not wrong."""
     return torch.set_flush_denormal(True) and _every_thread_flushes()
+
+
+def main_thread_flushes() -> bool:
+    """Whether the calling thread treats float32 denormals as zero now (one element: no worker)."""
+    tiny = torch.ones(1, dtype=torch.int32).view(torch.float32)
+    return bool((tiny * 1.0).view(torch.int32).item() == 0)
+
+
+def restore_denormals(flushed_before: bool) -> None:
+    """Give the calling thread back the IEEE denormals it had before aactool flushed them (a
+    library should not leave global processor state changed: e.g. hypothesis refuses to run
+    under it). Worker threads torch started meanwhile keep the flush."""
+    if not flushed_before:
+        torch.set_flush_denormal(False)
 
 
 def _every_thread_flushes() -> bool:

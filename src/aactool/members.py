@@ -16,7 +16,7 @@ from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import ConfigError
 from .evaluation import EnvGrid, action_of_k, run_episodes
-from .hardware import resolve_device, warn_if_denormals_kept
+from .hardware import main_thread_flushes, resolve_device, restore_denormals, warn_if_denormals_kept
 from .learner import PopulationLearner
 from .replay import BatchSource, ReplayBuffer
 from .streams import CounterDraws, MemberStreams, init_generators
@@ -76,6 +76,7 @@ class Members(Protocol):
 
 class LocalMembers:
     def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
+        self._flushed_before = main_thread_flushes()  # given back at close
         warn_if_denormals_kept(resolve_device(cfg.device))  # the process that trains these members
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
         self.learned_k = cfg.k_schedule == "learned"
@@ -89,6 +90,7 @@ class LocalMembers:
                 ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)
             except ConfigError:
                 self.collector.close()
+                restore_denormals(self._flushed_before)
                 raise
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max, device=self.learner.device)
         self.draws = CounterDraws(cfg.seed, range(lo, hi), self.learner.device)  # the learner's batches and noise
@@ -222,3 +224,4 @@ class LocalMembers:
         if self.grid is not None:
             self.grid.close()
             self.grid = None
+        restore_denormals(self._flushed_before)

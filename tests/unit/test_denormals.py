@@ -64,3 +64,24 @@ def test_the_cli_flushes_before_it_parses_anything(monkeypatch):
     monkeypatch.setattr(cli, "app", lambda **kw: calls.append("app") or 0)
     cli.main(["domains"])
     assert calls == ["flush", "app"]
+
+
+def test_library_training_gives_the_caller_its_denormals_back(tmp_path):
+    """aactool.train in someone's process flushes while it trains, then leaves the calling
+    thread as it found it (global processor state is not ours to keep: hypothesis, numpy's
+    subnormal checks and the like rely on IEEE denormals)."""
+    import aactool
+    from aactool.hardware import main_thread_flushes
+
+    assert not main_thread_flushes()
+    seen = []
+
+    class Watch(aactool.Callback):
+        def on_epoch(self, record):
+            seen.append(main_thread_flushes())
+
+    aactool.train({"domain": "gym:Pendulum-v1", "population": 2, "total_steps": 40, "epoch_steps": 20,
+                   "warmup_steps": 20, "hidden": 16, "batch_size": 8, "eval_episodes": 1, "k_max": 2,
+                   "run_dir": str(tmp_path / "r")}, callbacks=[Watch()])
+    assert seen and all(seen)  # flushed while training
+    assert not main_thread_flushes()  # and given back

@@ -13,7 +13,7 @@ import traceback
 from rich.markup import escape
 
 from ..errors import AacError
-from ..hardware import flush_denormals
+from ..hardware import flush_denormals, main_thread_flushes, restore_denormals
 from . import train  # noqa: F401,I001  (each module registers its commands on the app, in this order)
 from . import take_home  # noqa: F401,E402
 from . import domains  # noqa: F401,E402
@@ -43,8 +43,15 @@ _CLICK_ABORT = _click_classes("Abort")
 
 
 def main(argv: list[str] | None = None) -> None:
+    flushed_before = main_thread_flushes()
     flush_denormals()  # before torch's first parallel op, so its worker threads inherit the mode
-    args = sys.argv[1:] if argv is None else list(argv)
+    try:
+        _main(sys.argv[1:] if argv is None else list(argv))
+    finally:  # main() called in a Python process (tests, scripts) leaves its mode as it was
+        restore_denormals(flushed_before)
+
+
+def _main(args: list[str]) -> None:
     debug = "--debug" in args
     try:
         rc = app(args=args, standalone_mode=False, prog_name="aac")
