@@ -62,8 +62,7 @@ def flush_denormals() -> bool:
 
 def main_thread_flushes() -> bool:
     """Whether the calling thread treats float32 denormals as zero now (one element: no worker)."""
-    tiny = torch.ones(1, dtype=torch.int32).view(torch.float32)
-    return bool((tiny * 1.0).view(torch.int32).item() == 0)
+    return _flushed(1)
 
 
 def restore_denormals(flushed_before: bool) -> None:
@@ -75,17 +74,21 @@ def restore_denormals(flushed_before: bool) -> None:
 
 
 def _every_thread_flushes() -> bool:
-    # the smallest denormal, written as bits (a float scalar would itself be flushed on the way
-    # in), multiplied in parallel; the products read back as bits too (a float comparison would
-    # read a kept denormal as 0 on a flushing thread)
-    tiny = torch.ones(_PROBE, dtype=torch.int32).view(torch.float32)
+    return _flushed(_PROBE)
+
+
+def _flushed(n: int) -> bool:
+    # n copies of the smallest denormal, written as bits (a float scalar would itself be flushed
+    # on the way in), multiplied (in parallel when n is large); the products read back as bits
+    # too (a float comparison would read a kept denormal as 0 on a flushing thread)
+    tiny = torch.ones(n, dtype=torch.int32).view(torch.float32)
     return bool((tiny * 1.0).view(torch.int32).count_nonzero() == 0)
 
 
 def warn_if_denormals_kept(device: torch.device) -> None:
     """One warning per process when a CPU run's worker threads keep denormals (see
     :func:`flush_denormals`); none on a CPU without the mode, where nothing can be done."""
-    if device.type == "cpu" and torch.set_flush_denormal(True) and not _every_thread_flushes():
+    if device.type == "cpu" and torch.set_flush_denormal(True) and not flush_denormals():
         warnings.warn("torch's CPU worker threads started before aactool could flush float32 denormals, "
                       "which can make long CPU runs ~2x slower; call aactool.hardware.flush_denormals() "
                       "before other torch work (the `aac` command does)", RuntimeWarning, stacklevel=2)

@@ -15,7 +15,7 @@ import yaml
 
 from . import checkpoint as ckpt
 from . import plots
-from .errors import AacWarning, RunDirError
+from .errors import AacWarning
 
 _CSS = """
 body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 2rem auto; max-width: 1000px;

@@ -124,7 +124,6 @@ def test_learned_persistence_schedule(tmp_path):
 
 
 def test_warmup_k_split_for_aac_and_own_k_for_sac():
-    from aactool.domains import resolve
     from aactool.trainer import Trainer
     import tempfile
     for algo, expect in (("aac", {1.0, 2.0, 3.0}), ("sac", {1.0})):

@@ -9,9 +9,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
+from tiny_cli import faulty_env, tiny_train
 
 import aactool
 from aactool import checkpoint as ckpt
@@ -106,13 +106,9 @@ def test_buffer_memory_guard(tmp_path):
 
 
 def test_sigint_checkpoints_and_resume_finishes(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = faulty_env()
     run_dir = tmp_path / "run"
-    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:ok", "--quiet",
-           "--run-dir", str(run_dir), "--steps", str(3 * 2000), "--population", "3"]
-    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
-                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
-        cmd += ["--set", f"{k}={v}"]
+    cmd = tiny_train("faulty_envs:ok", str(run_dir), steps=3 * 2000)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (run_dir / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
@@ -141,28 +137,19 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     assert ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"] > first
 
 
-def _tiny_train(domain: str, run_dir: str, *extra: str) -> list[str]:
-    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", domain, "--quiet", "--run-dir", run_dir,
-           "--steps", str(3 * 40), "--population", "3", *extra]
-    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
-                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
-        cmd += ["--set", f"{k}={v}"]
-    return cmd
-
-
 def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tmp_path):
     """What a user types: a command that fails (a buffer this machine cannot hold; a simulator
     that crashes in warm-up), then the corrected command with the same relative --run-dir. The
     second must train, not answer that the directory already holds a run it cannot resume."""
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = faulty_env()
 
     def aac(cmd):
         return subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
 
-    out = aac(_tiny_train("faulty_envs:ok", "r", "--set", f"buffer_size={10**12}"))
+    out = aac(tiny_train("faulty_envs:ok", "r", "--set", f"buffer_size={10**12}"))
     assert out.returncode != 0 and "GiB" in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "r" / ckpt.RUN_JSON).exists()  # the members are built before the run dir is claimed
-    out = aac(_tiny_train("faulty_envs:raises_in_warmup", "r"))
+    out = aac(tiny_train("faulty_envs:raises_in_warmup", "r"))
     assert out.returncode != 0 and "simulator crashed" in out.stderr, out.stderr
     assert json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())["status"] == "failed"
     assert not (tmp_path / "r" / ckpt.CHECKPOINT).exists()
@@ -170,7 +157,7 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
         out = aac([sys.executable, "-m", "aactool.cli", *cmd])
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
         assert "ended (failed) before its first checkpoint" in out.stderr and "command that started it again" in out.stderr
-    out = aac(_tiny_train("faulty_envs:ok", "r"))
+    out = aac(tiny_train("faulty_envs:ok", "r"))
     assert out.returncode == 0, out.stderr
     info = json.loads((tmp_path / "r" / ckpt.RUN_JSON).read_text())
     assert info["status"] == "finished" and info["domain"] == "faulty_envs:ok"
@@ -178,16 +165,16 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_its_run_dir_free(tm
     assert (tmp_path / "runs" / "latest").resolve() == (tmp_path / "r").resolve()
     assert not (tmp_path / "latest").exists()
     assert len(ckpt.read_metrics(tmp_path / "r")) == 2
-    out = aac(_tiny_train("faulty_envs:ok", "r"))  # a run with a checkpoint is never replaced
+    out = aac(tiny_train("faulty_envs:ok", "r"))  # a run with a checkpoint is never replaced
     assert out.returncode != 0 and "already holds a run" in out.stderr
 
 
 def test_an_interrupted_seed_group_resumes_where_it_stopped(tmp_path):
     """`aac train --seeds 3`, Ctrl-C in the second seed, then `aac train --resume GROUP`: the
     first seed is skipped, the second resumes from its checkpoint, the third starts."""
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = faulty_env()
     group = tmp_path / "g"
-    cmd = _tiny_train("faulty_envs:ok", "g", "--seeds", "3")
+    cmd = tiny_train("faulty_envs:ok", "g", "--seeds", "3")
     cmd[cmd.index("--steps") + 1] = str(3 * 20 * 8)
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 180
@@ -288,8 +275,8 @@ def test_which_run_dirs_a_fresh_run_may_take(tmp_path):
 
 def test_a_run_being_trained_is_not_resumed_twice_and_a_killed_warm_up_is_free(tmp_path):
     from aactool.errors import RunDirError
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    cmd = _tiny_train("faulty_envs:ok", "r")
+    env = faulty_env()
+    cmd = tiny_train("faulty_envs:ok", "r")
     cmd[cmd.index("--steps") + 1] = str(3 * 20 * 1000)
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -313,10 +300,10 @@ def test_a_run_being_trained_is_not_resumed_twice_and_a_killed_warm_up_is_free(t
 
 
 def test_a_seed_group_does_not_take_over_a_run(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = faulty_env()
     (tmp_path / "r").mkdir()
     ckpt.write_run_json(tmp_path / "r", status="finished", domain="faulty_envs:ok")
-    out = subprocess.run(_tiny_train("faulty_envs:ok", "r", "--seeds", "2"), env=env, cwd=tmp_path,
+    out = subprocess.run(tiny_train("faulty_envs:ok", "r", "--seeds", "2"), env=env, cwd=tmp_path,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "holds a single run, not a seed group" in out.stderr, out.stderr
     assert ckpt.read_run_json(tmp_path / "r").get("kind") is None and not (tmp_path / "r" / ckpt.SEEDS).exists()
@@ -390,14 +377,9 @@ def test_sigkill_loop_then_resume_to_the_end(tmp_path):
     checkpoint_seconds 0.5 the checkpoints land inside epochs too, so a kill loses at most
     ~0.5 s of training plus the step in progress."""
     import random
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = faulty_env()
     run_dir = tmp_path / "run"
-    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:ok", "--quiet",
-           "--run-dir", str(run_dir), "--steps", str(3 * 20 * 6), "--population", "3"]
-    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
-                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1),
-                 ("checkpoint_seconds", 0.5)):
-        cmd += ["--set", f"{k}={v}"]
+    cmd = tiny_train("faulty_envs:ok", str(run_dir), steps=3 * 20 * 6, sets=(("checkpoint_seconds", 0.5),))
     rnd = random.Random(3)
     steps_seen = []
     epochs_seen = []

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,7 +16,6 @@ import torch
 import aactool
 from aactool import checkpoint as ckpt
 from aactool.api import build_config
-from aactool.domains import resolve
 from aactool.errors import RunDirError
 from aactool.trainer import Callbacks, Trainer, write_config
 

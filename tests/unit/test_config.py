@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from aactool.api import build_config
-from aactool.config import (RunConfig, default_search_space, load_yaml, parse_assignments, parse_set_flags,
+from aactool.config import (RunConfig, load_yaml, parse_assignments, parse_set_flags,
                             resolve_config, validate_mapping)
 from aactool.errors import AacError, ConfigError
 

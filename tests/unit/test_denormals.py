@@ -3,12 +3,10 @@ long run Adam's moments of dead units decay into them, and x86 arithmetic on the
 (benchmarks/denormals.py)."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent.parent / "integration"
+from tiny_cli import faulty_env, tiny_train
 
 
 def _python(code: str) -> str:
@@ -41,13 +39,8 @@ def test_workers_started_first_keep_denormals_and_the_trainer_warns():
 
 def test_aac_train_flushes_denormals_on_all_its_threads(tmp_path):
     probe = tmp_path / "probe.txt"
-    env = {**os.environ, "PYTHONPATH": str(HERE) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-           "AAC_TEST_DENORMAL_PROBE": str(probe)}
-    cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", "faulty_envs:denormal_probe", "--quiet",
-           "--run-dir", str(tmp_path / "r"), "--steps", "120", "--population", "3", "--threads", "2"]
-    for k, v in (("epoch_steps", 20), ("warmup_steps", 60), ("hidden", 16), ("eval_episodes", 1),
-                 ("batch_size", 16), ("k_max", 2), ("search_space.c.max", 1), ("search_space.a.max", 1)):
-        cmd += ["--set", f"{k}={v}"]
+    env = faulty_env(AAC_TEST_DENORMAL_PROBE=str(probe))
+    cmd = tiny_train("faulty_envs:denormal_probe", str(tmp_path / "r"), "--threads", "2")
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert probe.read_text().split() == ["0", "2"]

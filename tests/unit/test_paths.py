@@ -1,7 +1,6 @@
 """Paths that cross into Ray are absolute on the driver, and a trial that wrote elsewhere is named."""
 from __future__ import annotations
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
