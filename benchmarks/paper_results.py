@@ -10,7 +10,11 @@ pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code
   resumed on other code, ``code_history`` from ``runs/paper/.history-<name>``);
 * ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card names
   the tuned k);
-* for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k``).
+* for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k`` over k 1-10, the control
+  frequency the policy was not trained at included, on the same fresh seeds).
+
+``eval.json`` lists the pinned ``aac`` commands that made each number (``commands``), so any of
+them can be run again.
 
     python benchmarks/paper_results.py newsvendor-aac-500k [--runs runs/paper] [--episodes N]
 
@@ -28,6 +32,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
+SWEEP_K = "1-10"
 
 
 def pinned_aac(runs: Path, name: str) -> Path:
@@ -63,25 +68,39 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
         shutil.copy2(run / f, out / f)
     ev = ["eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED)]
     best, ens = run_json(aac, *ev), run_json(aac, *ev, "--ensemble")
+    sweep = ["sweep-k", str(run), "--k-range", SWEEP_K, "--episodes", str(sweep_episodes), "--seed", str(FRESH_SEED)]
+    report = ["report", str(run), "--out", str(out / "report.html"), "--episodes", str(sweep_episodes),
+              "--seed", str(FRESH_SEED)]
+    export = ["ensemble", str(run), "--out", str(out / "policy.onnx")]
     last = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()][-1]
     result = {"domain": domain, "algo": algo, "steps": last["steps"], "seed": int(cfg["seed"]),
               "best": summary(best), "ensemble": summary(ens), "eval_seeds": FRESH_SEED, "commit": commit,
-              "env_kwargs": cfg.get("env_kwargs") or {}}
+              "env_kwargs": cfg.get("env_kwargs") or {},
+              "commands": {"best": _shown(aac, ev), "ensemble": _shown(aac, ev + ["--ensemble"]),
+                           "export": _shown(aac, export), "report": _shown(aac, report),
+                           **({"sweep_k": _shown(aac, sweep)} if algo == "aac" else {})}}
     history = runs / f".history-{name}"  # a run resumed on other code: which commit trained which steps
     if history.exists():
         result["code_history"] = [ln.strip() for ln in history.read_text().splitlines() if ln.strip()]
     (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
-    subprocess.run([str(aac), "ensemble", str(run), "--out", str(out / "policy.onnx")], check=True,
-                   capture_output=True)
+    subprocess.run([str(aac), *export], check=True, capture_output=True)
     if algo == "aac":
-        subprocess.run([str(aac), "sweep-k", str(run), "--episodes", str(sweep_episodes), "--json"], check=True,
-                       capture_output=True)
+        subprocess.run([str(aac), *sweep, "--json"], check=True, capture_output=True)
         for f in ("sweep-k.json", "sweep-k.png"):
             if (run / f).exists():
                 shutil.copy2(run / f, out / f)
-    subprocess.run([str(aac), "report", str(run), "--out", str(out / "report.html"), "--episodes",
-                    str(sweep_episodes)], check=True, capture_output=True)
+    subprocess.run([str(aac), *report], check=True, capture_output=True)
     return out
+
+
+def _shown(aac: Path, args: list[str]) -> str:
+    """The command as typed from the repository root (paths relative to it where they can be)."""
+    def rel(a: str) -> str:
+        try:
+            return str(Path(a).resolve().relative_to(ROOT)) if "/" in a else a
+        except ValueError:
+            return a
+    return " ".join(rel(a) for a in [str(aac), *args])
 
 
 def main():
@@ -90,7 +109,7 @@ def main():
     ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper"))
     ap.add_argument("--episodes", type=int, default=None, help="default 1,000 on newsvendor, else 100")
-    ap.add_argument("--sweep-episodes", type=int, default=10)
+    ap.add_argument("--sweep-episodes", type=int, default=100, help="per policy and k in the sweep and the report")
     args = ap.parse_args()
     for name in args.names:
         print(package(Path(args.runs), name, Path(args.out), args.episodes, args.sweep_episodes))
