@@ -3,7 +3,9 @@
 # restart runs the first is training: it says so and exits 0);
 # `one ROOT NAME ARGS...` finishes the run ROOT/NAME: skipped when finished, resumed from its
 # last checkpoint (exact), else started with ARGS and a checkpoint every 300 s. An error stops
-# the script (or the worker subshell that called it).
+# the script (or the worker subshell that called it). The script's own output says when each run
+# starts, resumes, finishes or stops; a training's epoch table goes to ROOT/NAME.log (two
+# workers' tables, interleaved in one log, could not be told apart).
 # A run keeps the code it started with: ROOT/.code-NAME names that pinned `aac` (a worktree's
 # venv), so a later pin for new runs never resumes an older run on other code.
 AAC=${AAC:-runs/paper-code/.venv/bin/aac}
@@ -16,7 +18,7 @@ hold() {
 }
 
 one() {
-    local dir=$1/$2 name=$2 record=$1/.code-$2; shift 2
+    local dir=$1/$2 name=$2 record=$1/.code-$2 log=$1/$2.log; shift 2
     mkdir -p "$(dirname "$dir")"
     if grep -qs '"status": "finished"' "$dir/run.json"; then echo "$name: finished"; return; fi
     local aac=$AAC
@@ -25,7 +27,7 @@ one() {
     echo "$(date -u +%FT%TZ) $name: $( [ -f "$dir/checkpoint.pt" ] && echo resume || echo start) with $aac"
     local rc=0
     if [ -f "$dir/checkpoint.pt" ]; then
-        "$aac" train --resume "$dir" -q || rc=$?
+        "$aac" train --resume "$dir" -q >> "$log" 2>&1 || rc=$?
     else
         local pid
         pid=$(grep -so '"pid": [0-9]*' "$dir/run.json" | grep -o '[0-9]*$')
@@ -34,7 +36,8 @@ one() {
         fi
         rm -rf "$dir"
         echo "$aac" > "$record"
-        "$aac" train "$@" --set checkpoint_seconds=300 --run-dir "$dir" -q || rc=$?
+        "$aac" train "$@" --set checkpoint_seconds=300 --run-dir "$dir" -q >> "$log" 2>&1 || rc=$?
     fi
-    [ "$rc" -eq 0 ] || { echo "$(date -u +%FT%TZ) $name: stopped (exit $rc)"; exit 1; }
+    [ "$rc" -eq 0 ] || { echo "$(date -u +%FT%TZ) $name: stopped (exit $rc; its output: $log)"; tail -n 3 "$log"; exit 1; }
+    echo "$(date -u +%FT%TZ) $name: $(grep -so '"status": "[a-z]*"' "$dir/run.json" | cut -d'"' -f4 || echo 'no run.json')"
 }
