@@ -1,0 +1,152 @@
+"""The tooling that carries the paper's long runs across sessions (issue 24), run as a session
+runs it: ``benchmarks/resumable.sh`` (start, resume, skip, lock, one log per run), and
+``paper_results.py`` -> ``paper_table.py`` / ``paper_log.py`` on a finished (tiny) run."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent.parent
+BENCH = ROOT / "benchmarks"
+
+FAKE_AAC = """#!/usr/bin/env bash
+# records its arguments; "trains" by writing run.json (and a checkpoint), fails when FAKE_FAIL is set
+echo "$*" >> "$FAKE_CALLS"
+dir=""; prev=""
+for a in "$@"; do { [ "$prev" = --run-dir ] || [ "$prev" = --resume ]; } && dir=$a; prev=$a; done
+mkdir -p "$dir"; echo "epoch table of $dir"
+[ -n "${FAKE_FAIL:-}" ] && { echo "boom" >&2; exit 3; }
+touch "$dir/checkpoint.pt"
+echo '{"status": "finished"}' > "$dir/run.json"
+"""
+
+
+def _one(tmp_path, name, *args, fail=False, root="root"):
+    aac = tmp_path / "aac"
+    if not aac.exists():
+        aac.write_text(FAKE_AAC)
+        aac.chmod(0o755)
+    env = {**os.environ, "AAC": str(aac), "FAKE_CALLS": str(tmp_path / "calls.txt"), "FAKE_FAIL": "1" if fail else ""}
+    script = f'. "{BENCH}/resumable.sh"; hold "$R"; one "$R" {name} {" ".join(args)}; echo after'
+    return subprocess.run(["bash", "-c", script], env={**env, "R": str(tmp_path / root)}, capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_resumable_starts_then_skips_resumes_and_stops_on_failure(tmp_path):
+    r = _one(tmp_path, "a", "--domain", "x", "--steps", "9")
+    assert r.returncode == 0, r.stderr
+    assert "a: start with" in r.stdout and "a: finished" in r.stdout and r.stdout.rstrip().endswith("after")
+    assert "epoch table" not in r.stdout  # the training's own output goes to its log
+    assert (tmp_path / "root" / "a.log").read_text().startswith("epoch table of")
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    assert calls == [f"train --domain x --steps 9 --set checkpoint_seconds=300 --run-dir {tmp_path}/root/a -q"]
+    assert (tmp_path / "root" / ".code-a").read_text().strip() == str(tmp_path / "aac")  # the run's pinned code
+
+    r = _one(tmp_path, "a", "--domain", "x")
+    assert "a: finished" in r.stdout and len((tmp_path / "calls.txt").read_text().splitlines()) == 1  # skipped
+
+    (tmp_path / "root" / "a" / "run.json").write_text('{"status": "interrupted"}')
+    r = _one(tmp_path, "a", "--domain", "other")
+    assert "a: resume with" in r.stdout
+    assert (tmp_path / "calls.txt").read_text().splitlines()[-1] == f"train --resume {tmp_path}/root/a -q"
+
+    r = _one(tmp_path, "b", "--domain", "x", fail=True)
+    assert r.returncode == 1 and "after" not in r.stdout
+    assert "b: stopped (exit 3" in r.stdout and "boom" in r.stdout  # the log's tail says why
+
+
+def test_resumable_hold_lets_one_invocation_work_in_a_root(tmp_path):
+    (tmp_path / "root").mkdir()
+    first = subprocess.Popen(["bash", "-c", f'. "{BENCH}/resumable.sh"; hold "$R"; echo held; sleep 20'],
+                             env={**os.environ, "AAC": "/bin/true", "R": str(tmp_path / "root")},
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert first.stdout.readline().strip() == "held"
+        r = _one(tmp_path, "a", "--domain", "x")
+        assert r.returncode == 0 and "in use by another invocation" in r.stdout
+        assert not (tmp_path / "calls.txt").exists()  # nothing trained
+    finally:
+        first.kill()
+        first.wait()
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A tiny finished newsvendor AAC run under the name of the headline run, packaged by
+    paper_results.py with this checkout's own `aac` as the pinned code."""
+    aac = shutil.which("aac") or str(Path(sys.executable).parent / "aac")
+    if not Path(aac).exists():
+        pytest.skip("no `aac` on PATH")
+    if subprocess.run(["git", "-C", str(Path(aac).parent.parent.parent), "rev-parse", "HEAD"],
+                      capture_output=True).returncode:
+        pytest.skip("the `aac` here is not in a git checkout (paper_results records the commit)")
+    pytest.importorskip("aac_orgym")
+    import aactool
+
+    tmp = tmp_path_factory.mktemp("paper")
+    runs, out = tmp / "runs", tmp / "results"
+    name = "newsvendor-aac-500k"
+    aactool.train({"domain": "newsvendor", "population": 2, "total_steps": 2 * 40, "epoch_steps": 20,
+                   "warmup_steps": 40, "hidden": 16, "batch_size": 8, "eval_episodes": 1, "k_max": 2,
+                   "device": "cpu", "run_dir": str(runs / name)})
+    (runs / f".code-{name}").write_text(aac + "\n")
+    r = subprocess.run([sys.executable, str(BENCH / "paper_results.py"), name, "--runs", str(runs), "--out", str(out),
+                        "--episodes", "3", "--sweep-episodes", "2"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return runs, out, name
+
+
+def test_paper_results_packages_a_finished_run(finished_run):
+    runs, out, name = finished_run
+    res = out / name
+    assert {p.name for p in res.iterdir()} >= {"config.yaml", "metrics.jsonl", "eval.json", "policy.onnx",
+                                               "policy.json", "report.html", "sweep-k.json", "sweep-k.png"}
+    assert not list(res.glob("*.pt"))  # never a checkpoint
+    ev = json.loads((res / "eval.json").read_text())
+    last = json.loads((runs / name / "metrics.jsonl").read_text().splitlines()[-1])
+    assert ev["domain"] == "newsvendor" and ev["algo"] == "aac" and ev["steps"] == last["steps"] and ev["seed"] == 0
+    assert ev["best"]["episodes"] == 3 and ev["ensemble"]["episodes"] == 3
+    assert ev["eval_seeds"] == 2**31 and len(ev["commit"]) == 40
+    sweep = json.loads((res / "sweep-k.json").read_text())
+    assert sweep["k_range"] == list(range(1, 11)) and sweep["seeds"][0] == 2**31
+    # every number can be made again with the command beside it
+    again = subprocess.run(ev["commands"]["ensemble"].split() + ["--json"], capture_output=True, text=True,
+                           cwd=ROOT, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["mean"] == pytest.approx(ev["ensemble"]["mean"])
+
+
+def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
+    runs, out, name = finished_run
+    sys.path.insert(0, str(BENCH))
+    try:
+        import paper_log
+        import paper_table
+    finally:
+        sys.path.remove(str(BENCH))
+    readme = (ROOT / "README.md").read_text()
+    new, changed = paper_table.fill(readme, out, runs)
+    ev = json.loads((out / name / "eval.json").read_text())
+    row = next(c for c in changed if c.startswith("Newsvendor AAC"))
+    ens = ev["ensemble"]
+    assert f"ensemble {paper_table._num(ens['mean'], 1e-4)} ± {paper_table._num(ens['std'], 1e-4)}" in row
+    assert f"(3 episodes, k {ens['k']})" in row
+    assert all("queued" in c for c in changed if c != row)  # the others have not run here
+
+    log = (ROOT / "benchmarks" / "results" / "paper" / "README.md").read_text()
+    new, done = paper_log.fill(log, runs, out, most=60)
+    assert set(done) == set(paper_log.SCALE)
+    line = next(ln for ln in new.split("\n") if ln.startswith(f"| {name} |"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[2] == f"finished; results in [`{name}/`]({name}/)"
+    assert cells[3] == "2 of 2"
+    metrics = [json.loads(x) for x in (runs / name / "metrics.jsonl").read_text().splitlines()]
+    assert cells[4] == "1-2: " + ", ".join(f"{m['fitness/best'] * 1e-4:+.2f}" for m in metrics) + " (×1e-4)"
+    assert cells[6] == time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime((runs / name / "metrics.jsonl").stat().st_mtime))
