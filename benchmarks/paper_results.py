@@ -41,9 +41,16 @@ def pinned_aac(runs: Path, name: str) -> Path:
     return aac if aac.is_absolute() else ROOT / aac
 
 
+def run_aac(aac: Path, *args: str) -> str:
+    """stdout of ``aac ARGS``; a failure ends the packaging with the command and its error."""
+    r = subprocess.run([str(aac), *args], capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"{' '.join([str(aac), *args])} failed (exit {r.returncode}):\n{r.stderr[-2000:]}")
+    return r.stdout
+
+
 def run_json(aac: Path, *args: str) -> dict:
-    out = subprocess.run([str(aac), *args, "--json"], capture_output=True, text=True, check=True).stdout
-    return json.loads(out)
+    return json.loads(run_aac(aac, *args, "--json"))
 
 
 def summary(res: dict) -> dict:
@@ -82,14 +89,15 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
     history = runs / f".history-{name}"  # a run resumed on other code: which commit trained which steps
     if history.exists():
         result["code_history"] = [ln.strip() for ln in history.read_text().splitlines() if ln.strip()]
-    (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
-    subprocess.run([str(aac), *export], check=True, capture_output=True)
+    run_aac(aac, *export)
     if algo == "aac":
-        subprocess.run([str(aac), *sweep, "--json"], check=True, capture_output=True)
+        run_aac(aac, *sweep, "--json")
         for f in ("sweep-k.json", "sweep-k.png"):
             if (run / f).exists():
                 shutil.copy2(run / f, out / f)
-    subprocess.run([str(aac), *report], check=True, capture_output=True)
+    run_aac(aac, *report)
+    # written last: a results folder with an eval.json is complete (paper_runs.sh skips it)
+    (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
     return out
 
 

@@ -18,6 +18,9 @@
 # Unless a run failed, the runs in progress at a stop are the first two unfinished ones in
 # QUEUE, so the next invocation resumes exactly those. One invocation at a time (`hold`: a
 # second one, started while the first still trains, says so and exits).
+# A finished run is packaged at once (`paper_results.py`: evaluation on fresh seeds, policy
+# export, sweep over k, report) into benchmarks/results/paper/NAME/ of this work tree, for the
+# next session to commit; a run whose eval.json is there already is left as it is.
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
@@ -25,7 +28,20 @@ AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run ke
 hold runs/paper
 P="--seed 0 --precision bf16"
 
+package() {  # NAME: paper_results.py with the python of the run's own pinned code
+    local name=$1 py
+    [ -f "benchmarks/results/paper/$name/eval.json" ] && return
+    py=$(dirname "$(cat "runs/paper/.code-$name" 2>/dev/null || echo "$AAC")")/python
+    echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in runs/paper/$name.log)"
+    if "$py" benchmarks/paper_results.py "$name" >> "runs/paper/$name.log" 2>&1; then
+        echo "$(date -u +%FT%TZ) $name: packaged in benchmarks/results/paper/$name/ (commit it)"
+    else
+        echo "$(date -u +%FT%TZ) $name: packaging failed (see runs/paper/$name.log)"
+    fi
+}
+
 one runs/paper newsvendor-aac-500k --domain newsvendor --steps 500000 $P
+package newsvendor-aac-500k
 
 L="$P --threads 1"
 IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
@@ -47,6 +63,7 @@ worker() {
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
         one runs/paper "$name" "$@" $L
+        package "$name"
     done
 }
 worker & w1=$!
