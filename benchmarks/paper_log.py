@@ -1,8 +1,8 @@
 """Rewrite the "where each stands" table of ``benchmarks/results/paper/README.md`` (issue 24)
 from the runs themselves: epochs done, the best member's training fitness and the wall time of
 each epoch (``runs/paper/<name>/metrics.jsonl``), and when its last epoch ended. The status
-column is kept as written, except that a queued run that has begun reads "running" and one
-whose results are committed reads "finished".
+column is kept as written, except that a queued run that has begun reads "running", and a
+finished one says whether its results are packaged (a "(notes …)" at its end is kept).
 
     python benchmarks/paper_log.py            # print the rows
     python benchmarks/paper_log.py --write    # and rewrite them in the README
@@ -13,6 +13,8 @@ run has 1,000 epochs of 500 steps).
 from __future__ import annotations
 
 import argparse
+import json
+import re
 import time
 from pathlib import Path
 
@@ -77,8 +79,14 @@ def fill(readme: str, runs: Path, results: Path, most: int) -> tuple[str, list[s
         if len(parts) == 7 and parts[0] in SCALE:
             name, steps, status = parts[:3]
             epochs, fits, wall, ended = cells(name, runs, most)
+            notes = re.search(r"\s*\(notes? [^)]*\)$", status)
+            notes = notes.group(0) if notes else ""
+            state = json.loads((runs / name / "run.json").read_text()).get("status") \
+                if (runs / name / "run.json").exists() else None
             if (results / name / "eval.json").exists():
-                status = f"finished; results in [`{name}/`]({name}/)"
+                status = f"finished; results in [`{name}/`]({name}/)" + notes
+            elif state == "finished":
+                status = f"finished, not yet packaged (`python benchmarks/paper_results.py {name}`)" + notes
             elif epochs != "–" and status.startswith("queued"):
                 status = "running" + status[len("queued"):]
             ln = "| " + " | ".join([name, steps, status, epochs, fits, wall, ended]) + " |"

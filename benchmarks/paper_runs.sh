@@ -24,52 +24,62 @@
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
+RUNS=${PAPER_RUNS:-runs/paper} RESULTS=${PAPER_RESULTS:-benchmarks/results/paper}  # other roots: the tests
 . benchmarks/resumable.sh
-hold runs/paper
-P="--seed 0 --precision bf16"
 
-package() {  # NAME: paper_results.py with the python of the run's own pinned code
+package() {  # NAME: paper_results.py with the python of the run's own pinned code; 1 if it failed
     local name=$1 py
-    [ -f "benchmarks/results/paper/$name/eval.json" ] && return
-    py=$(dirname "$(cat "runs/paper/.code-$name" 2>/dev/null || echo "$AAC")")/python
-    echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in runs/paper/$name.log)"
-    if "$py" benchmarks/paper_results.py "$name" >> "runs/paper/$name.log" 2>&1; then
-        echo "$(date -u +%FT%TZ) $name: packaged in benchmarks/results/paper/$name/ (commit it)"
+    [ -f "$RESULTS/$name/eval.json" ] && return 0
+    py=$(dirname "$(cat "$RUNS/.code-$name" 2>/dev/null || echo "$AAC")")/python
+    echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in $RUNS/$name.log)"
+    if "$py" benchmarks/paper_results.py "$name" --runs "$RUNS" --out "$RESULTS" >> "$RUNS/$name.log" 2>&1; then
+        echo "$(date -u +%FT%TZ) $name: packaged in $RESULTS/$name/ (commit it)"
     else
-        echo "$(date -u +%FT%TZ) $name: packaging failed (see runs/paper/$name.log)"
+        echo "$(date -u +%FT%TZ) $name: packaging failed (see $RUNS/$name.log)"
+        return 1
     fi
 }
 
-one runs/paper newsvendor-aac-500k --domain newsvendor --steps 500000 $P
-package newsvendor-aac-500k
+main() {  # in a function, so that bash has read the whole script before it runs any of it
+    hold "$RUNS"
+    rm -rf "$RUNS"/.claims-*  # left by an invocation that was killed; none other can be alive now
+    local P="--seed 0 --precision bf16" rc=0
+    one "$RUNS" newsvendor-aac-500k --domain newsvendor --steps 500000 $P
+    package newsvendor-aac-500k || rc=1
 
-L="$P --threads 1"
-IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
-QUEUE=(
-    "inventory-aac-500k --domain inventory --steps 500000"
-    "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
-    "inventory-sac-500k --domain inventory --algo sac --steps 500000"
-    "ib70-aac-100k $IB=70"
-    "ib100-aac-100k $IB=100"
-    "ib70-sac-100k $IB=70 --algo sac"
-    "ib100-sac-100k $IB=100 --algo sac"
-)
-claims=runs/paper/.claims-$$
-mkdir -p "$claims"
-worker() {
-    local job name
+    L="$P --threads 1"
+    local IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
+    QUEUE=(
+        "inventory-aac-500k --domain inventory --steps 500000"
+        "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
+        "inventory-sac-500k --domain inventory --algo sac --steps 500000"
+        "ib70-aac-100k $IB=70"
+        "ib100-aac-100k $IB=100"
+        "ib70-sac-100k $IB=70 --algo sac"
+        "ib100-sac-100k $IB=100 --algo sac"
+    )
+    claims=$RUNS/.claims-$$
+    mkdir -p "$claims"
+    local w1 w2
+    worker & w1=$!
+    worker & w2=$!
+    wait $w1 || rc=1
+    wait $w2 || rc=1
+    rm -rf "$claims"
+    return $rc
+}
+
+worker() {  # the next job of QUEUE that no worker has claimed, until none is left; 1 if a packaging failed
+    local job name bad=0
     for job in "${QUEUE[@]}"; do
         set -- $job
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
-        one runs/paper "$name" "$@" $L
-        package "$name"
+        one "$RUNS" "$name" "$@" $L  # a failed training ends this worker (exit 1)
+        package "$name" || bad=1
     done
+    return $bad
 }
-worker & w1=$!
-worker & w2=$!
-rc=0
-wait $w1 || rc=1
-wait $w2 || rc=1
-rm -rf "$claims"
-exit $rc
+
+main "$@"
+exit $?

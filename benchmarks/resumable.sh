@@ -39,5 +39,7 @@ one() {
         "$aac" train "$@" --set checkpoint_seconds=300 --run-dir "$dir" -q >> "$log" 2>&1 || rc=$?
     fi
     [ "$rc" -eq 0 ] || { echo "$(date -u +%FT%TZ) $name: stopped (exit $rc; its output: $log)"; tail -n 3 "$log"; exit 1; }
-    echo "$(date -u +%FT%TZ) $name: $(grep -so '"status": "[a-z]*"' "$dir/run.json" | cut -d'"' -f4 || echo 'no run.json')"
+    local status
+    status=$(grep -so '"status": "[a-z]*"' "$dir/run.json" | head -n 1 | cut -d'"' -f4)
+    echo "$(date -u +%FT%TZ) $name: ${status:-exited 0 without a run.json status}"
 }

@@ -8,7 +8,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -64,7 +63,7 @@ def test_resumable_starts_then_skips_resumes_and_stops_on_failure(tmp_path):
 
 def test_resumable_hold_lets_one_invocation_work_in_a_root(tmp_path):
     (tmp_path / "root").mkdir()
-    first = subprocess.Popen(["bash", "-c", f'. "{BENCH}/resumable.sh"; hold "$R"; echo held; sleep 20'],
+    first = subprocess.Popen(["bash", "-c", f'. "{BENCH}/resumable.sh"; hold "$R"; echo held; exec sleep 20'],
                              env={**os.environ, "AAC": "/bin/true", "R": str(tmp_path / "root")},
                              stdout=subprocess.PIPE, text=True)
     try:
@@ -75,6 +74,56 @@ def test_resumable_hold_lets_one_invocation_work_in_a_root(tmp_path):
     finally:
         first.kill()
         first.wait()
+
+
+FAKE_PYTHON = """#!/usr/bin/env bash
+# stands in for `python benchmarks/paper_results.py NAME --runs R --out O`: writes O/NAME/eval.json
+echo "package $2" >> "$FAKE_CALLS"
+[ "$2" = "${FAKE_PKG_FAIL:-}" ] && exit 2
+mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
+"""
+
+
+def _queue(tmp_path, **env):
+    bin_ = tmp_path / "bin"
+    bin_.mkdir(exist_ok=True)
+    for name, text in (("aac", FAKE_AAC), ("python", FAKE_PYTHON)):
+        (bin_ / name).write_text(text)
+        (bin_ / name).chmod(0o755)
+    env = {**os.environ, "AAC": str(bin_ / "aac"), "FAKE_CALLS": str(tmp_path / "calls.txt"),
+           "PAPER_RUNS": str(tmp_path / "runs"), "PAPER_RESULTS": str(tmp_path / "results"), **env}
+    return subprocess.run(["bash", str(BENCH / "paper_runs.sh")], env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
+    (tmp_path / "runs" / ".claims-1").mkdir(parents=True)  # left by a killed invocation
+    (tmp_path / "runs" / ".claims-1" / "inventory-aac-500k").mkdir()
+    r = _queue(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    trained = [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")]
+    names = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k",
+             "ib70-aac-100k", "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k"]
+    assert sorted(trained) == sorted(names) and trained[0] == names[0]  # each once, the headline first
+    assert sorted(c.split()[1] for c in calls if c.startswith("package")) == sorted(names)
+    ib = next(c for c in calls if "/ib100-sac-100k " in c)
+    assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
+    assert "--threads 1" in ib and "--precision bf16" in ib and "--threads" not in calls[0]
+    assert not list((tmp_path / "runs").glob(".claims-*"))
+
+    again = _queue(tmp_path)  # all finished and packaged: nothing to do
+    assert again.returncode == 0 and (tmp_path / "calls.txt").read_text().splitlines() == calls
+
+
+def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
+    r = _queue(tmp_path, FAKE_PKG_FAIL="ib70-aac-100k")
+    assert r.returncode == 1
+    assert "ib70-aac-100k: packaging failed" in r.stdout and "ib100-sac-100k: packaged" in r.stdout
+    assert not (tmp_path / "results" / "ib70-aac-100k").exists()
+    r = _queue(tmp_path)  # the next invocation packages what is missing, and trains nothing again
+    assert r.returncode == 0 and "ib70-aac-100k: packaged" in r.stdout
+    assert sum(c.startswith("train") for c in (tmp_path / "calls.txt").read_text().splitlines()) == 8
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +144,7 @@ def finished_run(tmp_path_factory):
     name = "newsvendor-aac-500k"
     aactool.train({"domain": "newsvendor", "population": 2, "total_steps": 2 * 40, "epoch_steps": 20,
                    "warmup_steps": 40, "hidden": 16, "batch_size": 8, "eval_episodes": 1, "k_max": 2,
-                   "device": "cpu", "run_dir": str(runs / name)})
+                   "device": "cpu", "run_dir": str(runs / name), "runs_root": str(runs)})  # not ./runs/latest
     (runs / f".code-{name}").write_text(aac + "\n")
     r = subprocess.run([sys.executable, str(BENCH / "paper_results.py"), name, "--runs", str(runs), "--out", str(out),
                         "--episodes", "3", "--sweep-episodes", "2"], capture_output=True, text=True, timeout=600)
@@ -145,8 +194,9 @@ def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
     assert set(done) == set(paper_log.SCALE)
     line = next(ln for ln in new.split("\n") if ln.startswith(f"| {name} |"))
     cells = [c.strip() for c in line.strip("|").split("|")]
-    assert cells[2] == f"finished; results in [`{name}/`]({name}/)"
+    assert cells[2] == f"finished; results in [`{name}/`]({name}/) (notes 1, 2)"  # the row's notes kept
     assert cells[3] == "2 of 2"
     metrics = [json.loads(x) for x in (runs / name / "metrics.jsonl").read_text().splitlines()]
     assert cells[4] == "1-2: " + ", ".join(f"{m['fitness/best'] * 1e-4:+.2f}" for m in metrics) + " (×1e-4)"
-    assert cells[6] == time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime((runs / name / "metrics.jsonl").stat().st_mtime))
+    assert cells[5].endswith(f"; {metrics[-1]['wall_time'] / 3600:.1f} h in all")
+    assert cells[6].endswith(" UTC")
