@@ -50,7 +50,7 @@ def cells(name: str, runs: Path, most: int) -> tuple[str, str, str, str]:
     run = runs / name
     rows = read_metrics(run)
     if not rows:
-        return ("–", "–", "–", "–")
+        return ("in its warm-up" if run.is_dir() else "–", "–", "–", "–")
     cfg = (run / "config.yaml").read_text() if (run / "config.yaml").exists() else ""
     total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
     per_epoch = rows[0]["steps"]
@@ -79,6 +79,7 @@ def fill(readme: str, runs: Path, results: Path, most: int) -> tuple[str, list[s
         if len(parts) == 7 and parts[0] in SCALE:
             name, steps, status = parts[:3]
             epochs, fits, wall, ended = cells(name, runs, most)
+            run_started = (runs / name).is_dir()
             notes = re.search(r"\s*\(notes? [^)]*\)$", status)
             notes = notes.group(0) if notes else ""
             state = json.loads((runs / name / "run.json").read_text()).get("status") \
@@ -87,7 +88,7 @@ def fill(readme: str, runs: Path, results: Path, most: int) -> tuple[str, list[s
                 status = f"finished; results in [`{name}/`]({name}/)" + notes
             elif state == "finished":
                 status = f"finished, not yet packaged (`python benchmarks/paper_results.py {name}`)" + notes
-            elif epochs != "–" and status.startswith("queued"):
+            elif run_started and status.startswith("queued"):
                 status = "running" + status[len("queued"):]
             ln = "| " + " | ".join([name, steps, status, epochs, fits, wall, ended]) + " |"
             done.append(name)

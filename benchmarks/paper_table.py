@@ -42,7 +42,7 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
         return (f"ensemble {_num(ens['mean'], scale)} ± {_num(ens['std'], scale)}, max {_num(ens['max'], scale)}; "
                 f"best member {_num(best['mean'], scale)} ± {_num(best['std'], scale)} "
                 f"({ens['episodes']:,} episodes, k {ens['k']})")
-    if not (runs / name / "metrics.jsonl").exists():
+    if not (runs / name).is_dir():
         return "queued"
     rows = read_metrics(runs / name)  # a torn last line (a kill mid-write) is skipped
     cfg = (runs / name / "config.yaml").read_text() if (runs / name / "config.yaml").exists() else ""

@@ -1,0 +1,92 @@
+"""Where a Newsvendor policy wins and loses: its return per episode against the episode's mean
+demand (Newsvendor draws price, cost, h, k and mu once per episode), from ``aac eval
+--trajectory`` on fresh seeds. Written for the headline run (issue 24), whose mean is pulled
+far below its median by a tail of low-demand episodes.
+
+    python benchmarks/newsvendor_tail.py runs/paper/newsvendor-aac-500k \\
+        [--aac runs/paper-code/.venv/bin/aac] [--episodes 1000] [--out FILE.json]
+
+Prints (and writes with --out) the quantiles of the return, the share of the mean lost to the
+worst 5% of episodes, and the mean, std and min by quintile of mean demand, ×1e-4.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+FRESH_SEED = 2**31
+SCALE = 1e-4
+MU = "obs_4"  # [price, cost, h, k, mu, pipeline...] (the trajectory's obs columns are the env's own)
+
+
+def episodes(csv_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(return, mean demand mu, mean order, mean realised demand) per episode."""
+    ret, mu, order, demand = {}, {}, {}, {}
+    with open(csv_path) as f:
+        for row in csv.DictReader(f):
+            e = int(row["episode"])
+            ret[e] = ret.get(e, 0.0) + float(row["reward"])
+            mu.setdefault(e, float(row[MU]))
+            order.setdefault(e, []).append(float(row["order_quantity"]))
+            demand.setdefault(e, []).append(float(row["demand"]))
+    keys = sorted(ret)
+    return (np.array([ret[e] for e in keys]), np.array([mu[e] for e in keys]),
+            np.array([np.mean(order[e]) for e in keys]), np.array([np.mean(demand[e]) for e in keys]))
+
+
+def breakdown(ret: np.ndarray, mu: np.ndarray, order: np.ndarray) -> dict:
+    r = ret * SCALE
+    worst = np.sort(r)[: max(1, len(r) // 20)]
+    edges = np.quantile(mu, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    bins = np.clip(np.searchsorted(edges, mu, side="right") - 1, 0, 4)
+    quintiles = []
+    for q in range(5):
+        m = bins == q
+        quintiles.append({"mu": [round(float(edges[q]), 1), round(float(edges[q + 1]), 1)],
+                          "episodes": int(m.sum()), "mean": float(r[m].mean()), "std": float(r[m].std()),
+                          "min": float(r[m].min()), "mean_order": float(order[m].mean())})
+    return {"episodes": len(r), "mean": float(r.mean()), "std": float(r.std()), "median": float(np.median(r)),
+            "quantiles": {str(p): float(np.quantile(r, p)) for p in (0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99)},
+            "worst_5pct_share_of_mean": float(worst.sum() / len(r)),
+            "mean_without_worst_5pct": float(np.sort(r)[len(worst):].mean()),
+            "by_mean_demand_quintile": quintiles, "scale": SCALE}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run")
+    ap.add_argument("--aac", default="aac", help="the aac that trained the run (its pinned code)")
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=FRESH_SEED)
+    ap.add_argument("--ensemble", action="store_true")
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        traj = Path(tmp) / "trajectory.csv"
+        cmd = [args.aac, "eval", args.run, "--episodes", str(args.episodes), "--seed", str(args.seed),
+               "--trajectory", str(traj), "--json", *(["--ensemble"] if args.ensemble else [])]
+        ev = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+        ret, mu, order, _ = episodes(traj)
+    res = breakdown(ret, mu, order)
+    assert abs(res["mean"] - ev["mean"] * SCALE) < 1e-6 * max(1.0, abs(res["mean"])), "trajectory != eval"
+    res.update({"run": args.run, "policy": "ensemble" if args.ensemble else "best", "k": ev["k"],
+                "seed": args.seed, "command": " ".join(["python", "benchmarks/newsvendor_tail.py", *sys.argv[1:]])})
+    print(f"mean {res['mean']:+.2f} ± {res['std']:.2f}, median {res['median']:+.2f} (×1e-4, {res['episodes']} episodes)")
+    print(f"the worst 5% of episodes take {res['worst_5pct_share_of_mean']:+.2f} off the mean; "
+          f"without them it is {res['mean_without_worst_5pct']:+.2f}")
+    for q in res["by_mean_demand_quintile"]:
+        print(f"  mu {q['mu'][0]:6.1f}-{q['mu'][1]:6.1f}: {q['mean']:+6.2f} ± {q['std']:5.2f}, min {q['min']:+7.2f},"
+              f" mean order {q['mean_order']:.1f}")
+    if args.out:
+        Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
