@@ -19,17 +19,13 @@ import time
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
-from paper_table import ROWS
+from paper_table import ROWS, epochs_done, fit_text
 
 ROOT = Path(__file__).resolve().parent.parent
 SCALE = {name: scale for names, scale in ROWS.values() for name in names}
 UNIT = {1e-4: " (×1e-4)", 1e-3: " (×1e-3)", 1.0: ""}
 HEADER = ("| run | steps | status | epochs done | best training fitness per epoch (10 common-seed episodes) "
           "| wall per epoch (s) | last epoch ended |")
-
-
-def _fit(v, scale: float) -> str:
-    return "–" if v is None else f"{v * scale:+.2f}" if scale != 1 else f"{v:+.1f}"
 
 
 def _series(vals: list[str], first: int, most: int, per: int = 10) -> str:
@@ -51,17 +47,14 @@ def cells(name: str, runs: Path, most: int) -> tuple[str, str, str, str]:
     rows = read_metrics(run)
     if not rows:
         return ("in its warm-up" if run.is_dir() else "–", "–", "–", "–")
-    cfg = (run / "config.yaml").read_text() if (run / "config.yaml").exists() else ""
-    total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
-    per_epoch = rows[0]["steps"]
-    epochs = f"{len(rows)} of {-(-total // per_epoch)}" if total else str(len(rows))
+    epochs = epochs_done(run, rows)
     scale = SCALE.get(name, 1.0)
     best = [metric(r, "fitness/best") for r in rows]
-    fits = _series([_fit(v, scale) for v in best], rows[0]["epoch"], most)
+    fits = _series([fit_text(v, scale) for v in best], rows[0]["epoch"], most)
     if len(rows) > most:
         top = max((i for i, v in enumerate(best) if v is not None), key=lambda i: best[i], default=None)
         if top is not None:
-            fits += f"; best so far {_fit(best[top], scale)} (epoch {rows[top]['epoch']})"
+            fits += f"; best so far {fit_text(best[top], scale)} (epoch {rows[top]['epoch']})"
     fits += UNIT.get(scale, "")
     walls = [f"{r['epoch_seconds']:,.0f}" for r in rows]
     wall = _series(walls, rows[0]["epoch"], most) + f"; {rows[-1]['wall_time'] / 3600:.1f} h in all"

@@ -34,6 +34,18 @@ def _num(x: float, scale: float) -> str:
     return f"{v:,.2f}" if abs(v) < 100 else f"{v:,.1f}"
 
 
+def fit_text(best, scale: float) -> str:
+    """A best-member training fitness in the table's units ("–": every member diverged that epoch)."""
+    return "–" if best is None else f"{best * scale:+.2f}" if scale != 1 else f"{best:+.1f}"
+
+
+def epochs_done(run: Path, rows: list[dict]) -> str:
+    """``"N of TOTAL"`` epochs from the run's metrics and its config's total_steps."""
+    cfg = (run / "config.yaml").read_text() if (run / "config.yaml").exists() else ""
+    total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
+    return f"{len(rows)} of {-(-total // rows[0]['steps'])}" if total and rows else str(len(rows))
+
+
 def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> str:
     ev = results / name / "eval.json"
     if ev.exists():
@@ -45,18 +57,12 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
     if not (runs / name).is_dir():
         return "queued"
     rows = read_metrics(runs / name)  # a torn last line (a kill mid-write) is skipped
-    cfg = (runs / name / "config.yaml").read_text() if (runs / name / "config.yaml").exists() else ""
-    total = next((int(ln.split(":")[1]) for ln in cfg.splitlines() if ln.startswith("total_steps:")), None)
-    epochs = f"{len(rows)} of {total // (rows[0]['steps'])}" if total and rows else str(len(rows))
     if not rows:
         return "running, in its first epoch"
     tail = rows[-last:]
     span = f"{tail[0]['epoch']}-{tail[-1]['epoch']}" if len(tail) > 1 else f"{tail[0]['epoch']}"
-    def fit(r) -> str:
-        best = metric(r, "fitness/best")  # None: every member diverged that epoch
-        return "–" if best is None else f"{best * scale:+.2f}" if scale != 1 else f"{best:+.1f}"
-    fits = ", ".join(fit(r) for r in tail)
-    return f"running, {epochs} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
+    fits = ", ".join(fit_text(metric(r, "fitness/best"), scale) for r in tail)
+    return f"running, {epochs_done(runs / name, rows)} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
 
 
 def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
