@@ -26,19 +26,18 @@ SCALE = 1e-4
 MU = "obs_4"  # [price, cost, h, k, mu, pipeline...] (the trajectory's obs columns are the env's own)
 
 
-def episodes(csv_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(return, mean demand mu, mean order, mean realised demand) per episode."""
-    ret, mu, order, demand = {}, {}, {}, {}
+def episodes(csv_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(return, mean demand mu, mean order) per episode."""
+    ret, mu, order = {}, {}, {}
     with open(csv_path) as f:
         for row in csv.DictReader(f):
             e = int(row["episode"])
             ret[e] = ret.get(e, 0.0) + float(row["reward"])
             mu.setdefault(e, float(row[MU]))
             order.setdefault(e, []).append(float(row["order_quantity"]))
-            demand.setdefault(e, []).append(float(row["demand"]))
     keys = sorted(ret)
     return (np.array([ret[e] for e in keys]), np.array([mu[e] for e in keys]),
-            np.array([np.mean(order[e]) for e in keys]), np.array([np.mean(demand[e]) for e in keys]))
+            np.array([np.mean(order[e]) for e in keys]))
 
 
 def breakdown(ret: np.ndarray, mu: np.ndarray, order: np.ndarray) -> dict:
@@ -73,7 +72,7 @@ def main():
         cmd = [args.aac, "eval", args.run, "--episodes", str(args.episodes), "--seed", str(args.seed),
                "--trajectory", str(traj), "--json", *(["--ensemble"] if args.ensemble else [])]
         ev = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
-        ret, mu, order, _ = episodes(traj)
+        ret, mu, order = episodes(traj)
     res = breakdown(ret, mu, order)
     assert abs(res["mean"] - ev["mean"] * SCALE) < 1e-6 * max(1.0, abs(res["mean"])), "trajectory != eval"
     res.update({"run": args.run, "policy": "ensemble" if args.ensemble else "best", "k": ev["k"],
