@@ -88,7 +88,7 @@ def _flushed(n: int) -> bool:
 def warn_if_denormals_kept(device: torch.device) -> None:
     """One warning per process when a CPU run's worker threads keep denormals (see
     :func:`flush_denormals`); none on a CPU without the mode, where nothing can be done."""
-    if device.type == "cpu" and torch.set_flush_denormal(True) and not flush_denormals():
+    if device.type == "cpu" and torch.set_flush_denormal(True) and not _every_thread_flushes():
         warnings.warn("torch's CPU worker threads started before aactool could flush float32 denormals, "
                       "which can make long CPU runs ~2x slower; call aactool.hardware.flush_denormals() "
                       "before other torch work (the `aac` command does)", RuntimeWarning, stacklevel=2)
