@@ -41,7 +41,7 @@ def test_aac_train_flushes_denormals_on_all_its_threads(tmp_path):
     probe = tmp_path / "probe.txt"
     env = faulty_env(AAC_TEST_DENORMAL_PROBE=str(probe))
     cmd = tiny_train("faulty_envs:denormal_probe", str(tmp_path / "r"), "--threads", "2")
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)  # not ./runs/latest
     assert r.returncode == 0, r.stderr
     assert probe.read_text().split() == ["0", "2"]
     assert "RuntimeWarning" not in r.stderr
@@ -75,6 +75,6 @@ def test_library_training_gives_the_caller_its_denormals_back(tmp_path):
 
     aactool.train({"domain": "gym:Pendulum-v1", "population": 2, "total_steps": 40, "epoch_steps": 20,
                    "warmup_steps": 20, "hidden": 16, "batch_size": 8, "eval_episodes": 1, "k_max": 2,
-                   "run_dir": str(tmp_path / "r")}, callbacks=[Watch()])
+                   "run_dir": str(tmp_path / "r"), "runs_root": str(tmp_path)}, callbacks=[Watch()])
     assert seen and all(seen)  # flushed while training
     assert not main_thread_flushes()  # and given back
