@@ -11,10 +11,12 @@
 # rounds (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
 # benchmarks/results/throughput/thread-lanes-s7.jsonl, plus one round by hand). A run keeps its
 # thread count on resume (config.yaml), which bit-exact resume needs.
-# A worker takes the next run in QUEUE that no worker of this invocation has taken, so the long
-# AAC inventory run goes to one worker while the other works through the shorter ones (two fixed
-# lanes left one 1-thread run alone for most of its length once the cheap 1-member SAC runs were
-# done). A worker whose run fails stops; the other goes on; the exit says whether any failed.
+# A worker takes the next run in QUEUE that no worker of this invocation has taken. The queue
+# goes shortest first: a new machine loses the runs in progress (session 10's did, 1.5 h into
+# them), so the runs that can finish within one session are trained and packaged first.
+# Precision `auto`: bf16 where the CPU has AMX or avx512_bf16, else fp32 (an AMD EPYC with
+# neither ran batched bf16 matmuls at 1.3 GFLOP/s against 121 in fp32); config.yaml records
+# which, and a resume keeps it. A worker whose run fails stops; the other goes on; the exit says whether any failed.
 # Unless a run failed, the runs in progress at a stop are the first two unfinished ones in
 # QUEUE, so the next invocation resumes exactly those. One invocation at a time (`hold`: a
 # second one, started while the first still trains, says so and exits).
@@ -23,13 +25,12 @@
 # next session to commit; a run whose eval.json is there already is left as it is.
 set -u
 cd "$(dirname "$0")/.."
-AAC=${AAC:-runs/paper-code-aced50e/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
+AAC=${AAC:-runs/paper-code-4d6ce91/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
 RUNS=${PAPER_RUNS:-runs/paper} RESULTS=${PAPER_RESULTS:-benchmarks/results/paper}  # other roots: the tests
 . benchmarks/resumable.sh
 
 package() {  # NAME: paper_results.py with the python of the run's own pinned code; 1 if it failed
     local name=$1 py
-    [ -f "$RESULTS/$name/eval.json" ] && return 0
     py=$(dirname "$(cat "$RUNS/.code-$name" 2>/dev/null || echo "$AAC")")/python
     echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in $RUNS/$name.log)"
     if "$py" benchmarks/paper_results.py "$name" --runs "$RUNS" --out "$RESULTS" >> "$RUNS/$name.log" 2>&1; then
@@ -40,23 +41,29 @@ package() {  # NAME: paper_results.py with the python of the run's own pinned co
     fi
 }
 
+finish() {  # NAME ARGS...: train (or resume) the run, then package it; a run packaged already is left
+    local name=$1                        # alone, even where its run directory is gone (a new machine)
+    if [ -f "$RESULTS/$name/eval.json" ]; then echo "$name: packaged already in $RESULTS/$name/"; return 0; fi
+    one "$RUNS" "$@"  # a failed training ends the caller (exit 1)
+    package "$name"
+}
+
 main() {  # in a function, so that bash has read the whole script before it runs any of it
     hold "$RUNS"
     rm -rf "$RUNS"/.claims-*  # left by an invocation that was killed; none other can be alive now
-    local P="--seed 0 --precision bf16" rc=0
-    one "$RUNS" newsvendor-aac-500k --domain newsvendor --steps 500000 $P
-    package newsvendor-aac-500k || rc=1
+    local P="--seed 0 --precision auto" rc=0  # bf16 where the CPU has bf16 matmul units, else fp32
+    finish newsvendor-aac-500k --domain newsvendor --steps 500000 $P || rc=1
 
     L="$P --threads 1"
     local IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
-    QUEUE=(
-        "inventory-aac-500k --domain inventory --steps 500000"
-        "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
-        "inventory-sac-500k --domain inventory --algo sac --steps 500000"
-        "ib70-aac-100k $IB=70"
-        "ib100-aac-100k $IB=100"
+    QUEUE=(  # the shortest first: what can finish within one session is banked before a new machine
         "ib70-sac-100k $IB=70 --algo sac"
         "ib100-sac-100k $IB=100 --algo sac"
+        "ib70-aac-100k $IB=70"
+        "ib100-aac-100k $IB=100"
+        "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
+        "inventory-sac-500k --domain inventory --algo sac --steps 500000"
+        "inventory-aac-500k --domain inventory --steps 500000"
     )
     claims=$RUNS/.claims-$$
     mkdir -p "$claims"
@@ -75,8 +82,7 @@ worker() {  # the next job of QUEUE that no worker has claimed, until none is le
         set -- $job
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
-        one "$RUNS" "$name" "$@" $L  # a failed training ends this worker (exit 1)
-        package "$name" || bad=1
+        finish "$name" "$@" $L || bad=1
     done
     return $bad
 }

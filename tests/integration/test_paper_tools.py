@@ -109,11 +109,23 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert sorted(c.split()[1] for c in calls if c.startswith("package")) == sorted(names)
     ib = next(c for c in calls if "/ib100-sac-100k " in c)
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
-    assert "--threads 1" in ib and "--precision bf16" in ib and "--threads" not in calls[0]
+    assert "--threads 1" in ib and "--precision auto" in ib and "--threads" not in calls[0]
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
     assert again.returncode == 0 and (tmp_path / "calls.txt").read_text().splitlines() == calls
+
+
+def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
+    # the headline's results are committed, but runs/paper is gone (a new machine)
+    (tmp_path / "results" / "newsvendor-aac-500k").mkdir(parents=True)
+    (tmp_path / "results" / "newsvendor-aac-500k" / "eval.json").write_text("{}")
+    r = _queue(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "newsvendor-aac-500k: packaged already" in r.stdout
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    assert not any("newsvendor-aac-500k" in c for c in calls)  # neither trained nor packaged again
+    assert sum(c.startswith("train") for c in calls) == 7
 
 
 def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
