@@ -7,6 +7,8 @@ import warnings
 
 import torch
 
+from .errors import AacWarning, ConfigError
+
 _PROBE = 1 << 20  # elements: far above torch's parallel grain, so every intra-op thread takes a share
 
 
@@ -15,7 +17,6 @@ def resolve_device(device: str) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     dev = torch.device(device)
     if dev.type == "cuda" and not torch.cuda.is_available():
-        from .errors import ConfigError
         raise ConfigError(f"device {device!r}, but this torch sees no CUDA device"
                           f"{'' if torch.version.cuda else ' (it is a CPU build)'}",
                           "use --device cpu (or auto), or run on a machine with a GPU and a CUDA build of torch")
@@ -42,6 +43,17 @@ def auto_precision(device: str) -> str:
     if dev.type == "cpu":
         return "bf16" if any(cpu_flags().values()) else "fp32"
     return "fp32"
+
+
+def warn_if_bf16_emulated(device: torch.device, precision: str) -> None:
+    """A warning when a CPU run asks for bf16 on a CPU with no bf16 matmul units: torch emulates
+    them there, and a batched bf16 matmul ran ~90x slower than in fp32 (1.3 against 121 GFLOP/s
+    at the learner's shape on a 2-core AMD EPYC with neither AMX nor avx512_bf16)."""
+    if device.type == "cpu" and precision == "bf16" and not any(cpu_flags().values()):
+        warnings.warn("precision bf16 on a CPU with no bf16 matmul units (neither AMX nor avx512_bf16): "
+                      "torch emulates them, ~90x slower than fp32 here; use --precision auto or fp32 "
+                      "(a bf16 run resumes in bf16: resume it on a CPU or GPU with bf16 units)",
+                      AacWarning, stacklevel=2)
 
 
 def flush_denormals() -> bool:

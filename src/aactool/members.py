@@ -16,7 +16,8 @@ from .domains import Domain
 from .envs import PersistenceWrapper, make_wrapped
 from .errors import ConfigError
 from .evaluation import EnvGrid, action_of_k, run_episodes
-from .hardware import main_thread_flushes, resolve_device, restore_denormals, warn_if_denormals_kept
+from .hardware import (main_thread_flushes, resolve_device, restore_denormals, warn_if_bf16_emulated,
+                       warn_if_denormals_kept)
 from .learner import PopulationLearner
 from .replay import BatchSource, ReplayBuffer
 from .streams import CounterDraws, MemberStreams, init_generators
@@ -78,6 +79,7 @@ class LocalMembers:
     def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
         self._flushed_before = main_thread_flushes()  # given back at close
         warn_if_denormals_kept(resolve_device(cfg.device))  # the process that trains these members
+        warn_if_bf16_emulated(resolve_device(cfg.device), cfg.precision)
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
         self.learned_k = cfg.k_schedule == "learned"
         self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)

@@ -78,3 +78,61 @@ def test_library_training_gives_the_caller_its_denormals_back(tmp_path):
                    "run_dir": str(tmp_path / "r"), "runs_root": str(tmp_path)}, callbacks=[Watch()])
     assert seen and all(seen)  # flushed while training
     assert not main_thread_flushes()  # and given back
+
+
+def test_bf16_on_a_cpu_without_bf16_units_warns(monkeypatch, tmp_path):
+    """bf16 matmuls are emulated on a CPU with neither AMX nor avx512_bf16 (~90x slower than fp32
+    on an AMD EPYC): a run that asks for them says so; auto resolves to fp32 there and is quiet."""
+    import warnings
+
+    import pytest
+    import torch
+
+    import aactool.hardware as hw
+    from aactool.api import build_config
+    from aactool.errors import AacWarning
+    from aactool.trainer import Trainer, write_config
+
+    monkeypatch.setattr(hw, "cpu_flags", lambda: {"amx_bf16": False, "avx512_bf16": False})
+    assert hw.auto_precision("cpu") == "fp32"
+    sets = {"domain": "gym:Pendulum-v1", "population": 2, "hidden": 16, "device": "cpu", "total_steps": 40,
+            "epoch_steps": 20, "warmup_steps": 20}
+    for precision, warns in (("bf16", True), ("auto", False), ("fp32", False)):
+        cfg, domain = build_config([{**sets, "precision": precision}])
+        run_dir = tmp_path / precision
+        run_dir.mkdir()
+        write_config(run_dir, cfg)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            Trainer(cfg, domain, run_dir)
+        said = [str(w.message) for w in caught if issubclass(w.category, AacWarning) and "bf16" in str(w.message)]
+        assert bool(said) == warns, (precision, said)
+    monkeypatch.setattr(hw, "cpu_flags", lambda: {"amx_bf16": False, "avx512_bf16": True})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AacWarning)
+        hw.warn_if_bf16_emulated(torch.device("cpu"), "bf16")  # a CPU with the units: quiet
+    with pytest.warns(AacWarning, match="use --precision auto or fp32"):
+        monkeypatch.setattr(hw, "cpu_flags", lambda: {"amx_bf16": False, "avx512_bf16": False})
+        hw.warn_if_bf16_emulated(torch.device("cpu"), "bf16")
+
+
+def test_the_cli_prints_the_librarys_warnings_as_one_line(monkeypatch, capsys):
+    import warnings
+
+    import pytest
+
+    import aactool.cli as cli
+    from aactool.errors import AacWarning
+
+    def app(**kw):
+        warnings.warn("precision bf16 here is slow", AacWarning)
+        warnings.warn("someone else's", DeprecationWarning)
+        return 0
+
+    monkeypatch.setattr(cli, "app", app)
+    shown = warnings.showwarning
+    with pytest.warns(DeprecationWarning, match="someone else's"):  # other warnings go where they went
+        cli.main(["domains"])
+    err = capsys.readouterr().err
+    assert "warning: precision bf16 here is slow" in err and "AacWarning" not in err
+    assert warnings.showwarning is shown  # given back

@@ -9,10 +9,11 @@ from __future__ import annotations
 import importlib
 import sys
 import traceback
+import warnings
 
 from rich.markup import escape
 
-from ..errors import AacError
+from ..errors import AacError, AacWarning
 from ..hardware import flush_denormals, main_thread_flushes, restore_denormals
 from . import train  # noqa: F401,I001  (each module registers its commands on the app, in this order)
 from . import take_home  # noqa: F401,E402
@@ -45,10 +46,24 @@ _CLICK_ABORT = _click_classes("Abort")
 def main(argv: list[str] | None = None) -> None:
     flushed_before = main_thread_flushes()
     flush_denormals()  # before torch's first parallel op, so its worker threads inherit the mode
+    shown_before = warnings.showwarning
+    warnings.showwarning = _showing_aac_warnings(shown_before)
     try:
         _main(sys.argv[1:] if argv is None else list(argv))
     finally:  # main() called in a Python process (tests, scripts) leaves its mode as it was
+        warnings.showwarning = shown_before
         restore_denormals(flushed_before)
+
+
+def _showing_aac_warnings(show_other):
+    """``warnings.showwarning`` that prints the library's own warnings as one yellow line when
+    they happen (not Python's two lines naming aactool's source), and the rest with ``show_other``."""
+    def show(message, category, *args, **kwargs):
+        if issubclass(category, AacWarning):
+            err_console.print(f"[yellow]warning:[/] {escape(str(message))}", soft_wrap=True)
+        else:
+            show_other(message, category, *args, **kwargs)
+    return show
 
 
 def _main(args: list[str]) -> None:
