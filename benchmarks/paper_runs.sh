@@ -56,13 +56,14 @@ main() {  # in a function, so that bash has read the whole script before it runs
 
     L="$P --threads 1"
     local IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
-    QUEUE=(  # the shortest first: what can finish within one session is banked before a new machine
+    QUEUE=(  # the shortest first, so that what can finish within a session is banked before a new machine:
+        # on this AMD EPYC (fp32, 1 thread) a 1-member SAC IB epoch (1,000 steps) took ~20 s
         "ib70-sac-100k $IB=70 --algo sac"
         "ib100-sac-100k $IB=100 --algo sac"
-        "ib70-aac-100k $IB=70"
-        "ib100-aac-100k $IB=100"
         "newsvendor-sac-500k --domain newsvendor --algo sac --steps 500000"
         "inventory-sac-500k --domain inventory --algo sac --steps 500000"
+        "ib70-aac-100k $IB=70"
+        "ib100-aac-100k $IB=100"
         "inventory-aac-500k --domain inventory --steps 500000"
     )
     claims=$RUNS/.claims-$$
