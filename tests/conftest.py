@@ -24,3 +24,30 @@ def _ieee_denormals():
     torch.set_flush_denormal(False)
     yield
     torch.set_flush_denormal(False)
+
+
+
+_CHECKOUT_RUNS = __import__("pathlib").Path(__file__).resolve().parent.parent / "runs"
+
+
+def _runs_state():
+    """What a developer's ``runs/`` of this checkout holds: its entries, and where ``latest`` points."""
+    if not _CHECKOUT_RUNS.is_dir():
+        return set(), None
+    latest = _CHECKOUT_RUNS / "latest"
+    return {p.name for p in _CHECKOUT_RUNS.iterdir()}, os.readlink(latest) if latest.is_symlink() else None
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _checkout_runs_left_alone():
+    """The suite trains in tmp dirs only: a test that runs `aac train` with the checkout as its
+    working directory adds runs to the developer's ``runs/`` or points ``runs/latest`` at a tmp
+    dir. (A developer's own training may repoint ``latest`` meanwhile: only a tmp target counts.)"""
+    import tempfile
+    entries, _ = _runs_state()
+    yield
+    after, latest = _runs_state()
+    tmp = os.path.realpath(tempfile.gettempdir())
+    assert after <= entries | {"latest"}, f"the tests added {sorted(after - entries)} to {_CHECKOUT_RUNS}"
+    assert latest is None or not os.path.realpath(_CHECKOUT_RUNS / latest).startswith(tmp), \
+        f"the tests pointed {_CHECKOUT_RUNS}/latest at {latest} (run `aac train` with cwd=tmp_path)"
