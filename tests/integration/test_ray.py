@@ -57,7 +57,7 @@ def _sequential(tmp: Path, seed: int, steps: int) -> list[dict]:
 
 def test_seed_grid_on_ray_matches_sequential_runs_and_reads_as_a_group(tmp_path):
     group = tmp_path / "grid"
-    out = subprocess.run(_cmd(group, 3 * 60, 2), capture_output=True, text=True, timeout=300)
+    out = subprocess.run(_cmd(group, 3 * 60, 2), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     info = json.loads((group / "run.json").read_text())
     assert info["kind"] == "seed-group" and info["runs"] == ["seed-0", "seed-1"] and info["status"] == "finished"
@@ -73,7 +73,7 @@ def test_seed_grid_on_ray_matches_sequential_runs_and_reads_as_a_group(tmp_path)
 def test_killed_trial_worker_resumes_mid_epoch_and_ends_identical(tmp_path):
     group = tmp_path / "grid"
     steps = 3 * 100  # 5 epochs of 20 steps
-    proc = subprocess.Popen(_cmd(group, steps, 1, {"checkpoint_seconds": 0.2}), stdout=subprocess.PIPE,
+    proc = subprocess.Popen(_cmd(group, steps, 1, {"checkpoint_seconds": 0.2}), cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     run = group / "seed-0"
     deadline = time.monotonic() + 120

@@ -109,7 +109,7 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     env = faulty_env()
     run_dir = tmp_path / "run"
     cmd = tiny_train("faulty_envs:ok", str(run_dir), steps=3 * 2000)
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (run_dir / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -124,7 +124,7 @@ def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     assert json.loads((run_dir / "run.json").read_text())["status"] == "interrupted"
     # resume runs (we stop it again quickly: the point is that it loads and continues)
     proc = subprocess.Popen([sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = st["epoch"]
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -389,7 +389,7 @@ def test_sigkill_loop_then_resume_to_the_end(tmp_path):
         if not has_ckpt and run_dir.exists():
             import shutil
             shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to resume
-        proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(args, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(rnd.uniform(1.5, 4.0))
         proc.kill()
         proc.wait()
@@ -400,7 +400,7 @@ def test_sigkill_loop_then_resume_to_the_end(tmp_path):
     assert epochs_seen, "no checkpoint was ever written"
     assert epochs_seen == sorted(epochs_seen) and steps_seen == sorted(steps_seen)  # progress is never lost
     out = subprocess.run([sys.executable, "-m", "aactool.cli", "train", "--resume", str(run_dir), "--quiet"],
-                         env=env, capture_output=True, text=True, timeout=300)
+                         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     rows = [json.loads(x) for x in (run_dir / ckpt.METRICS).read_text().splitlines()]
     assert rows[-1]["epoch"] == 6 and rows[-1]["steps"] == 360
