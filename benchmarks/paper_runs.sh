@@ -3,7 +3,8 @@
 # worktrees with their own venvs; see benchmarks/results/paper/README.md).
 #   nohup nice -n 19 bash benchmarks/paper_runs.sh >> runs/paper/log.txt 2>&1 &
 # Run it again at the start of every session: finished runs are skipped, the others resume from
-# their last checkpoint (every 300 s), a run with no checkpoint starts afresh.
+# their last checkpoint (every 300 s), a run with no checkpoint starts afresh. On a new machine
+# the pinned worktree and venv are made again first (resumable.sh -> pin_code.sh).
 #
 # The headline run goes alone on both cores. The other seven then go through one queue served by
 # two workers side by side, each run on one torch thread: on this 2-core machine two 1-thread AAC

@@ -8,8 +8,18 @@
 # workers' tables, interleaved in one log, could not be told apart).
 # A run keeps the code it started with: ROOT/.code-NAME names that pinned `aac` (a worktree's
 # venv), so a later pin for new runs never resumes an older run on other code.
+# A pinned `aac` at DIR/.venv/bin/aac that is missing (a new machine) is made by pin_code.sh,
+# from the commit DIR's name ends in.
 AAC=${AAC:-runs/paper-code/.venv/bin/aac}
-[ -x "$AAC" ] || { echo "no pinned code at $AAC: git worktree add <dir> <commit> and make its venv"; exit 2; }
+
+pin() {  # AAC: there, or made by pin_code.sh where its path names a pinned worktree's venv
+    [ -x "$1" ] && return 0
+    case $1 in
+        */.venv/bin/aac) bash "$(dirname "${BASH_SOURCE[0]}")/pin_code.sh" "${1%/.venv/bin/aac}" ;;
+        *) return 1 ;;
+    esac
+}
+pin "$AAC" || { echo "no pinned code at $AAC: git worktree add <dir> <commit> and make its venv"; exit 2; }
 
 hold() {
     mkdir -p "$1"
@@ -23,7 +33,7 @@ one() {
     if grep -qs '"status": "finished"' "$dir/run.json"; then echo "$name: finished"; return; fi
     local aac=$AAC
     [ -f "$record" ] && aac=$(cat "$record")
-    [ -x "$aac" ] || { echo "$name: its pinned code $aac is gone: recreate that worktree and venv"; exit 2; }
+    pin "$aac" || { echo "$name: its pinned code $aac is gone: recreate that worktree and venv"; exit 2; }
     echo "$(date -u +%FT%TZ) $name: $( [ -f "$dir/checkpoint.pt" ] && echo resume || echo start) with $aac"
     local rc=0
     if [ -f "$dir/checkpoint.pt" ]; then

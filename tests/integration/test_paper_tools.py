@@ -76,6 +76,39 @@ def test_resumable_hold_lets_one_invocation_work_in_a_root(tmp_path):
         first.wait()
 
 
+def test_missing_pinned_code_is_made_from_the_commit_its_name_ends_in(tmp_path):
+    """A new machine has main's commits but no runs/: the pinned worktree (and, here, a stand-in
+    venv) is made again at the commit its directory names, then used; a name whose commit the
+    repository lacks is a one-line error."""
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode:
+        pytest.skip("not a git checkout")
+    commit = head.stdout.strip()
+    pin = tmp_path / f"paper-code-{commit[:7]}"
+    fake = tmp_path / "fake-aac"
+    fake.write_text('#!/bin/sh\necho pinned "$*"\n')
+    fake.chmod(0o755)
+    env = {**os.environ, "AAC": str(pin / ".venv" / "bin" / "aac"), "R": str(tmp_path / "root"),
+           "PIN_INSTALL": f"mkdir -p .venv/bin && cp {fake} .venv/bin/aac"}
+    try:
+        r = subprocess.run(["bash", "-c", f'. "{BENCH}/resumable.sh"; "$AAC" train x'], env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "pinned code:" in r.stdout and r.stdout.rstrip().endswith("pinned train x")
+        got = subprocess.run(["git", "-C", str(pin), "rev-parse", "HEAD"], capture_output=True, text=True)
+        assert got.stdout.strip() == commit
+        r = subprocess.run(["bash", "-c", f'. "{BENCH}/resumable.sh"; echo ready'], env=env,
+                           capture_output=True, text=True, timeout=60)
+        assert r.stdout.strip() == "ready"  # there now: nothing made again
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(pin)], capture_output=True)
+    bad = {**env, "AAC": str(tmp_path / "paper-code-0000000" / ".venv" / "bin" / "aac")}
+    r = subprocess.run(["bash", "-c", f'. "{BENCH}/resumable.sh"; echo after'], env=bad,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "names commit 0000000, which this repository does not have" in r.stdout
+    assert "after" not in r.stdout
+
+
 FAKE_PYTHON = """#!/usr/bin/env bash
 # stands in for `python benchmarks/paper_results.py NAME --runs R --out O`: writes O/NAME/eval.json
 echo "package $2" >> "$FAKE_CALLS"
