@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+import yaml
+
 from aactool.checkpoint import metric, read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,9 +53,12 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
     if ev.exists():
         e = json.loads(ev.read_text())
         ens, best = e["ensemble"], e["best"]
+        cfg = yaml.safe_load((results / name / "config.yaml").read_text())
+        how = f"{ens['episodes']:,} episodes, k {ens['k']}, {cfg['precision']}"
+        if cfg["population"] == 1:  # a 1-member run: its ensemble is the member
+            return f"{_num(best['mean'], scale)} ± {_num(best['std'], scale)}, max {_num(best['max'], scale)} ({how})"
         return (f"ensemble {_num(ens['mean'], scale)} ± {_num(ens['std'], scale)}, max {_num(ens['max'], scale)}; "
-                f"best member {_num(best['mean'], scale)} ± {_num(best['std'], scale)} "
-                f"({ens['episodes']:,} episodes, k {ens['k']})")
+                f"best member {_num(best['mean'], scale)} ± {_num(best['std'], scale)} ({how})")
     if not (runs / name).is_dir():
         return "queued"
     rows = read_metrics(runs / name)  # a torn last line (a kill mid-write) is skipped

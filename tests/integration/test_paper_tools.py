@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 BENCH = ROOT / "benchmarks"
@@ -231,7 +232,14 @@ def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
     row = next(c for c in changed if c.startswith("Newsvendor AAC"))
     ens = ev["ensemble"]
     assert f"ensemble {paper_table._num(ens['mean'], 1e-4)} ± {paper_table._num(ens['std'], 1e-4)}" in row
-    assert f"(3 episodes, k {ens['k']})" in row
+    precision = yaml.safe_load((out / name / "config.yaml").read_text())["precision"]
+    assert f"(3 episodes, k {ens['k']}, {precision})" in row
+    one = tmp_path / "one" / "ib70-sac-100k"  # a 1-member run: one figure, not ensemble and member
+    one.mkdir(parents=True)
+    member = {"mean": -186_812.0, "std": 512.0, "max": -185_300.0, "episodes": 100, "k": 1}
+    (one / "eval.json").write_text(json.dumps({"best": member, "ensemble": member}))
+    (one / "config.yaml").write_text("population: 1\nprecision: fp32\n")
+    assert paper_table.cell(one.name, 1e-3, one.parent, tmp_path) == "-186.8 ± 0.51, max -185.3 (100 episodes, k 1, fp32)"
     assert all("queued" in c for c in changed if c != row)  # the others have not run here
 
     log = (ROOT / "benchmarks" / "results" / "paper" / "README.md").read_text()
