@@ -1,8 +1,10 @@
 """Rewrite the "where each stands" table of ``benchmarks/results/paper/README.md`` (issue 24)
 from the runs themselves: epochs done, the best member's training fitness and the wall time of
 each epoch (``runs/paper/<name>/metrics.jsonl``), and when its last epoch ended. The status
-column is kept as written, except that a queued run that has begun reads "running", and a
-finished one says whether its results are packaged (a "(notes …)" at its end is kept).
+column is kept as written, except that a queued run that has begun reads "running" (and a
+"running" one whose directory is gone, "queued"), and a finished one says whether its results
+are packaged (a "(notes …)" at its end is kept). A packaged run whose directory is gone is
+read from its committed results.
 
     python benchmarks/paper_log.py            # print the rows
     python benchmarks/paper_log.py --write    # and rewrite them in the README
@@ -41,9 +43,14 @@ def _series(vals: list[str], first: int, most: int, per: int = 10) -> str:
     return "; ".join(chunks)
 
 
-def cells(name: str, runs: Path, most: int) -> tuple[str, str, str, str]:
-    """(epochs done, fitness, wall, last epoch ended) of one run; dashes for one not started."""
+def cells(name: str, runs: Path, most: int, results: Path | None = None) -> tuple[str, str, str, str | None]:
+    """(epochs done, fitness, wall, last epoch ended) of one run; dashes for one not started. A
+    run whose directory is gone (a new machine) but whose results are packaged is read from
+    its committed ``metrics.jsonl``; its end time is then None (the file's mtime is the checkout's)."""
     run = runs / name
+    packaged = results is not None and not (run / "metrics.jsonl").exists() and (results / name / "metrics.jsonl").exists()
+    if packaged:
+        run = results / name
     rows = read_metrics(run)
     if not rows:
         return ("in its warm-up" if run.is_dir() else "–", "–", "–", "–")
@@ -58,7 +65,7 @@ def cells(name: str, runs: Path, most: int) -> tuple[str, str, str, str]:
     fits += UNIT.get(scale, "")
     walls = [f"{r['epoch_seconds']:,.0f}" for r in rows]
     wall = _series(walls, rows[0]["epoch"], most) + f"; {rows[-1]['wall_time'] / 3600:.1f} h in all"
-    ended = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime((run / "metrics.jsonl").stat().st_mtime))
+    ended = None if packaged else time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime((run / "metrics.jsonl").stat().st_mtime))
     return (epochs, fits, wall, ended)
 
 
@@ -71,7 +78,8 @@ def fill(readme: str, runs: Path, results: Path, most: int) -> tuple[str, list[s
         parts = [c.strip() for c in ln.strip().strip("|").split("|")] if ln.startswith("|") else []
         if len(parts) == 7 and parts[0] in SCALE:
             name, steps, status = parts[:3]
-            epochs, fits, wall, ended = cells(name, runs, most)
+            epochs, fits, wall, ended = cells(name, runs, most, results)
+            ended = parts[6] if ended is None else ended  # a packaged run's end, as written when it ended
             run_started = (runs / name).is_dir()
             notes = re.search(r"\s*\(notes? [^)]*\)$", status)
             notes = notes.group(0) if notes else ""
@@ -83,6 +91,8 @@ def fill(readme: str, runs: Path, results: Path, most: int) -> tuple[str, list[s
                 status = f"finished, not yet packaged (`python benchmarks/paper_results.py {name}`)" + notes
             elif run_started and status.startswith("queued"):
                 status = "running" + status[len("queued"):]
+            elif not run_started and status.startswith("running"):  # lost with a machine: to be started again
+                status = "queued" + status[len("running"):]
             ln = "| " + " | ".join([name, steps, status, epochs, fits, wall, ended]) + " |"
             done.append(name)
         out.append(ln)

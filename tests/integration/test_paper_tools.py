@@ -253,3 +253,23 @@ def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
     assert cells[4] == "1-2: " + ", ".join(f"{m['fitness/best'] * 1e-4:+.2f}" for m in metrics) + " (×1e-4)"
     assert cells[5].endswith(f"; {metrics[-1]['wall_time'] / 3600:.1f} h in all")
     assert cells[6].endswith(" UTC")
+
+
+def test_paper_log_on_a_new_machine_reads_packaged_runs_from_their_results(finished_run, tmp_path):
+    """runs/paper is gone: a packaged run's row is rebuilt from its committed metrics (its end
+    time as written), and a run that was training is queued again rather than "running"."""
+    runs, out, name = finished_run
+    sys.path.insert(0, str(BENCH))
+    try:
+        import paper_log
+    finally:
+        sys.path.remove(str(BENCH))
+    log = (ROOT / "benchmarks" / "results" / "paper" / "README.md").read_text()
+    there, _ = paper_log.fill(log, runs, out, most=60)
+    row = [ln for ln in there.split("\n") if ln.startswith(f"| {name} |")][0]
+    other = "inventory-sac-500k"
+    lines = [ln if not ln.startswith(f"| {other} |") else f"| {other} | 500,000 | running (abc1234) | 3 of 1000 | x | y | z |"
+             for ln in there.split("\n")]
+    gone, _ = paper_log.fill("\n".join(lines), tmp_path / "new-machine", out, most=60)
+    assert [ln for ln in gone.split("\n") if ln.startswith(f"| {name} |")] == [row]
+    assert f"| {other} | 500,000 | queued (abc1234) | – | – | – | – |" in gone.split("\n")
