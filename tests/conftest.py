@@ -39,6 +39,18 @@ def _runs_state():
 
 
 @pytest.fixture(autouse=True, scope="session")
+def _scratch_cwd(tmp_path_factory, _checkout_runs_left_alone):
+    """The suite runs from a scratch directory, as a user trains from their own: what a test
+    makes in its working directory (``runs/latest`` above all, which `aac train` and
+    ``aactool.train`` point at every new run) lands there, not in the checkout. Tests name the
+    checkout's files by absolute paths."""
+    here = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("cwd"))
+    yield
+    os.chdir(here)
+
+
+@pytest.fixture(scope="session")
 def _checkout_runs_left_alone():
     """The suite trains in tmp dirs only: a test that runs `aac train` with the checkout as its
     working directory adds runs to the developer's ``runs/`` or points ``runs/latest`` at a tmp

@@ -389,8 +389,14 @@ def test_sigkill_loop_then_resume_to_the_end(tmp_path):
         if not has_ckpt and run_dir.exists():
             import shutil
             shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to resume
+        marker = run_dir / "run.json"  # written as the (re)started run begins: after the imports,
+        before = marker.stat().st_mtime_ns if marker.exists() else None  # which took 4 s on one CPU
         proc = subprocess.Popen(args, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(rnd.uniform(1.5, 4.0))
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < deadline and \
+                (marker.stat().st_mtime_ns if marker.exists() else None) == before:
+            time.sleep(0.02)
+        time.sleep(rnd.uniform(0.5, 3.0))
         proc.kill()
         proc.wait()
         if (run_dir / ckpt.CHECKPOINT).exists():
