@@ -5,6 +5,7 @@ only adds synchronization (and collapses when anything else runs), so tests use 
 subprocesses included.
 """
 import os
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
@@ -27,7 +28,7 @@ def _ieee_denormals():
 
 
 
-_CHECKOUT_RUNS = __import__("pathlib").Path(__file__).resolve().parent.parent / "runs"
+_CHECKOUT_RUNS = Path(__file__).resolve().parent.parent / "runs"
 
 
 def _runs_state():

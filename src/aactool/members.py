@@ -78,8 +78,9 @@ class Members(Protocol):
 class LocalMembers:
     def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
         self._flushed_before = main_thread_flushes()  # given back at close
-        warn_if_denormals_kept(resolve_device(cfg.device))  # the process that trains these members
-        warn_if_bf16_emulated(resolve_device(cfg.device), cfg.precision)
+        device = resolve_device(cfg.device)
+        warn_if_denormals_kept(device)  # the process that trains these members
+        warn_if_bf16_emulated(device, cfg.precision)
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
         self.learned_k = cfg.k_schedule == "learned"
         self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
