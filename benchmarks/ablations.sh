@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Issue 24's "if AAC falls short" ablations: short AAC runs against each of the published code's
 # choices (jakegrigsby/deep_control), one setting changed at a time, then all of them at once.
-#   nohup nice -n 19 bash benchmarks/ablations.sh >> runs/ablations/log.txt 2>&1 &
+#   nohup setsid nice -n 19 bash benchmarks/ablations.sh >> runs/ablations/log.txt 2>&1 &
 #   python benchmarks/ablation_table.py            # the table, from runs/ablations/*/metrics.jsonl
 # Inventory: 5 epochs of the paper preset (M 20 x 500 steps = 50,000 steps, ~1 h each on 2 cores).
 # Industrial Benchmark (setpoint 70) reward_scale: its epochs are 1,000 steps, so 5 epochs would

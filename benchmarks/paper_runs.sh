@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The paper's runs (issue 24), started or resumed, from the pinned code in runs/paper-code* (git
 # worktrees with their own venvs; see benchmarks/results/paper/README.md).
-#   nohup nice -n 19 bash benchmarks/paper_runs.sh >> runs/paper/log.txt 2>&1 &
+#   nohup setsid nice -n 19 bash benchmarks/paper_runs.sh >> runs/paper/log.txt 2>&1 &
 # Run it again at the start of every session: finished runs are skipped, the others resume from
 # their last checkpoint (every 300 s), a run with no checkpoint starts afresh. On a new machine
 # the pinned worktree and venv are made again first (resumable.sh -> pin_code.sh).

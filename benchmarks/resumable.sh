@@ -12,6 +12,15 @@
 # from the commit DIR's name ends in.
 AAC=${AAC:-runs/paper-code/.venv/bin/aac}
 
+# Where the kernel groups processes by session for scheduling (sched_autogroup_enabled = 1), `nice`
+# ranks them only within their session: runs at nice 19 still took one of the 2 cores from a test
+# suite started in another shell. A script that leads its own session (`nohup setsid nice -n 19
+# bash ...`) gives its session's group its own niceness, so the runs yield to other sessions too.
+# (Not done in a shared session, where it would slow the shell that started it.)
+if [ "$(ps -o sid= -p $$ | tr -d ' ')" = "$$" ] && [ -w /proc/self/autogroup ]; then
+    echo "$(ps -o ni= -p $$ | tr -d ' ')" > /proc/self/autogroup 2>/dev/null || true
+fi
+
 pin() {  # AAC: there, or made by pin_code.sh where its path names a pinned worktree's venv
     [ -x "$1" ] && return 0
     case $1 in
