@@ -24,6 +24,8 @@ from pathlib import Path
 
 import torch
 
+from aactool import hardware
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
@@ -43,13 +45,19 @@ def throughput(device: str, quick: bool) -> dict:
     from train_throughput import cpu_flags, measure
     shapes = ["newsvendor"] if quick else ["newsvendor", "dmc"]
     precisions = ["fp32", "tf32", "bf16"] if device.startswith("cuda") else ["fp32", "bf16"]
+    skipped = {}
+    if quick and not device.startswith("cuda") and not any(hardware.cpu_flags().values()):
+        # 3 emulated bf16 AAC steps took ~4 minutes on a 2-core AMD EPYC: too long for a smoke test
+        precisions.remove("bf16")
+        skipped["bf16"] = ("this CPU has no bf16 matmul units (AMX, avx512_bf16): torch emulates them, "
+                           "~90x slower than fp32; without --quick it is measured")
     rows, errors = [], []
     for shape in shapes:
         try:
             rows += list(measure([shape], precisions, 3 if quick else 20, 0, device))
         except Exception as exc:  # noqa: BLE001  (a missing plugin, an OOM: recorded, the rest goes on)
             errors.append(f"{shape}: {type(exc).__name__}: {exc}")
-    return {"ok": not errors, "rows": rows, "errors": errors, **cpu_flags()}
+    return {"ok": not errors, "rows": rows, "errors": errors, "skipped": skipped, **cpu_flags()}
 
 
 def train_and_eval(device: str, quick: bool) -> dict:
@@ -102,6 +110,8 @@ def main() -> int:
         graphs = f", {row['graphs_speedup']}x eager" if "graphs_speedup" in row else ""
         print(f"  {row['shape']:>10} {row['precision']:>4}: {row['train_steps_per_s']:.3g} steps/s{graphs}, "
               f"{row['fraction_of_gemm_floor']:.0%} of the GEMM-only ceiling (target {row['target_fraction']:.0%})")
+    for precision, why in report["throughput"].get("skipped", {}).items():
+        print(f"  {precision}: not measured ({why})")
     print(f"wrote {args.out} ({report['seconds']:.0f} s)")
     return 0 if all(report[k]["ok"] for k in ("gpu_tests", "throughput", "train_eval")) else 1
 

@@ -21,7 +21,10 @@ def test_gpu_check_quick_on_cpu(tmp_path):
     rep = json.loads(out.read_text())
     assert rep["gpu_tests"]["ok"] and rep["gpu_tests"].get("skipped", 0) + rep["gpu_tests"].get("passed", 0) >= 3
     rows = {(row["shape"], row["precision"]): row for row in rep["throughput"]["rows"]}
-    assert set(rows) == {("newsvendor", "fp32"), ("newsvendor", "bf16")}
+    from aactool import hardware
+    units = any(hardware.cpu_flags().values())  # without them, --quick leaves out bf16 (emulated, ~90x slower)
+    assert set(rows) == {("newsvendor", "fp32")} | ({("newsvendor", "bf16")} if units else set())
+    assert ("bf16" in rep["throughput"]["skipped"]) == (not units)
     assert all(0 < row["fraction_of_gemm_floor"] < 2 and row["train_steps_per_s"] > 0 for row in rows.values())
     assert rep["train_eval"]["ok"] and rep["train_eval"]["epochs"] >= 1 and rep["train_eval"]["episodes"] == 10
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_check.py")], capture_output=True, text=True,
