@@ -19,8 +19,8 @@ install:
 		{ [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && apt-get update -qq && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium libegl1 libegl-mesa0 >/dev/null; }
 
-test:
-	$(PYTHON) -m pytest -q
+test:  # one worker per core (tests/conftest.py groups them)
+	$(PYTHON) -m pytest -q -n auto --dist loadgroup
 
 test-fast:
-	$(PYTHON) -m pytest -q -m "not slow"
+	$(PYTHON) -m pytest -q -n auto --dist loadgroup -m "not slow"

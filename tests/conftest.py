@@ -2,7 +2,7 @@
 
 The suite's networks are tiny; on a 2-core machine torch's default of one thread per core
 only adds synchronization (and collapses when anything else runs), so tests use one thread,
-subprocesses included.
+subprocesses included, and `make test` runs them in one pytest-xdist worker per core instead.
 """
 import os
 from pathlib import Path
@@ -64,3 +64,17 @@ def _checkout_runs_left_alone():
     assert after <= entries | {"latest"}, f"the tests added {sorted(after - entries)} to {_CHECKOUT_RUNS}"
     assert latest is None or not os.path.realpath(_CHECKOUT_RUNS / latest).startswith(tmp), \
         f"the tests pointed {_CHECKOUT_RUNS}/latest at {latest} (run `aac train` with cwd=tmp_path)"
+
+
+_RAY_MODULES = {"test_ray.py", "test_ray_paths.py", "test_readme_cluster.py", "test_sharded.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Groups for pytest-xdist's ``--dist loadgroup`` (`make test`): each module runs in one
+    worker, so its module-scoped fixtures (a trained run, mostly) are made once; and the modules
+    that start Ray clusters share one worker, because ``ray.init()`` without an address joins the
+    latest cluster that ``ray start`` made on this machine (the README cluster test's head),
+    which another worker's test would then share and see stopped."""
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("ray" if name in _RAY_MODULES else str(item.path)))
