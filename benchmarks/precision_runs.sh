@@ -2,7 +2,7 @@
 # Issue 23 item 7: the same seeds in fp32 and bf16, so the precision default rests on a
 # measured learning comparison (not only on speed). Started or resumed one run at a time,
 # from the pinned code in runs/paper-code (the engine the paper runs use):
-#   nohup bash benchmarks/precision_runs.sh >> runs/precision/log.txt 2>&1 &
+#   nohup setsid nice -n 19 bash benchmarks/precision_runs.sh >> runs/precision/log.txt 2>&1 &
 # Finished runs are skipped, the others resume from their last checkpoint (every 300 s).
 # Then `python benchmarks/precision_compare.py` evaluates them and writes the table.
 set -u

@@ -18,7 +18,7 @@ AAC=${AAC:-runs/paper-code/.venv/bin/aac}
 # bash ...`) gives its session's group its own niceness, so the runs yield to other sessions too.
 # (Not done in a shared session, where it would slow the shell that started it.)
 if [ "$(ps -o sid= -p $$ | tr -d ' ')" = "$$" ] && [ -w /proc/self/autogroup ]; then
-    echo "$(ps -o ni= -p $$ | tr -d ' ')" > /proc/self/autogroup 2>/dev/null || true
+    echo "$(nice)" > /proc/self/autogroup 2>/dev/null || echo "autogroup niceness not set: the runs take a full core from other sessions" >&2
 fi
 
 pin() {  # AAC: there, or made by pin_code.sh where its path names a pinned worktree's venv

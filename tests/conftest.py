@@ -76,5 +76,5 @@ def pytest_collection_modifyitems(config, items):
     latest cluster that ``ray start`` made on this machine (the README cluster test's head),
     which another worker's test would then share and see stopped."""
     for item in items:
-        name = item.path.name
-        item.add_marker(pytest.mark.xdist_group("ray" if name in _RAY_MODULES else str(item.path)))
+        module = item.nodeid.split("::")[0]
+        item.add_marker(pytest.mark.xdist_group("ray" if item.path.name in _RAY_MODULES else module))
