@@ -24,8 +24,6 @@ from pathlib import Path
 
 import torch
 
-from aactool import hardware
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
@@ -45,8 +43,8 @@ def throughput(device: str, quick: bool) -> dict:
     from train_throughput import cpu_flags, measure
     shapes = ["newsvendor"] if quick else ["newsvendor", "dmc"]
     precisions = ["fp32", "tf32", "bf16"] if device.startswith("cuda") else ["fp32", "bf16"]
-    skipped = {}
-    if quick and not device.startswith("cuda") and not any(hardware.cpu_flags().values()):
+    skipped, flags = {}, cpu_flags()
+    if quick and not device.startswith("cuda") and not any(flags.values()):
         # 3 emulated bf16 AAC steps took ~4 minutes on a 2-core AMD EPYC: too long for a smoke test
         precisions.remove("bf16")
         skipped["bf16"] = ("this CPU has no bf16 matmul units (AMX, avx512_bf16): torch emulates them, "
@@ -57,7 +55,7 @@ def throughput(device: str, quick: bool) -> dict:
             rows += list(measure([shape], precisions, 3 if quick else 20, 0, device))
         except Exception as exc:  # noqa: BLE001  (a missing plugin, an OOM: recorded, the rest goes on)
             errors.append(f"{shape}: {type(exc).__name__}: {exc}")
-    return {"ok": not errors, "rows": rows, "errors": errors, "skipped": skipped, **cpu_flags()}
+    return {"ok": not errors, "rows": rows, "errors": errors, "skipped": skipped, **flags}
 
 
 def train_and_eval(device: str, quick: bool) -> dict:
