@@ -7,7 +7,7 @@
 # the pinned worktree and venv are made again first (resumable.sh -> pin_code.sh).
 #
 # The headline run goes alone on both cores. The other seven then go through one queue served by
-# two workers side by side, each run on one torch thread: on this 2-core machine two 1-thread AAC
+# two workers side by side, each run on one torch thread (the last one on two, see QUEUE): on this 2-core machine two 1-thread AAC
 # trainings side by side made 1.03x, 1.18x and 1.22x the steps of one 2-thread training in three
 # rounds (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
 # benchmarks/results/throughput/thread-lanes-s7.jsonl, plus one round by hand). A run keeps its
@@ -65,7 +65,10 @@ main() {  # in a function, so that bash has read the whole script before it runs
         "inventory-sac-500k --domain inventory --algo sac --steps 500000"
         "ib70-aac-100k $IB=70"
         "ib100-aac-100k $IB=100"
-        "inventory-aac-500k --domain inventory --steps 500000"
+        # the last run trains alone once the others are done, so it takes both cores (a run keeps
+        # its threads on resume): one 2-thread training made 0.82-0.97x the steps of two 1-thread
+        # ones side by side (thread-lanes-s7.jsonl above), ~1.6-1.9x what one thread alone makes
+        "inventory-aac-500k --domain inventory --steps 500000 --threads 2"
     )
     claims=$RUNS/.claims-$$
     mkdir -p "$claims"
@@ -84,7 +87,7 @@ worker() {  # the next job of QUEUE that no worker has claimed, until none is le
         set -- $job
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
-        finish "$name" "$@" $L || bad=1
+        finish "$name" $L "$@" || bad=1  # a job's own options after $L: the last one given wins
     done
     return $bad
 }

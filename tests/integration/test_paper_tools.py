@@ -144,6 +144,8 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     ib = next(c for c in calls if "/ib100-sac-100k " in c)
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
     assert "--threads 1" in ib and "--precision auto" in ib and "--threads" not in calls[0]
+    last = next(c for c in calls if "/inventory-aac-500k " in c)  # alone at the end: both cores
+    assert last.split("--threads ")[-1].split()[0] == "2", last
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
