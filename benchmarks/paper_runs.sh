@@ -6,20 +6,22 @@
 # their last checkpoint (every 300 s), a run with no checkpoint starts afresh. On a new machine
 # the pinned worktree and venv are made again first (resumable.sh -> pin_code.sh).
 #
-# The headline run goes alone on both cores. The other seven then go through one queue served by
-# two workers side by side, each run on one torch thread (the last one on two, see QUEUE): on this 2-core machine two 1-thread AAC
-# trainings side by side made 1.03x, 1.18x and 1.22x the steps of one 2-thread training in three
-# rounds (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
-# benchmarks/results/throughput/thread-lanes-s7.jsonl, plus one round by hand). A run keeps its
-# thread count on resume (config.yaml), which bit-exact resume needs.
-# A worker takes the next run in QUEUE that no worker of this invocation has taken. The queue
-# goes shortest first: a new machine loses the runs in progress (session 10's did, 1.5 h into
-# them), so the runs that can finish within one session are trained and packaged first.
+# The headline run goes alone on both cores. The other seven then go through one queue, shortest
+# first, one run at a time on both cores (`--threads 2`; PAPER_LANES=2: two workers side by side,
+# one thread each). Two 1-thread AAC trainings side by side made 1.03x, 1.18x and 1.22x the steps
+# of one 2-thread training (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
+# benchmarks/results/throughput/thread-lanes-s7.jsonl), so two lanes finish the queue a little
+# sooner in all, but each run takes about twice as long: a new machine loses the runs in progress
+# (sessions 10 and 12 began on one), and a session of 3 h could not finish either of two 100k-step
+# AAC IB runs side by side (0.44 population steps/s each, bf16, Xeon with avx512_bf16; 5,000 are
+# needed), so one lane banks the runs that fit into a session. A run keeps its thread count on
+# resume (config.yaml), which bit-exact resume needs.
+# A worker takes the next run in QUEUE that no worker of this invocation has taken.
 # Precision `auto`: bf16 where the CPU has AMX or avx512_bf16, else fp32 (an AMD EPYC with
 # neither ran batched bf16 matmuls at 1.3 GFLOP/s against 121 in fp32); config.yaml records
-# which, and a resume keeps it. A worker whose run fails stops; the other goes on; the exit says whether any failed.
-# Unless a run failed, the runs in progress at a stop are the first two unfinished ones in
-# QUEUE, so the next invocation resumes exactly those. One invocation at a time (`hold`: a
+# which, and a resume keeps it. A worker whose run fails stops; another goes on; the exit says whether any failed.
+# Unless a run failed, the runs in progress at a stop are the first unfinished ones in QUEUE
+# (one per worker), so the next invocation resumes exactly those. One invocation at a time (`hold`: a
 # second one, started while the first still trains, says so and exits).
 # A finished run is packaged at once (`paper_results.py`: evaluation on fresh seeds, policy
 # export, sweep over k, report) into benchmarks/results/paper/NAME/ of this work tree, for the
@@ -55,7 +57,8 @@ main() {  # in a function, so that bash has read the whole script before it runs
     local P="--seed 0 --precision auto" rc=0  # bf16 where the CPU has bf16 matmul units, else fp32
     finish newsvendor-aac-500k --domain newsvendor --steps 500000 $P || rc=1
 
-    L="$P --threads 1"
+    local lanes=${PAPER_LANES:-1}  # workers side by side, 2/lanes torch threads per run (2 cores)
+    L="$P --threads $(( 2 / lanes ))"
     local IB="--domain industrial-benchmark --steps 100000 --env-kwargs setpoint"
     QUEUE=(  # the shortest first, so that what can finish within a session is banked before a new machine:
         # on this AMD EPYC (fp32, 1 thread) a 1-member SAC IB epoch (1,000 steps) took ~20 s
@@ -65,18 +68,13 @@ main() {  # in a function, so that bash has read the whole script before it runs
         "inventory-sac-500k --domain inventory --algo sac --steps 500000"
         "ib70-aac-100k $IB=70"
         "ib100-aac-100k $IB=100"
-        # the last run trains alone once the others are done, so it takes both cores (a run keeps
-        # its threads on resume): one 2-thread training made 0.82-0.97x the steps of two 1-thread
-        # ones side by side (thread-lanes-s7.jsonl above), ~1.6-1.9x what one thread alone makes
-        "inventory-aac-500k --domain inventory --steps 500000 --threads 2"
+        "inventory-aac-500k --domain inventory --steps 500000"
     )
     claims=$RUNS/.claims-$$
     mkdir -p "$claims"
-    local w1 w2
-    worker & w1=$!
-    worker & w2=$!
-    wait $w1 || rc=1
-    wait $w2 || rc=1
+    local workers=() w i
+    for ((i = 0; i < lanes; i++)); do worker & workers+=($!); done
+    for w in "${workers[@]}"; do wait "$w" || rc=1; done
     rm -rf "$claims"
     return $rc
 }

@@ -143,9 +143,10 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert sorted(c.split()[1] for c in calls if c.startswith("package")) == sorted(names)
     ib = next(c for c in calls if "/ib100-sac-100k " in c)
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
-    assert "--threads 1" in ib and "--precision auto" in ib and "--threads" not in calls[0]
-    last = next(c for c in calls if "/inventory-aac-500k " in c)  # alone at the end: both cores
-    assert last.split("--threads ")[-1].split()[0] == "2", last
+    assert "--threads 2" in ib and "--precision auto" in ib and "--threads" not in calls[0]  # one lane: 2 cores
+    assert [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")][1:] == [
+        "ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k", "ib70-aac-100k",
+        "ib100-aac-100k", "inventory-aac-500k"]  # one at a time, shortest first
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
@@ -165,8 +166,10 @@ def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
 
 
 def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
-    r = _queue(tmp_path, FAKE_PKG_FAIL="ib70-aac-100k")
+    r = _queue(tmp_path, FAKE_PKG_FAIL="ib70-aac-100k", PAPER_LANES="2")  # two workers, one thread each
     assert r.returncode == 1
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    assert all("--threads 1" in c for c in calls if c.startswith("train") and "/newsvendor-aac-500k " not in c)
     assert "ib70-aac-100k: packaging failed" in r.stdout and "ib100-sac-100k: packaged" in r.stdout
     assert not (tmp_path / "results" / "ib70-aac-100k").exists()
     r = _queue(tmp_path)  # the next invocation packages what is missing, and trains nothing again
