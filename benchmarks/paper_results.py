@@ -7,7 +7,9 @@ pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code
   Newsvendor, 100 elsewhere) from seed 2**31 on: training draws every env and fitness seed from
   [0, 2**31 - 1), so these are disjoint from all of them; with the max, as the paper's
   Newsvendor table reports it, and the commit of the code that trained the run (and, for a run
-  resumed on other code, ``code_history`` from ``runs/paper/.history-<name>``);
+  resumed on other code, ``code_history`` from ``runs/paper/.history-<name>``; for a run whose
+  directory was lost and whose final population ``paper_recover.py`` rebuilt from the exported
+  policy, ``recovered_from``);
 * ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card names
   the tuned k);
 * for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k`` over k 1-10, the control
@@ -86,6 +88,8 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
               "commands": {"best": _shown(aac, ev), "ensemble": _shown(aac, ev + ["--ensemble"]),
                            "export": _shown(aac, export), "report": _shown(aac, report),
                            **({"sweep_k": _shown(aac, sweep)} if algo == "aac" else {})}}
+    if info.get("recovered_from"):  # final.pt rebuilt from the exported policy (paper_recover.py)
+        result["recovered_from"] = info["recovered_from"]
     history = runs / f".history-{name}"  # a run resumed on other code: which commit trained which steps
     if history.exists():
         result["code_history"] = [ln.strip() for ln in history.read_text().splitlines() if ln.strip()]

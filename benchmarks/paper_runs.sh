@@ -44,9 +44,27 @@ package() {  # NAME: paper_results.py with the python of the run's own pinned co
     fi
 }
 
+recover() {  # NAME: a run whose packaging a shutdown cut off after the export, its run directory gone
+    local name=$1 py  # (a new machine): its population rebuilt from policy.onnx (paper_recover.py)
+    py=$(dirname "$AAC")/python
+    echo "$(date -u +%FT%TZ) $name: trained and exported, not evaluated, its run directory gone: recovering its population from $RESULTS/$name/policy.onnx"
+    "$py" benchmarks/paper_recover.py "$name" --runs "$RUNS" --results "$RESULTS" >> "$RUNS/$name.log" 2>&1 || {
+        echo "$(date -u +%FT%TZ) $name: recovery failed (see $RUNS/$name.log)"; return 1; }
+    echo "$AAC" > "$RUNS/.code-$name"
+}
+
 finish() {  # NAME ARGS...: train (or resume) the run, then package it; a run packaged already is left
     local name=$1                        # alone, even where its run directory is gone (a new machine)
     if [ -f "$RESULTS/$name/eval.json" ]; then echo "$name: packaged already in $RESULTS/$name/"; return 0; fi
+    if [ -f "$RESULTS/$name/policy.onnx" ] && [ -f "$RESULTS/$name/policy.json" ] \
+            && [ ! -f "$RUNS/$name/final.pt" ] && [ ! -f "$RUNS/$name/checkpoint.pt" ]; then
+        recover "$name" || return 1
+        package "$name" || return 1
+        # the lost packaging's sweep ran on the same fresh seeds: the same returns, or the recovery is wrong
+        "$(dirname "$AAC")/python" benchmarks/paper_recover.py "$name" --results "$RESULTS" \
+            --check "$RUNS/$name/sweep-k.before.json" || { echo "$(date -u +%FT%TZ) $name: recovered sweep differs"; return 1; }
+        return 0
+    fi
     one "$RUNS" "$@"  # a failed training ends the caller (exit 1)
     package "$name"
 }

@@ -111,7 +111,12 @@ def test_missing_pinned_code_is_made_from_the_commit_its_name_ends_in(tmp_path):
 
 
 FAKE_PYTHON = """#!/usr/bin/env bash
-# stands in for `python benchmarks/paper_results.py NAME --runs R --out O`: writes O/NAME/eval.json
+# stands in for `python benchmarks/paper_results.py NAME --runs R --out O`: writes O/NAME/eval.json;
+# and for paper_recover.py NAME --runs R --results O (writes R/NAME/run.json) and NAME --results O --check F
+case "$1" in *paper_recover.py)
+    case " $* " in *" --check "*) echo "check $2" >> "$FAKE_CALLS"; exit 0;; esac
+    echo "recover $2" >> "$FAKE_CALLS"; mkdir -p "$4/$2" && echo '{"status": "finished"}' > "$4/$2/run.json"; exit 0;;
+esac
 echo "package $2" >> "$FAKE_CALLS"
 [ "$2" = "${FAKE_PKG_FAIL:-}" ] && exit 2
 mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
@@ -163,6 +168,31 @@ def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
     calls = (tmp_path / "calls.txt").read_text().splitlines()
     assert not any("newsvendor-aac-500k" in c for c in calls)  # neither trained nor packaged again
     assert sum(c.startswith("train") for c in calls) == 7
+
+
+def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_path):
+    # trained and exported, then the machine went: no eval.json, and runs/paper is gone
+    res = tmp_path / "results" / "ib70-aac-100k"
+    res.mkdir(parents=True)
+    for f in ("policy.onnx", "policy.json", "sweep-k.json"):
+        (res / f).write_text("x")
+    r = _queue(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    assert not any("/ib70-aac-100k " in c for c in calls if c.startswith("train"))  # not trained again
+    i = calls.index("recover ib70-aac-100k")
+    assert calls[i + 1:i + 3] == ["package ib70-aac-100k", "check ib70-aac-100k"]
+    assert sum(c.startswith("train") for c in calls) == 7
+    # a run that still has its checkpoint is resumed, even where an export is there
+    res2 = tmp_path / "results" / "ib100-aac-100k"
+    res2.mkdir(exist_ok=True)  # packaged by the first invocation
+    (res2 / "policy.onnx").write_text("x"), (res2 / "policy.json").write_text("x")
+    (tmp_path / "runs" / "ib100-aac-100k" / "run.json").write_text('{"status": "running"}')
+    (tmp_path / "results" / "ib100-aac-100k" / "eval.json").unlink(missing_ok=True)
+    r = _queue(tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    new = (tmp_path / "calls.txt").read_text().splitlines()[len(calls):]
+    assert new[0].startswith("train --resume ") and "ib100-aac-100k" in new[0] and "recover ib100-aac-100k" not in new
 
 
 def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
@@ -278,3 +308,40 @@ def test_paper_log_on_a_new_machine_reads_packaged_runs_from_their_results(finis
     gone, _ = paper_log.fill("\n".join(lines), tmp_path / "new-machine", out, most=60)
     assert [ln for ln in gone.split("\n") if ln.startswith(f"| {name} |")] == [row]
     assert f"| {other} | 500,000 | queued (abc1234) | – | – | – | – |" in gone.split("\n")
+
+
+def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_run, tmp_path):
+    """The packaging was cut off after the export and the run directory is gone: the population
+    rebuilt from policy.onnx evaluates and sweeps to the very returns the trained one gave."""
+    runs, out, name = finished_run
+    results, new_runs = tmp_path / "results", tmp_path / "runs"
+    shutil.copytree(out / name, results / name)
+    (results / name / "eval.json").unlink()
+    (results / name / "report.html").unlink()
+    aac = (runs / f".code-{name}").read_text().strip()
+    recover = [sys.executable, str(BENCH / "paper_recover.py"), name, "--results", str(results)]
+    r = subprocess.run(recover + ["--runs", str(new_runs)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert not (new_runs / name / "checkpoint.pt").exists() and (new_runs / name / "final.pt").exists()
+    (new_runs / f".code-{name}").write_text(aac + "\n")
+    r = subprocess.run([sys.executable, str(BENCH / "paper_results.py"), name, "--runs", str(new_runs), "--out",
+                        str(results), "--episodes", "3", "--sweep-episodes", "2"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    before, after = (json.loads((d / name / "eval.json").read_text()) for d in (out, results))
+    assert after["recovered_from"].endswith(f"{name}/policy.onnx")
+    for what in ("best", "ensemble"):
+        assert after[what] == before[what]  # same members, same k, same fresh seeds: the same returns
+    check = recover + ["--check", str(new_runs / name / "sweep-k.before.json")]
+    r = subprocess.run(check, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "sweeps equal" in r.stdout, r.stdout + r.stderr
+    # a wrong recovery is caught: one changed return in the kept sweep
+    sweep = json.loads((new_runs / name / "sweep-k.before.json").read_text())
+    sweep["policies"][0]["results"][0]["mean"] += 1.0
+    (tmp_path / "bad.json").write_text(json.dumps(sweep))
+    r = subprocess.run(recover + ["--check", str(tmp_path / "bad.json")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "sweeps differ" in r.stderr
+    # packaged now: a second recovery refuses
+    r = subprocess.run(recover + ["--runs", str(tmp_path / "elsewhere")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "packaged already" in r.stderr
