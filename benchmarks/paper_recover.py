@@ -101,10 +101,10 @@ def recover(name: str, runs: Path, results: Path) -> Path:
              "learned_k": bool(card["persistence"]["learned"]), "actor_sizes": sizes, "actor": actor,
              "hparams": hparams, "fitness": fitness, "epoch": int(card["epoch"]), "steps": int(card["steps"])}
     ckpt.atomic_torch_save(run / ckpt.FINAL, final)
+    onnx_file = (src / "policy.onnx").resolve()
     ckpt.write_run_json(run, status="finished", domain=card["domain"], algo=cfg["algo"],
-                        recovered_from=str((src / "policy.onnx").relative_to(ROOT)
-                                           if (src / "policy.onnx").resolve().is_relative_to(ROOT)
-                                           else src / "policy.onnx"))
+                        recovered_from=str(onnx_file.relative_to(ROOT) if onnx_file.is_relative_to(ROOT)
+                                           else onnx_file))
     return run
 
 

@@ -320,7 +320,8 @@ def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_
     (results / name / "report.html").unlink()
     aac = (runs / f".code-{name}").read_text().strip()
     recover = [sys.executable, str(BENCH / "paper_recover.py"), name, "--results", str(results)]
-    r = subprocess.run(recover + ["--runs", str(new_runs)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(recover[:3] + ["--results", "results", "--runs", "runs"], cwd=tmp_path,  # as typed: relative
+                       capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert not (new_runs / name / "checkpoint.pt").exists() and (new_runs / name / "final.pt").exists()
     (new_runs / f".code-{name}").write_text(aac + "\n")
