@@ -12,7 +12,8 @@ all the readers (``aac eval``, ``sweep-k``, ``ensemble``, ``report``) use, so th
 
     runs/paper/NAME/final.pt    actor, hparams, fitness, dims, domain (no critic: not exported)
     runs/paper/NAME/run.json    status finished, recovered_from: the policy file
-    runs/paper/NAME/config.yaml, metrics.jsonl   copied back
+    runs/paper/NAME/config.yaml, metrics.jsonl   copied back (metrics.jsonl dated by the export,
+                                                 which paper_log.py shows as the run's end)
 
 and ``paper_results.py NAME`` then packages it as usual (its eval.json says ``recovered_from``).
 Its sweep over k runs on the same fresh seeds as the lost packaging's did, so ``--check``
@@ -27,7 +28,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
+from datetime import datetime
 from pathlib import Path
 
 import yaml
@@ -93,6 +96,10 @@ def recover(name: str, runs: Path, results: Path) -> Path:
     run.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "metrics.jsonl"):
         shutil.copy2(src / f, run / f)
+    created = card.get("created")  # the export, minutes after the last epoch: the run's end for paper_log.py
+    if created:                    # (the copied file's own mtime is the checkout's)
+        t = datetime.strptime(created, "%Y-%m-%dT%H:%M:%S%z").timestamp()
+        os.utime(run / "metrics.jsonl", (t, t))
     if (src / "sweep-k.json").exists():  # the lost packaging's sweep, for --check after the new one
         shutil.copy2(src / "sweep-k.json", run / "sweep-k.before.json")
     final = {"format_version": ckpt.FORMAT_VERSION, "domain": card["domain"],
@@ -108,21 +115,39 @@ def recover(name: str, runs: Path, results: Path) -> Path:
     return run
 
 
-def check(old: Path, new: Path) -> None:
-    """Exit 1 unless the two sweep-k.json files hold the same returns for every policy and k
-    (nothing to compare where the lost packaging had made no sweep: a SAC run, or one cut off sooner)."""
+RTOL = 1e-3  # of the mean's size: float rounding on another CPU, not a wrong member or layer
+
+
+def check(old: Path, new: Path, rtol: float = RTOL) -> None:
+    """Exit 1 unless the two sweep-k.json files hold the same mean return for every policy and k,
+    within ``rtol`` of its size: the lost sweep may have run on another CPU, whose matmul kernels
+    round otherwise, and the Industrial Benchmark's dynamics amplify a rounding over 1,000 steps
+    (session 13, ib70-aac-100k: -209,059.6315 against -209,059.6312 at k 1, means up to 40 apart
+    (2e-4) at k 10, one episode's max 212 apart, so single episodes are not compared). A wrong
+    recovery (members or layers out of order) moves the means by far more.
+    Nothing to compare where the lost packaging had made no sweep: a SAC run, or one cut off sooner."""
     if not old.exists():
         print(f"no earlier sweep ({old}): nothing to compare")
         return
+
     def rows(p: Path):
         d = json.loads(p.read_text())
         return {(pol["name"], r["k"], r["observed_k"], r["misleading"]): (r["mean"], r["std"], r["min"], r["max"])
                 for pol in d["policies"] for r in pol["results"]}
     a, b = rows(old), rows(new)
-    diff = [key for key in a if a[key] != b.get(key)]
-    if diff or set(a) != set(b):
-        raise SystemExit(f"sweeps differ at {diff[:5] or sorted(set(a) ^ set(b))[:5]}: {old} vs {new}")
-    print(f"sweeps equal: {len(a)} (policy, k, observed k, misleading) results of {old} and {new} agree exactly")
+    if set(a) != set(b):
+        raise SystemExit(f"sweeps differ in what they hold: {sorted(set(a) ^ set(b))[:5]}: {old} vs {new}")
+    worst, diff = 0.0, []
+    for key in a:
+        rel = abs(a[key][0] - b[key][0]) / max(abs(a[key][0]), abs(b[key][0]), 1e-12)
+        worst = max(worst, rel)
+        if rel > rtol:
+            diff.append(key)
+    if diff:
+        raise SystemExit(f"sweeps differ at {diff[:5]} (by more than {rtol:g} of the mean): {old} vs {new}")
+    exact = all(a[key] == b[key] for key in a)
+    how = "exactly" if exact else f"in their means within {worst:.1e} (float rounding; tolerance {rtol:g})"
+    print(f"sweeps agree: {len(a)} (policy, k, observed k, misleading) results of {old} and {new} agree {how}")
 
 
 def main():

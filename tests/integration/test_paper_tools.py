@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+from datetime import datetime
 from pathlib import Path
 
 import pytest
@@ -318,12 +319,17 @@ def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_
     shutil.copytree(out / name, results / name)
     (results / name / "eval.json").unlink()
     (results / name / "report.html").unlink()
+    os.utime(results / name / "metrics.jsonl", (0, 0))  # as a fresh checkout dates it: not the run's end
     aac = (runs / f".code-{name}").read_text().strip()
     recover = [sys.executable, str(BENCH / "paper_recover.py"), name, "--results", str(results)]
     r = subprocess.run(recover[:3] + ["--results", "results", "--runs", "runs"], cwd=tmp_path,  # as typed: relative
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert not (new_runs / name / "checkpoint.pt").exists() and (new_runs / name / "final.pt").exists()
+    card = json.loads((results / name / "policy.json").read_text())
+    created = datetime.strptime(card["created"], "%Y-%m-%dT%H:%M:%S%z").timestamp()
+    # the run's end for paper_log.py: the export's time, not the copied file's (a checkout's)
+    assert (new_runs / name / "metrics.jsonl").stat().st_mtime == created
     (new_runs / f".code-{name}").write_text(aac + "\n")
     r = subprocess.run([sys.executable, str(BENCH / "paper_results.py"), name, "--runs", str(new_runs), "--out",
                         str(results), "--episodes", "3", "--sweep-episodes", "2"], capture_output=True, text=True,
@@ -335,10 +341,10 @@ def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_
         assert after[what] == before[what]  # same members, same k, same fresh seeds: the same returns
     check = recover + ["--check", str(new_runs / name / "sweep-k.before.json")]
     r = subprocess.run(check, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0 and "sweeps equal" in r.stdout, r.stdout + r.stderr
+    assert r.returncode == 0 and "agree exactly" in r.stdout, r.stdout + r.stderr  # same machine: bit for bit
     # a wrong recovery is caught: one changed return in the kept sweep
     sweep = json.loads((new_runs / name / "sweep-k.before.json").read_text())
-    sweep["policies"][0]["results"][0]["mean"] += 1.0
+    sweep["policies"][0]["results"][0]["mean"] = sweep["policies"][0]["results"][0]["mean"] * 1.01 + 1.0
     (tmp_path / "bad.json").write_text(json.dumps(sweep))
     r = subprocess.run(recover + ["--check", str(tmp_path / "bad.json")],
                        capture_output=True, text=True, timeout=60)
