@@ -1,58 +1,94 @@
-"""The table of ``benchmarks/ablations.sh``: for each run under ``runs/ablations/``, its best
-training fitness per epoch (the epoch's common-seed fitness of its best member), and with
-``--episodes N`` its best member evaluated on N fresh episodes (seeds from 2**31 on, disjoint
-from training's) by the same pinned code that trained it.
+"""The table of ``benchmarks/ablations.sh``: for each ablation run, its best training fitness per
+epoch (the epoch's common-seed fitness of its best member) and, once it is packaged, its best
+member and ensemble on 100 fresh episodes (seeds from 2**31 on, disjoint from training's),
+evaluated by the same pinned code that trained it.
 
-    python benchmarks/ablation_table.py [--runs runs/ablations] [--episodes 100] [--json out.jsonl]
+    python benchmarks/ablation_table.py [--runs runs/ablations] [--results benchmarks/results/ablations]
+    python benchmarks/ablation_table.py --package NAME [--episodes 100]   # ablations.sh does this
 
-Runs still training show the epochs they have; the status column says which.
+A run is read from ``runs/ablations/NAME/`` while it is there (the status column says whether it
+still trains), else from its packaged ``benchmarks/results/ablations/NAME/`` (a new machine).
+``--package NAME`` writes that folder for a finished run: ``config.yaml``, ``metrics.jsonl`` and
+``eval.json`` (best member and ensemble, the commands that made them, the commit that trained it).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
+from paper_results import FRESH_SEED, _shown, pinned_aac, run_json, summary
 
 ROOT = Path(__file__).resolve().parent.parent
-FRESH_SEED = 2**31
 
 
-def rows(runs: Path, episodes: int):
-    for run in sorted(p for p in runs.iterdir() if (p / "metrics.jsonl").exists()):
+def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
+    """The results folder of a finished ablation run (eval.json written last: a folder with one is complete)."""
+    run = runs / name
+    info = json.loads((run / "run.json").read_text())
+    if info.get("status") != "finished":
+        raise SystemExit(f"{run} is {info.get('status')!r}, not finished: resume it first (benchmarks/ablations.sh)")
+    aac = pinned_aac(runs, name)
+    commit = subprocess.run(["git", "-C", str(aac.parent.parent.parent), "rev-parse", "HEAD"], capture_output=True,
+                            text=True, check=True).stdout.strip()
+    out = out_root / name
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ("config.yaml", "metrics.jsonl"):
+        shutil.copy2(run / f, out / f)
+    ev = ["eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED)]
+    best, ens = run_json(aac, *ev), run_json(aac, *ev, "--ensemble")
+    last = read_metrics(run)[-1]
+    result = {"run": name, "domain": info.get("domain"), "algo": info.get("algo"), "steps": last["steps"],
+              "epochs": last["epoch"], "best": summary(best), "ensemble": summary(ens), "eval_seeds": FRESH_SEED,
+              "commit": commit, "commands": {"best": _shown(aac, ev), "ensemble": _shown(aac, ev + ["--ensemble"])}}
+    (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
+    return out
+
+
+def rows(runs: Path, results: Path):
+    names = {p.name for root in (runs, results) if root.is_dir() for p in root.iterdir()
+             if (p / "metrics.jsonl").exists()}
+    for name in sorted(names):
+        here = (runs / name / "metrics.jsonl").exists()
+        run = runs / name if here else results / name
         metrics = read_metrics(run)  # a torn last line (a kill mid-write) is skipped
-        status = json.loads((run / "run.json").read_text()).get("status", "?")
+        status = json.loads((run / "run.json").read_text()).get("status", "?") if here else "finished"
         best = [metric(m, "fitness/best") for m in metrics]  # None: every member diverged that epoch
-        row = {"run": run.name, "status": status, "epochs": len(metrics), "steps": metrics[-1]["steps"] if metrics else 0,
+        row = {"run": name, "status": status, "epochs": len(metrics), "steps": metrics[-1]["steps"] if metrics else 0,
                "best_fitness": [None if b is None else round(b, 2) for b in best]}
-        if episodes and status == "finished":
-            record = runs / f".code-{run.name}"
-            aac = Path(record.read_text().strip()) if record.exists() else Path(".venv/bin/aac")
-            aac = aac if aac.is_absolute() else ROOT / aac
-            out = subprocess.run([str(aac), "eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED),
-                                  "--json"], capture_output=True, text=True, check=True).stdout
-            res = json.loads(out)
-            row["eval"] = {key: res[key] for key in ("mean", "std", "episodes", "k")}
+        packaged = results / name / "eval.json"
+        if packaged.exists():
+            ev = json.loads(packaged.read_text())
+            row["eval"], row["ensemble"] = ev["best"], ev["ensemble"]
         yield row
+
+
+def _cell(ev: dict | None) -> str:
+    return f"{ev['mean']:.1f} ± {ev['std']:.1f} ({ev['episodes']} episodes, k {ev['k']})" if ev else "–"
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default=str(ROOT / "runs" / "ablations"))
-    ap.add_argument("--episodes", type=int, default=0, help="evaluate each finished run's best member (0: no)")
+    ap.add_argument("--results", "--out", dest="results", default=str(ROOT / "benchmarks" / "results" / "ablations"))
+    ap.add_argument("--package", default=None, metavar="NAME", help="package this finished run into RESULTS/NAME/")
+    ap.add_argument("--episodes", type=int, default=100, help="fresh episodes per evaluation (--package)")
     ap.add_argument("--json", default=None, help="also write the rows here, one JSON object per line")
     args = ap.parse_args()
-    found = list(rows(Path(args.runs), args.episodes))
+    if args.package:
+        print(package(Path(args.runs), args.package, Path(args.results), args.episodes))
+        return
+    found = list(rows(Path(args.runs), Path(args.results)))
     if not found:
-        raise SystemExit(f"no runs with metrics under {args.runs}: start them with bash benchmarks/ablations.sh")
-    print("| run | status | epochs | best fitness per epoch | best member, fresh episodes |")
-    print("| --- | --- | --- | --- | --- |")
+        raise SystemExit(f"no ablation runs under {args.runs} or {args.results}: start them with bash benchmarks/ablations.sh")
+    print("| run | status | epochs | best fitness per epoch | best member, fresh episodes | ensemble |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for r in found:
-        ev = r.get("eval")
-        cell = f"{ev['mean']:.1f} ± {ev['std']:.1f} ({ev['episodes']} episodes, k {ev['k']})" if ev else "–"
-        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {', '.join('–' if f is None else f'{f:g}' for f in r['best_fitness'])} | {cell} |")
+        fits = ", ".join("–" if f is None else f"{f:g}" for f in r["best_fitness"])
+        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {fits} | {_cell(r.get('eval'))} | {_cell(r.get('ensemble'))} |")
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in found))
 

@@ -7,7 +7,8 @@
 # the pinned worktree and venv are made again first (resumable.sh -> pin_code.sh).
 #
 # The headline run goes alone on both cores. The other seven then go through one queue, shortest
-# first, one run at a time on both cores (`--threads 2`; PAPER_LANES=2: two workers side by side,
+# first (issue 24's short ablations, benchmarks/ablations.sh, before the ~12 h AAC inventory run),
+# one run at a time on both cores (`--threads 2`; PAPER_LANES=2: two workers side by side,
 # one thread each). Two 1-thread AAC trainings side by side made 1.03x, 1.18x and 1.22x the steps
 # of one 2-thread training (newsvendor, bf16; `python benchmarks/thread_lanes.py --repeats 2`,
 # benchmarks/results/throughput/thread-lanes-s7.jsonl), so two lanes finish the queue a little
@@ -30,6 +31,7 @@ set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-4d6ce91/.venv/bin/aac}  # new runs; each older run keeps its own (runs/paper/.code-NAME)
 RUNS=${PAPER_RUNS:-runs/paper} RESULTS=${PAPER_RESULTS:-benchmarks/results/paper}  # other roots: the tests
+ABL_RUNS=${ABLATION_RUNS:-runs/ablations} ABL_RESULTS=${ABLATION_RESULTS:-benchmarks/results/ablations}
 . benchmarks/resumable.sh
 
 package() {  # NAME: paper_results.py with the python of the run's own pinned code; 1 if it failed
@@ -86,6 +88,7 @@ main() {  # in a function, so that bash has read the whole script before it runs
         "inventory-sac-500k --domain inventory --algo sac --steps 500000"
         "ib70-aac-100k $IB=70"
         "ib100-aac-100k $IB=100"
+        "ablations"  # issue 24's "if AAC falls short" (ablations.sh): AAC IB 70 scored below our SAC
         "inventory-aac-500k --domain inventory --steps 500000"
     )
     claims=$RUNS/.claims-$$
@@ -103,6 +106,15 @@ worker() {  # the next job of QUEUE that no worker has claimed, until none is le
         set -- $job
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
+        if [ "$name" = ablations ]; then  # eight short runs of its own, each packaged when it finishes
+            echo "$(date -u +%FT%TZ) ablations: benchmarks/ablations.sh (its log: $ABL_RUNS/log.txt)"
+            mkdir -p "$ABL_RUNS"
+            ABLATION_RUNS=$ABL_RUNS ABLATION_RESULTS=$ABL_RESULTS ABLATION_THREADS=${L##*--threads } AAC=$AAC \
+                bash benchmarks/ablations.sh \
+                >> "$ABL_RUNS/log.txt" 2>&1 && echo "$(date -u +%FT%TZ) ablations: all packaged in $ABL_RESULTS/" || {
+                echo "$(date -u +%FT%TZ) ablations: a run or its packaging failed (see $ABL_RUNS/log.txt)"; bad=1; }
+            continue
+        fi
         finish "$name" $L "$@" || bad=1  # a job's own options after $L: the last one given wins
     done
     return $bad

@@ -114,6 +114,9 @@ def test_missing_pinned_code_is_made_from_the_commit_its_name_ends_in(tmp_path):
 FAKE_PYTHON = """#!/usr/bin/env bash
 # stands in for `python benchmarks/paper_results.py NAME --runs R --out O`: writes O/NAME/eval.json;
 # and for paper_recover.py NAME --runs R --results O (writes R/NAME/run.json) and NAME --results O --check F
+case "$1" in *ablation_table.py)  # --runs R --package NAME --out O --episodes N
+    echo "package-ablation $5" >> "$FAKE_CALLS"; mkdir -p "$7/$5" && echo '{}' > "$7/$5/eval.json"; exit 0;;
+esac
 case "$1" in *paper_recover.py)
     case " $* " in *" --check "*) echo "check $2" >> "$FAKE_CALLS"; exit 0;; esac
     echo "recover $2" >> "$FAKE_CALLS"; mkdir -p "$4/$2" && echo '{"status": "finished"}' > "$4/$2/run.json"; exit 0;;
@@ -124,6 +127,15 @@ mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
 """
 
 
+ABLATIONS = ["inventory-paper", "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
+             "inventory-int-steps-2-5", "inventory-published", "ib70-reward-scale-0.01", "ib70-reward-scale-1"]
+
+
+def _trained(calls):
+    return [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")
+            and "--run-dir " in c]
+
+
 def _queue(tmp_path, **env):
     bin_ = tmp_path / "bin"
     bin_.mkdir(exist_ok=True)
@@ -131,7 +143,8 @@ def _queue(tmp_path, **env):
         (bin_ / name).write_text(text)
         (bin_ / name).chmod(0o755)
     env = {**os.environ, "AAC": str(bin_ / "aac"), "FAKE_CALLS": str(tmp_path / "calls.txt"),
-           "PAPER_RUNS": str(tmp_path / "runs"), "PAPER_RESULTS": str(tmp_path / "results"), **env}
+           "PAPER_RUNS": str(tmp_path / "runs"), "PAPER_RESULTS": str(tmp_path / "results"),
+           "ABLATION_RUNS": str(tmp_path / "ablation-runs"), "ABLATION_RESULTS": str(tmp_path / "ablation-results"), **env}
     return subprocess.run(["bash", str(BENCH / "paper_runs.sh")], env=env, capture_output=True, text=True,
                           timeout=120)
 
@@ -142,17 +155,20 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     r = _queue(tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     calls = (tmp_path / "calls.txt").read_text().splitlines()
-    trained = [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")]
+    trained = _trained(calls)
     names = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k",
              "ib70-aac-100k", "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k"]
-    assert sorted(trained) == sorted(names) and trained[0] == names[0]  # each once, the headline first
-    assert sorted(c.split()[1] for c in calls if c.startswith("package")) == sorted(names)
+    assert sorted(trained) == sorted(names + ABLATIONS) and trained[0] == names[0]  # each once, the headline first
+    assert sorted(c.split()[1] for c in calls if c.startswith("package ")) == sorted(names)
+    assert [c.split()[1] for c in calls if c.startswith("package-ablation ")] == ABLATIONS  # each as it finishes
+    assert all((tmp_path / "ablation-runs" / a / "run.json").exists() for a in ABLATIONS)
+    inv = next(c for c in calls if "/inventory-paper " in c)
+    assert "--domain inventory --steps 50000" in inv and "--threads 2" in inv and "--precision auto" in inv
     ib = next(c for c in calls if "/ib100-sac-100k " in c)
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
     assert "--threads 2" in ib and "--precision auto" in ib and "--threads" not in calls[0]  # one lane: 2 cores
-    assert [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")][1:] == [
-        "ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k", "ib70-aac-100k",
-        "ib100-aac-100k", "inventory-aac-500k"]  # one at a time, shortest first
+    assert trained[1:] == ["ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k",
+                           "ib70-aac-100k", "ib100-aac-100k", *ABLATIONS, "inventory-aac-500k"]  # one at a time, shortest first
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
@@ -168,7 +184,7 @@ def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
     assert "newsvendor-aac-500k: packaged already" in r.stdout
     calls = (tmp_path / "calls.txt").read_text().splitlines()
     assert not any("newsvendor-aac-500k" in c for c in calls)  # neither trained nor packaged again
-    assert sum(c.startswith("train") for c in calls) == 7
+    assert sum(c.startswith("train") for c in calls) == 7 + len(ABLATIONS)
 
 
 def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_path):
@@ -183,7 +199,7 @@ def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_pa
     assert not any("/ib70-aac-100k " in c for c in calls if c.startswith("train"))  # not trained again
     i = calls.index("recover ib70-aac-100k")
     assert calls[i + 1:i + 3] == ["package ib70-aac-100k", "check ib70-aac-100k"]
-    assert sum(c.startswith("train") for c in calls) == 7
+    assert sum(c.startswith("train") for c in calls) == 7 + len(ABLATIONS)
     # a run that still has its checkpoint is resumed, even where an export is there
     res2 = tmp_path / "results" / "ib100-aac-100k"
     res2.mkdir(exist_ok=True)  # packaged by the first invocation
@@ -194,6 +210,7 @@ def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_pa
     assert r.returncode == 0, r.stdout + r.stderr
     new = (tmp_path / "calls.txt").read_text().splitlines()[len(calls):]
     assert new[0].startswith("train --resume ") and "ib100-aac-100k" in new[0] and "recover ib100-aac-100k" not in new
+    assert not any(c.startswith("package-ablation") for c in new)  # packaged already: not trained or packaged again
 
 
 def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
@@ -205,7 +222,7 @@ def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
     assert not (tmp_path / "results" / "ib70-aac-100k").exists()
     r = _queue(tmp_path)  # the next invocation packages what is missing, and trains nothing again
     assert r.returncode == 0 and "ib70-aac-100k: packaged" in r.stdout
-    assert sum(c.startswith("train") for c in (tmp_path / "calls.txt").read_text().splitlines()) == 8
+    assert sum(c.startswith("train") for c in (tmp_path / "calls.txt").read_text().splitlines()) == 8 + len(ABLATIONS)
 
 
 @pytest.fixture(scope="module")
@@ -352,3 +369,23 @@ def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_
     # packaged now: a second recovery refuses
     r = subprocess.run(recover + ["--runs", str(tmp_path / "elsewhere")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "packaged already" in r.stderr
+
+
+def test_ablation_table_packages_a_finished_run_and_reads_it_on_a_new_machine(finished_run, tmp_path):
+    runs, out, name = finished_run
+    table = [sys.executable, str(BENCH / "ablation_table.py"), "--results", str(tmp_path / "abl")]
+    r = subprocess.run(table + ["--runs", str(runs), "--package", name, "--episodes", "3"], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    ev = json.loads((tmp_path / "abl" / name / "eval.json").read_text())
+    assert ev["best"]["episodes"] == 3 and ev["eval_seeds"] == 2**31 and len(ev["commit"]) == 40
+    again = subprocess.run(ev["commands"]["best"].split() + ["--json"], capture_output=True, text=True, cwd=ROOT,
+                           timeout=120)
+    assert again.returncode == 0 and json.loads(again.stdout)["mean"] == pytest.approx(ev["best"]["mean"])
+    # runs/ablations gone (a new machine): the row comes from the packaged folder
+    r = subprocess.run(table + ["--runs", str(tmp_path / "gone")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    row = next(ln for ln in r.stdout.splitlines() if ln.startswith(f"| {name} |"))
+    metrics = [json.loads(x) for x in (runs / name / "metrics.jsonl").read_text().splitlines()]
+    assert f"| finished | {len(metrics)} |" in row
+    assert f"{ev['best']['mean']:.1f} ± {ev['best']['std']:.1f} (3 episodes, k {ev['best']['k']})" in row
