@@ -28,7 +28,9 @@ IB="--domain industrial-benchmark --env-kwargs setpoint=70 --steps $((${ABLATION
 # so a +-1, c +-4, k +-1; the published code's randint(-delta, delta) includes the ends: +-2, +-5,
 # +-2, which our rule gives for deltas 3, 6, 3.
 DELTAS="--set search_space.a.delta=3 --set search_space.c.delta=6 --set search_space.k.delta=3"
-PUBLISHED="--set log_std_bound=tanh --set weight_init=orthogonal --set alpha_grad=alpha $DELTAS"
+# The published self-regularizer anchors Q(s', a') to the same critics on the same batch, so its
+# term is identically zero (shared/DESIGN.md): sr_anchor=none; ours anchors to the step's start.
+PUBLISHED="--set log_std_bound=tanh --set weight_init=orthogonal --set alpha_grad=alpha --set sr_anchor=none $DELTAS"
 bad=0
 
 ablate() {  # NAME ARGS...: train (or resume) the run, then package it; one packaged already is left alone
@@ -44,12 +46,15 @@ ablate() {  # NAME ARGS...: train (or resume) the run, then package it; one pack
     fi
 }
 
+# IB first: AAC IB 70 at 100k steps scored below our SAC (session 13), which is what they explain
+ablate ib70-reward-scale-0.01 $IB                              # the domain preset
+ablate ib70-reward-scale-1 $IB --set reward_scale=1            # the published code's raw rewards
+ablate ib70-sr-anchor-none $IB --set sr_anchor=none            # the published (inert) self-regularizer
 ablate inventory-paper $INV                                    # ours: the paper's text
 ablate inventory-log-std-tanh $INV --set log_std_bound=tanh    # tanh-mapped log-std, not clamped
 ablate inventory-init-orthogonal $INV --set weight_init=orthogonal
 ablate inventory-alpha-grad-alpha $INV --set alpha_grad=alpha  # -alpha (log pi + H), not -log alpha (...)
 ablate inventory-int-steps-2-5 $INV $DELTAS                    # integer perturbations +-2/+-5, not +-1/+-4
+ablate inventory-sr-anchor-none $INV --set sr_anchor=none
 ablate inventory-published $INV $PUBLISHED
-ablate ib70-reward-scale-0.01 $IB                              # the domain preset
-ablate ib70-reward-scale-1 $IB --set reward_scale=1            # the published code's raw rewards
 exit $bad

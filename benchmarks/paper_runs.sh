@@ -106,7 +106,7 @@ worker() {  # the next job of QUEUE that no worker has claimed, until none is le
         set -- $job
         name=$1; shift
         mkdir "$claims/$name" 2>/dev/null || continue  # taken by the other worker (mkdir is atomic)
-        if [ "$name" = ablations ]; then  # eight short runs of its own, each packaged when it finishes
+        if [ "$name" = ablations ]; then  # ten short runs of its own, each packaged when it finishes
             echo "$(date -u +%FT%TZ) ablations: benchmarks/ablations.sh (its log: $ABL_RUNS/log.txt)"
             mkdir -p "$ABL_RUNS"
             ABLATION_RUNS=$ABL_RUNS ABLATION_RESULTS=$ABL_RESULTS ABLATION_THREADS=${L##*--threads } AAC=$AAC \

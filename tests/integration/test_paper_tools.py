@@ -127,8 +127,9 @@ mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
 """
 
 
-ABLATIONS = ["inventory-paper", "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
-             "inventory-int-steps-2-5", "inventory-published", "ib70-reward-scale-0.01", "ib70-reward-scale-1"]
+ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sr-anchor-none", "inventory-paper",
+             "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
+             "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published"]
 
 
 def _trained(calls):
