@@ -75,12 +75,15 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
     out.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "metrics.jsonl"):
         shutil.copy2(run / f, out / f)
+    export = ["ensemble", str(run), "--out", str(out / "policy.onnx")]
+    # first: with the export (and config, metrics) here, a machine lost later in the packaging loses
+    # nothing that paper_recover.py cannot rebuild, even with the run directory gone
+    run_aac(aac, *export)
     ev = ["eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED)]
     best, ens = run_json(aac, *ev), run_json(aac, *ev, "--ensemble")
     sweep = ["sweep-k", str(run), "--k-range", SWEEP_K, "--episodes", str(sweep_episodes), "--seed", str(FRESH_SEED)]
     report = ["report", str(run), "--out", str(out / "report.html"), "--episodes", str(sweep_episodes),
               "--seed", str(FRESH_SEED)]
-    export = ["ensemble", str(run), "--out", str(out / "policy.onnx")]
     last = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()][-1]
     result = {"domain": domain, "algo": algo, "steps": last["steps"], "seed": int(cfg["seed"]),
               "best": summary(best), "ensemble": summary(ens), "eval_seeds": FRESH_SEED, "commit": commit,
@@ -93,7 +96,6 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_e
     history = runs / f".history-{name}"  # a run resumed on other code: which commit trained which steps
     if history.exists():
         result["code_history"] = [ln.strip() for ln in history.read_text().splitlines() if ln.strip()]
-    run_aac(aac, *export)
     if algo == "aac":
         run_aac(aac, *sweep, "--json")
         for f in ("sweep-k.json", "sweep-k.png"):
