@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
-import subprocess
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
-from paper_results import FRESH_SEED, _shown, pinned_aac, run_json, summary
+from paper_results import FRESH_SEED, _shown, run_json, start_package, summary
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,16 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
     """The results folder of a finished ablation run (eval.json written last: a folder with one is complete)."""
     run = runs / name
-    info = json.loads((run / "run.json").read_text())
-    if info.get("status") != "finished":
-        raise SystemExit(f"{run} is {info.get('status')!r}, not finished: resume it first (benchmarks/ablations.sh)")
-    aac = pinned_aac(runs, name)
-    commit = subprocess.run(["git", "-C", str(aac.parent.parent.parent), "rev-parse", "HEAD"], capture_output=True,
-                            text=True, check=True).stdout.strip()
-    out = out_root / name
-    out.mkdir(parents=True, exist_ok=True)
-    for f in ("config.yaml", "metrics.jsonl"):
-        shutil.copy2(run / f, out / f)
+    info, aac, commit, out = start_package(runs, name, out_root, "benchmarks/ablations.sh")
     ev = ["eval", str(run), "--episodes", str(episodes), "--seed", str(FRESH_SEED)]
     best, ens = run_json(aac, *ev), run_json(aac, *ev, "--ensemble")
     last = read_metrics(run)[-1]

@@ -18,8 +18,8 @@ all the readers (``aac eval``, ``sweep-k``, ``ensemble``, ``report``) use, so th
 and ``paper_results.py NAME`` then packages it as usual (its eval.json says ``recovered_from``).
 Its sweep over k runs on the same fresh seeds as the lost packaging's did, so ``--check``
 compares the new sweep-k.json with the one the results folder kept (saved as
-``sweep-k.before.json`` in the run directory): equal means the recovered members act exactly as
-the trained ones did. ``paper_runs.sh`` does all three steps for such a run.
+``sweep-k.before.json`` in the run directory): the same means (to float rounding, where the lost
+sweep ran on another CPU) show that the recovered members act as the trained ones did. ``paper_runs.sh`` does all three steps for such a run.
 
     python benchmarks/paper_recover.py ib70-aac-100k [--runs runs/paper] [--results benchmarks/results/paper]
     python benchmarks/paper_recover.py ib70-aac-100k --check runs/paper/ib70-aac-100k/sweep-k.before.json

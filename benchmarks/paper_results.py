@@ -59,22 +59,30 @@ def summary(res: dict) -> dict:
     return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"]}
 
 
-def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_episodes: int) -> Path:
+def start_package(runs: Path, name: str, out_root: Path, script: str) -> tuple[dict, Path, str, Path]:
+    """A finished run's run.json, its pinned ``aac``, that code's commit and the results folder,
+    with config.yaml and metrics.jsonl copied into it (``script``: what resumes an unfinished run)."""
     run = runs / name
     info = json.loads((run / "run.json").read_text())
     if info.get("status") != "finished":
-        raise SystemExit(f"{run} is {info.get('status')!r}, not finished: resume it first (benchmarks/paper_runs.sh)")
+        raise SystemExit(f"{run} is {info.get('status')!r}, not finished: resume it first ({script})")
     aac = pinned_aac(runs, name)
     code = aac.parent.parent.parent  # <worktree>/.venv/bin/aac
     commit = subprocess.run(["git", "-C", str(code), "rev-parse", "HEAD"], capture_output=True, text=True,
                             check=True).stdout.strip()
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
-    domain, algo = info.get("domain"), info.get("algo")
-    episodes = episodes or (1000 if domain == "newsvendor" else 100)
     out = out_root / name
     out.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "metrics.jsonl"):
         shutil.copy2(run / f, out / f)
+    return info, aac, commit, out
+
+
+def package(runs: Path, name: str, out_root: Path, episodes: int | None, sweep_episodes: int) -> Path:
+    run = runs / name
+    info, aac, commit, out = start_package(runs, name, out_root, "benchmarks/paper_runs.sh")
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    domain, algo = info.get("domain"), info.get("algo")
+    episodes = episodes or (1000 if domain == "newsvendor" else 100)
     export = ["ensemble", str(run), "--out", str(out / "policy.onnx")]
     # first: with the export (and config, metrics) here, a machine lost later in the packaging loses
     # nothing that paper_recover.py cannot rebuild, even with the run directory gone
