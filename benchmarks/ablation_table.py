@@ -59,6 +59,16 @@ def _cell(ev: dict | None) -> str:
     return f"{ev['mean']:.1f} ± {ev['std']:.1f} ({ev['episodes']} episodes, k {ev['k']})" if ev else "–"
 
 
+def _fitness_cell(best: list, shown: int = 5) -> str:
+    """Every epoch's best fitness, or for a long run (the 100 epochs of a SAC run) their mean and the last few."""
+    cells = ["–" if f is None else f"{f:g}" for f in best]
+    if len(cells) <= 2 * shown:
+        return ", ".join(cells)
+    known = [f for f in best if f is not None]
+    mean = f"{sum(known) / len(known):g}" if known else "–"
+    return f"mean of {len(best)} epochs {mean}; last {shown}: " + ", ".join(cells[-shown:])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default=str(ROOT / "runs" / "ablations"))
@@ -76,7 +86,7 @@ def main():
     print("| run | status | epochs | best fitness per epoch | best member, fresh episodes | ensemble |")
     print("| --- | --- | --- | --- | --- | --- |")
     for r in found:
-        fits = ", ".join("–" if f is None else f"{f:g}" for f in r["best_fitness"])
+        fits = _fitness_cell(r["best_fitness"])
         print(f"| {r['run']} | {r['status']} | {r['epochs']} | {fits} | {_cell(r.get('eval'))} | {_cell(r.get('ensemble'))} |")
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in found))

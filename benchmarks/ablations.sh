@@ -7,7 +7,7 @@
 # AAC inventory run: each ablation fits into a session (a new machine loses the run in progress),
 # the ~12 h inventory run does not.
 # Inventory: 5 epochs of the paper preset (M 20 x 500 steps = 50,000 steps, ~1 h each on 2 cores).
-# Industrial Benchmark (setpoint 70) reward_scale: its epochs are 1,000 steps, so 5 epochs would
+# Industrial Benchmark (setpoint 70) reward_scale and self-regularizer: its epochs are 1,000 steps, so 5 epochs would
 # be the paper run's whole 100k budget; ABLATION_IB_EPOCHS (default 2) sets how many.
 # One long job at a time on 2 cores; like paper_runs.sh it skips finished runs and resumes the
 # others, from the paper runs' pinned code (4d6ce91 has the published choices as settings, 75429d9,
@@ -50,6 +50,10 @@ ablate() {  # NAME ARGS...: train (or resume) the run, then package it; one pack
 ablate ib70-reward-scale-0.01 $IB                              # the domain preset
 ablate ib70-reward-scale-1 $IB --set reward_scale=1            # the published code's raw rewards
 ablate ib70-sr-anchor-none $IB --set sr_anchor=none            # the published (inert) self-regularizer
+# AAC trained in bf16 and our SAC baselines in fp32 (auto on session 10's CPU, which had no bf16
+# units): the same SAC at the same 100k steps in bf16 tells the precision from the algorithm
+ablate ib70-sac-bf16 --domain industrial-benchmark --env-kwargs setpoint=70 --algo sac --steps 100000 \
+    --seed 0 --precision bf16 --threads "${ABLATION_THREADS:-2}"
 ablate inventory-paper $INV                                    # ours: the paper's text
 ablate inventory-log-std-tanh $INV --set log_std_bound=tanh    # tanh-mapped log-std, not clamped
 ablate inventory-init-orthogonal $INV --set weight_init=orthogonal

@@ -390,3 +390,30 @@ def test_ablation_table_packages_a_finished_run_and_reads_it_on_a_new_machine(fi
     metrics = [json.loads(x) for x in (runs / name / "metrics.jsonl").read_text().splitlines()]
     assert f"| finished | {len(metrics)} |" in row
     assert f"{ev['best']['mean']:.1f} ± {ev['best']['std']:.1f} (3 episodes, k {ev['best']['k']})" in row
+
+
+def test_ablation_table_shortens_a_long_runs_fitness_to_its_mean_and_last_epochs():
+    sys.path.insert(0, str(BENCH))
+    from ablation_table import _fitness_cell
+    assert _fitness_cell([-1.5, None, -2.0]) == "-1.5, –, -2"  # a short run: every epoch
+    cell = _fitness_cell([float(i) for i in range(100)] + [None])  # a SAC run's 100 epochs, one all-diverged
+    assert cell == "mean of 101 epochs 49.5; last 5: 96, 97, 98, 99, –"
+
+
+def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
+    sys.path.insert(0, str(BENCH))
+    from training_spread import spread
+    s = spread([-9.0, -5.0, None, -1.0, -3.0], last=4)  # window: -5, -1, -3 (the all-diverged epoch left out)
+    assert (s["window"], s["min"], s["max"], s["final"], s["final_rank"]) == (3, -5.0, -1.0, -3.0, 2)
+    assert s["mean"] == pytest.approx(-3.0)
+    with pytest.raises(ValueError):
+        spread([-1.0, None], last=2)
+    run = tmp_path / "results" / "x-sac-1k"
+    run.mkdir(parents=True)
+    (run / "metrics.jsonl").write_text("".join(json.dumps({"epoch": i + 1, "fitness/best": f}) + "\n"
+                                               for i, f in enumerate([-4.0, -2.0, -3.0])))
+    r = subprocess.run([sys.executable, str(BENCH / "training_spread.py"), "x-sac-1k", "--last", "2", "--runs",
+                        str(tmp_path / "gone"), "--results", str(tmp_path / "results")], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "| x-sac-1k | 3 | -2.5 | -3.0 | -2.0 | -3.0 | 2 of 2 |" in r.stdout
