@@ -46,14 +46,15 @@ ablate() {  # NAME ARGS...: train (or resume) the run, then package it; one pack
     fi
 }
 
-# IB first: AAC IB 70 at 100k steps scored below our SAC (session 13), which is what they explain
+# IB first: AAC IB 70 at 100k steps scored below our SAC (session 13), which is what they explain;
+# the SAC run (~40 min) before the third IB one, so that it is banked within session 14
 ablate ib70-reward-scale-0.01 $IB                              # the domain preset
 ablate ib70-reward-scale-1 $IB --set reward_scale=1            # the published code's raw rewards
-ablate ib70-sr-anchor-none $IB --set sr_anchor=none            # the published (inert) self-regularizer
 # AAC trained in bf16 and our SAC baselines in fp32 (auto on session 10's CPU, which had no bf16
 # units): the same SAC at the same 100k steps in bf16 tells the precision from the algorithm
 ablate ib70-sac-bf16 --domain industrial-benchmark --env-kwargs setpoint=70 --algo sac --steps 100000 \
     --seed 0 --precision bf16 --threads "${ABLATION_THREADS:-2}"
+ablate ib70-sr-anchor-none $IB --set sr_anchor=none            # the published (inert) self-regularizer
 ablate inventory-paper $INV                                    # ours: the paper's text
 ablate inventory-log-std-tanh $INV --set log_std_bound=tanh    # tanh-mapped log-std, not clamped
 ablate inventory-init-orthogonal $INV --set weight_init=orthogonal
