@@ -127,7 +127,7 @@ mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
 """
 
 
-ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sr-anchor-none", "inventory-paper",
+ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sac-bf16", "ib70-sr-anchor-none", "inventory-paper",
              "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
              "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published"]
 
