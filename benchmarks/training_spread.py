@@ -50,7 +50,10 @@ def main():
                    None)
         if run is None:
             raise SystemExit(f"{name}: no metrics.jsonl under {args.runs} or {args.results}: name a paper run")
-        s = spread([metric(m, "fitness/best") for m in read_metrics(run)], args.last)
+        try:
+            s = spread([metric(m, "fitness/best") for m in read_metrics(run)], args.last)
+        except ValueError as e:  # a run whose last epoch diverged everywhere
+            raise SystemExit(f"{name}: {e}") from None
         v = {k: s[k] * args.scale for k in ("mean", "min", "max", "final")}
         print(f"| {name} | {s['epochs']} | {v['mean']:.1f} | {v['min']:.1f} | {v['max']:.1f} | {v['final']:.1f} "
               f"| {s['final_rank']} of {s['window']} |")
