@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
-from paper_results import FRESH_SEED, _shown, run_json, start_package, summary
+from paper_results import FRESH_SEED, _shown, locate, run_json, start_package, summary
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -41,8 +41,8 @@ def rows(runs: Path, results: Path):
     names = {p.name for root in (runs, results) if root.is_dir() for p in root.iterdir()
              if (p / "metrics.jsonl").exists()}
     for name in sorted(names):
-        here = (runs / name / "metrics.jsonl").exists()
-        run = runs / name if here else results / name
+        run = locate(name, runs, results)
+        here = run == runs / name
         metrics = read_metrics(run)  # a torn last line (a kill mid-write) is skipped
         status = json.loads((run / "run.json").read_text()).get("status", "?") if here else "finished"
         best = [metric(m, "fitness/best") for m in metrics]  # None: every member diverged that epoch

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
+from paper_results import locate
 from paper_table import ROWS, epochs_done, fit_text
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,10 +48,9 @@ def cells(name: str, runs: Path, most: int, results: Path | None = None) -> tupl
     """(epochs done, fitness, wall, last epoch ended) of one run; dashes for one not started. A
     run whose directory is gone (a new machine) but whose results are packaged is read from
     its committed ``metrics.jsonl``; its end time is then None (the file's mtime is the checkout's)."""
-    run = runs / name
-    packaged = results is not None and not (run / "metrics.jsonl").exists() and (results / name / "metrics.jsonl").exists()
-    if packaged:
-        run = results / name
+    found = locate(name, runs, results)
+    packaged = found is not None and found != runs / name
+    run = found or runs / name
     rows = read_metrics(run)
     if not rows:
         return ("in its warm-up" if run.is_dir() else "–", "–", "–", "–")

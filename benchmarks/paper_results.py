@@ -59,6 +59,15 @@ def summary(res: dict) -> dict:
     return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"]}
 
 
+def locate(name: str, runs: Path, results: Path | None) -> Path | None:
+    """Where a run's metrics are read from: ``runs/NAME`` while its training is there, else its
+    committed results folder (a new machine, or a run packaged and cleaned up); None if neither."""
+    for root in (runs, results):
+        if root is not None and (Path(root) / name / "metrics.jsonl").exists():
+            return Path(root) / name
+    return None
+
+
 def start_package(runs: Path, name: str, out_root: Path, script: str) -> tuple[dict, Path, str, Path]:
     """A finished run's run.json, its pinned ``aac``, that code's commit and the results folder,
     with config.yaml and metrics.jsonl copied into it (``script``: what resumes an unfinished run)."""

@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
+from paper_results import locate
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -46,8 +47,7 @@ def main():
     print("| --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for name in args.names:
-        run = next((Path(r) / name for r in (args.runs, args.results) if (Path(r) / name / "metrics.jsonl").exists()),
-                   None)
+        run = locate(name, Path(args.runs), Path(args.results))
         if run is None:
             raise SystemExit(f"{name}: no metrics.jsonl under {args.runs} or {args.results}: name a paper run")
         try:
