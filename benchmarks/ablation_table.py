@@ -9,18 +9,35 @@ evaluated by the same pinned code that trained it.
 A run is read from ``runs/ablations/NAME/`` while it is there (the status column says whether it
 still trains), else from its packaged ``benchmarks/results/ablations/NAME/`` (a new machine).
 ``--package NAME`` writes that folder for a finished run: ``config.yaml``, ``metrics.jsonl`` and
-``eval.json`` (best member and ensemble, the commands that made them, the commit that trained it).
+``eval.json`` (best member and ensemble with their per-episode returns, the commands that made them,
+the commit that trained it).
+
+Every run is evaluated on the same fresh seeds, so episode i of one run meets the same demand (or
+the same Industrial Benchmark noise) as episode i of another: the table's last column is each run's
+difference from its domain's reference run (``REFERENCE``) paired episode by episode, with the
+standard error of that mean difference, much smaller than the spread of either run's returns.
+
+    python benchmarks/ablation_table.py --add-returns NAME...   # eval.json packaged before it kept them
+
+``--add-returns`` runs the packaged commands again (the same pinned code, run folder and seeds),
+checks that they give the recorded means to the last digit, and adds the returns.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import shlex
+import subprocess
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
 from paper_results import FRESH_SEED, _shown, locate, run_json, start_package, summary
 
 ROOT = Path(__file__).resolve().parent.parent
+# each run is compared with the reference run of its name's first word (the same domain and setpoint)
+REFERENCE = {"ib70": "ib70-reward-scale-0.01", "inventory": "inventory-paper"}
+POLICIES = ("best", "ensemble")
 
 
 def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
@@ -37,6 +54,47 @@ def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
     return out
 
 
+def add_returns(results: Path, name: str) -> list[str]:
+    """Per-episode returns for a packaged eval.json that has none: its own commands run again, which
+    must give its recorded means exactly (else nothing is written). Returns the policies it filled."""
+    path = results / name / "eval.json"
+    if not path.exists():
+        raise SystemExit(f"{path} does not exist: package the run first (ablation_table.py --package {name})")
+    ev = json.loads(path.read_text())
+    filled = []
+    for key in POLICIES:
+        if "returns" in ev[key]:
+            continue
+        shown = ev["commands"][key]
+        r = subprocess.run(shlex.split(shown) + ["--json"], cwd=ROOT, capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(f"{shown} failed (exit {r.returncode}); it needs the run's folder and its pinned code "
+                             f"(benchmarks/pin_code.sh):\n{r.stderr[-1500:]}")
+        res = json.loads(r.stdout)
+        if res["mean"] != ev[key]["mean"] or len(res["returns"]) != ev[key]["episodes"]:
+            raise SystemExit(f"{name}: `{shown}` now gives mean {res['mean']!r} over {len(res['returns'])} episodes, "
+                             f"packaged {ev[key]['mean']!r} over {ev[key]['episodes']}: not the same evaluation, "
+                             f"so its returns are not added")
+        ev[key]["returns"] = [float(x) for x in res["returns"]]
+        filled.append(key)
+    if filled:
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(ev, indent=1) + "\n")
+        tmp.replace(path)
+    return filled
+
+
+def paired(ev: dict, ref: dict, key: str) -> tuple[float, float] | None:
+    """Mean of ev's returns minus ref's, episode by episode, and its standard error; None unless both
+    kept their returns over the same seeds."""
+    a, b = ev[key].get("returns"), ref[key].get("returns")
+    if not a or not b or len(a) != len(b) or len(a) < 2 or ev.get("eval_seeds") != ref.get("eval_seeds"):
+        return None
+    d = [x - y for x, y in zip(a, b)]
+    mean = sum(d) / len(d)
+    return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
+
+
 def rows(runs: Path, results: Path):
     names = {p.name for root in (runs, results) if root.is_dir() for p in root.iterdir()
              if (p / "metrics.jsonl").exists()}
@@ -51,12 +109,32 @@ def rows(runs: Path, results: Path):
         packaged = results / name / "eval.json"
         if packaged.exists():
             ev = json.loads(packaged.read_text())
-            row["eval"], row["ensemble"] = ev["best"], ev["ensemble"]
+            row["eval"], row["ensemble"] = ({k: v for k, v in ev[p].items() if k != "returns"} for p in POLICIES)
+            ref = REFERENCE.get(name.split("-")[0])
+            if ref == name:
+                row["paired"] = "reference"
+            elif ref is not None and (results / ref / "eval.json").exists():
+                against = json.loads((results / ref / "eval.json").read_text())
+                diffs = {p: paired(ev, against, p) for p in POLICIES}
+                if all(diffs.values()):
+                    row["paired"] = {"reference": ref, **diffs}
         yield row
 
 
 def _cell(ev: dict | None) -> str:
     return f"{ev['mean']:.1f} ± {ev['std']:.1f} ({ev['episodes']} episodes, k {ev['k']})" if ev else "–"
+
+
+def _paired_cell(paired) -> str:
+    if paired is None or isinstance(paired, str):
+        return paired or "–"
+    best, ens = (f"{m:+.{_places(se)}f} ± {se:.{_places(se)}f}" for m, se in (paired["best"], paired["ensemble"]))
+    return f"{best}, {ens} vs {paired['reference']}"
+
+
+def _places(se: float) -> int:
+    """Decimals that show a standard error to two significant figures (none past the units for IB's)."""
+    return max(0, 1 - math.floor(math.log10(se))) if se > 0 else 1
 
 
 def _fitness_cell(best: list, shown: int = 5) -> str:
@@ -75,19 +153,28 @@ def main():
     ap.add_argument("--results", "--out", dest="results", default=str(ROOT / "benchmarks" / "results" / "ablations"))
     ap.add_argument("--package", default=None, metavar="NAME", help="package this finished run into RESULTS/NAME/")
     ap.add_argument("--episodes", type=int, default=100, help="fresh episodes per evaluation (--package)")
+    ap.add_argument("--add-returns", nargs="+", default=None, metavar="NAME",
+                    help="add per-episode returns to these packaged runs' eval.json, from their own commands")
     ap.add_argument("--json", default=None, help="also write the rows here, one JSON object per line")
     args = ap.parse_args()
     if args.package:
         print(package(Path(args.runs), args.package, Path(args.results), args.episodes))
         return
+    if args.add_returns:
+        for name in args.add_returns:
+            filled = add_returns(Path(args.results), name)
+            print(f"{name}: returns added for {', '.join(filled)}" if filled else f"{name}: has its returns already")
+        return
     found = list(rows(Path(args.runs), Path(args.results)))
     if not found:
         raise SystemExit(f"no ablation runs under {args.runs} or {args.results}: start them with bash benchmarks/ablations.sh")
-    print("| run | status | epochs | best fitness per epoch | best member, fresh episodes | ensemble |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| run | status | epochs | best fitness per epoch | best member, fresh episodes | ensemble "
+          "| paired difference (best, ensemble) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for r in found:
         fits = _fitness_cell(r["best_fitness"])
-        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {fits} | {_cell(r.get('eval'))} | {_cell(r.get('ensemble'))} |")
+        print(f"| {r['run']} | {r['status']} | {r['epochs']} | {fits} | {_cell(r.get('eval'))} | {_cell(r.get('ensemble'))} "
+              f"| {_paired_cell(r.get('paired'))} |")
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in found))
 

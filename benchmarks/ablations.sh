@@ -62,4 +62,8 @@ ablate inventory-alpha-grad-alpha $INV --set alpha_grad=alpha  # -alpha (log pi 
 ablate inventory-int-steps-2-5 $INV $DELTAS                    # integer perturbations +-2/+-5, not +-1/+-4
 ablate inventory-sr-anchor-none $INV --set sr_anchor=none
 ablate inventory-published $INV $PUBLISHED
+# The yardstick: the reference again from another training seed. The fresh episodes are shared, so
+# the eval noise of a paired difference is ~0.1 on inventory (ablation_table.py); what a one-seed
+# ablation cannot tell from its setting is how much another seed of the same settings moves.
+ablate inventory-paper-seed-1 ${INV/--seed 0/--seed 1}
 exit $bad

@@ -6,10 +6,10 @@ pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code
 * ``eval.json``: best member and whole-population ensemble on fresh episodes (1,000 on
   Newsvendor, 100 elsewhere) from seed 2**31 on: training draws every env and fitness seed from
   [0, 2**31 - 1), so these are disjoint from all of them; with the max, as the paper's
-  Newsvendor table reports it, and the commit of the code that trained the run (and, for a run
-  resumed on other code, ``code_history`` from ``runs/paper/.history-<name>``; for a run whose
-  directory was lost and whose final population ``paper_recover.py`` rebuilt from the exported
-  policy, ``recovered_from``);
+  Newsvendor table reports it, the per-episode returns, and the commit of the code that trained
+  the run (and, for a run resumed on other code, ``code_history`` from
+  ``runs/paper/.history-<name>``; for a run whose directory was lost and whose final population
+  ``paper_recover.py`` rebuilt from the exported policy, ``recovered_from``);
 * ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card names
   the tuned k);
 * for AAC runs, ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k`` over k 1-10, the control
@@ -56,7 +56,10 @@ def run_json(aac: Path, *args: str) -> dict:
 
 
 def summary(res: dict) -> dict:
-    return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"]}
+    """What eval.json keeps of an ``aac eval --json``: its statistics and the per-episode returns they
+    came from (the same fresh seeds for every run, so two runs can be compared episode by episode)."""
+    return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"],
+            "returns": [float(r) for r in res["returns"]]}
 
 
 def locate(name: str, runs: Path, results: Path | None) -> Path | None:

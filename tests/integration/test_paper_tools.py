@@ -129,7 +129,7 @@ mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
 
 ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sac-bf16", "ib70-sr-anchor-none", "inventory-paper",
              "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
-             "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published"]
+             "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published", "inventory-paper-seed-1"]
 
 
 def _trained(calls):
@@ -165,6 +165,9 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert all((tmp_path / "ablation-runs" / a / "run.json").exists() for a in ABLATIONS)
     inv = next(c for c in calls if "/inventory-paper " in c)
     assert "--domain inventory --steps 50000" in inv and "--threads 2" in inv and "--precision auto" in inv
+    assert "--seed 0 " in inv and "--seed" not in inv.replace("--seed 0 ", "")
+    seed1 = next(c for c in calls if "/inventory-paper-seed-1 " in c)  # the same run, the other training seed
+    assert seed1.replace("--seed 1 ", "--seed 0 ").replace("inventory-paper-seed-1", "inventory-paper") == inv
     ib = next(c for c in calls if "/ib100-sac-100k " in c)
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
     assert "--threads 2" in ib and "--precision auto" in ib and "--threads" not in calls[0]  # one lane: 2 cores
@@ -262,6 +265,7 @@ def test_paper_results_packages_a_finished_run(finished_run):
     last = json.loads((runs / name / "metrics.jsonl").read_text().splitlines()[-1])
     assert ev["domain"] == "newsvendor" and ev["algo"] == "aac" and ev["steps"] == last["steps"] and ev["seed"] == 0
     assert ev["best"]["episodes"] == 3 and ev["ensemble"]["episodes"] == 3
+    assert sum(ev["ensemble"]["returns"]) / 3 == pytest.approx(ev["ensemble"]["mean"])  # kept for paired comparisons
     assert ev["eval_seeds"] == 2**31 and len(ev["commit"]) == 40
     sweep = json.loads((res / "sweep-k.json").read_text())
     assert sweep["k_range"] == list(range(1, 11)) and sweep["seeds"][0] == 2**31
@@ -390,6 +394,44 @@ def test_ablation_table_packages_a_finished_run_and_reads_it_on_a_new_machine(fi
     metrics = [json.loads(x) for x in (runs / name / "metrics.jsonl").read_text().splitlines()]
     assert f"| finished | {len(metrics)} |" in row
     assert f"{ev['best']['mean']:.1f} ± {ev['best']['std']:.1f} (3 episodes, k {ev['best']['k']})" in row
+
+
+def test_ablation_table_keeps_returns_adds_them_to_old_packages_and_pairs_runs_on_their_seeds(finished_run, tmp_path):
+    runs, out, name = finished_run
+    abl = tmp_path / "abl"
+    table = [sys.executable, str(BENCH / "ablation_table.py"), "--runs", str(runs), "--results", str(abl)]
+    r = subprocess.run(table + ["--package", name, "--episodes", "3"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    ev = json.loads((abl / name / "eval.json").read_text())
+    for p in ("best", "ensemble"):  # the per-episode returns the summary came from
+        assert len(ev[p]["returns"]) == 3 and sum(ev[p]["returns"]) / 3 == pytest.approx(ev[p]["mean"])
+    # an eval.json packaged before returns were kept: its own commands give them back, checked on the mean
+    kept = {p: ev[p].pop("returns") for p in ("best", "ensemble")}
+    (abl / name / "eval.json").write_text(json.dumps(ev))
+    r = subprocess.run(table + ["--add-returns", name], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "returns added for best, ensemble" in r.stdout, r.stderr
+    back = json.loads((abl / name / "eval.json").read_text())
+    assert {p: back[p]["returns"] for p in kept} == kept
+    ev["best"]["mean"] += 1.0  # a record the commands no longer reproduce: refused, nothing written
+    (abl / name / "eval.json").write_text(json.dumps(ev))
+    r = subprocess.run(table + ["--add-returns", name], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1 and "not the same evaluation" in r.stderr
+    assert "returns" not in json.loads((abl / name / "eval.json").read_text())["best"]
+
+    sys.path.insert(0, str(BENCH))
+    try:
+        import ablation_table
+    finally:
+        sys.path.remove(str(BENCH))
+    ref = {"eval_seeds": 2**31, "best": {"returns": [10.0, 20.0, 30.0]}, "ensemble": {"returns": [1.0, 2.0, 3.0]}}
+    other = {"eval_seeds": 2**31, "best": {"returns": [11.0, 22.0, 30.0]}, "ensemble": {"returns": [1.0, 2.0, 3.0]}}
+    m, se = ablation_table.paired(other, ref, "best")  # differences 1, 2, 0
+    assert m == pytest.approx(1.0) and se == pytest.approx(1 / 3 ** 0.5)
+    assert ablation_table.paired(other, ref, "ensemble") == (0.0, 0.0)
+    assert ablation_table.paired({**other, "eval_seeds": 0}, ref, "best") is None  # other seeds: no pairing
+    assert ablation_table.paired(other, {**ref, "best": {}}, "best") is None  # packaged without returns
+    cell = ablation_table._paired_cell({"reference": "inventory-paper", "best": (m, se), "ensemble": (-2.5, 0.093)})
+    assert cell == "+1.00 ± 0.58, -2.500 ± 0.093 vs inventory-paper"
 
 
 def test_ablation_table_shortens_a_long_runs_fitness_to_its_mean_and_last_epochs():
