@@ -90,6 +90,10 @@ main() {  # in a function, so that bash has read the whole script before it runs
         "ib100-aac-100k $IB=100"
         "ablations"  # issue 24's "if AAC falls short" (ablations.sh): AAC IB 70 scored below our SAC
         "inventory-aac-500k --domain inventory --steps 500000"
+        # not a paper row: the budget check of the ablations' README. AAC IB 70 at 100k steps (5 epochs
+        # per member, the paper's settings imply ~50) scored below our SAC, and no published choice
+        # tried explains it; three times the budget says whether AAC is only slower to get there
+        "ib70-aac-300k --domain industrial-benchmark --steps 300000 --env-kwargs setpoint=70"
     )
     claims=$RUNS/.claims-$$
     mkdir -p "$claims"

@@ -132,6 +132,10 @@ ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sac-bf16", "
              "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published", "inventory-paper-seed-1"]
 
 
+PAPER = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k", "ib70-aac-100k",
+         "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k", "ib70-aac-300k"]  # the queue's own runs
+
+
 def _trained(calls):
     return [c.split("--run-dir ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")
             and "--run-dir " in c]
@@ -157,8 +161,7 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     calls = (tmp_path / "calls.txt").read_text().splitlines()
     trained = _trained(calls)
-    names = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k",
-             "ib70-aac-100k", "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k"]
+    names = PAPER
     assert sorted(trained) == sorted(names + ABLATIONS) and trained[0] == names[0]  # each once, the headline first
     assert sorted(c.split()[1] for c in calls if c.startswith("package ")) == sorted(names)
     assert [c.split()[1] for c in calls if c.startswith("package-ablation ")] == ABLATIONS  # each as it finishes
@@ -172,7 +175,8 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert "--domain industrial-benchmark --steps 100000 --env-kwargs setpoint=100 --algo sac" in ib
     assert "--threads 2" in ib and "--precision auto" in ib and "--threads" not in calls[0]  # one lane: 2 cores
     assert trained[1:] == ["ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k",
-                           "ib70-aac-100k", "ib100-aac-100k", *ABLATIONS, "inventory-aac-500k"]  # one at a time, shortest first
+                           "ib70-aac-100k", "ib100-aac-100k", *ABLATIONS, "inventory-aac-500k",
+                           "ib70-aac-300k"]  # one at a time, shortest first; the budget check last
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
@@ -188,7 +192,7 @@ def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
     assert "newsvendor-aac-500k: packaged already" in r.stdout
     calls = (tmp_path / "calls.txt").read_text().splitlines()
     assert not any("newsvendor-aac-500k" in c for c in calls)  # neither trained nor packaged again
-    assert sum(c.startswith("train") for c in calls) == 7 + len(ABLATIONS)
+    assert sum(c.startswith("train") for c in calls) == len(PAPER) - 1 + len(ABLATIONS)
 
 
 def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_path):
@@ -203,7 +207,7 @@ def test_paper_queue_recovers_a_run_whose_packaging_a_new_machine_cut_off(tmp_pa
     assert not any("/ib70-aac-100k " in c for c in calls if c.startswith("train"))  # not trained again
     i = calls.index("recover ib70-aac-100k")
     assert calls[i + 1:i + 3] == ["package ib70-aac-100k", "check ib70-aac-100k"]
-    assert sum(c.startswith("train") for c in calls) == 7 + len(ABLATIONS)
+    assert sum(c.startswith("train") for c in calls) == len(PAPER) - 1 + len(ABLATIONS)
     # a run that still has its checkpoint is resumed, even where an export is there
     res2 = tmp_path / "results" / "ib100-aac-100k"
     res2.mkdir(exist_ok=True)  # packaged by the first invocation
@@ -226,7 +230,7 @@ def test_paper_queue_goes_on_past_a_failed_packaging_and_says_so(tmp_path):
     assert not (tmp_path / "results" / "ib70-aac-100k").exists()
     r = _queue(tmp_path)  # the next invocation packages what is missing, and trains nothing again
     assert r.returncode == 0 and "ib70-aac-100k: packaged" in r.stdout
-    assert sum(c.startswith("train") for c in (tmp_path / "calls.txt").read_text().splitlines()) == 8 + len(ABLATIONS)
+    assert sum(c.startswith("train") for c in (tmp_path / "calls.txt").read_text().splitlines()) == len(PAPER) + len(ABLATIONS)
 
 
 @pytest.fixture(scope="module")
