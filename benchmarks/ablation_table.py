@@ -27,17 +27,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shlex
-import subprocess
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
-from paper_results import FRESH_SEED, _shown, locate, run_json, start_package, summary
+from paper_results import FRESH_SEED, POLICIES, _shown, add_returns, locate, paired, run_json, start_package, summary
 
 ROOT = Path(__file__).resolve().parent.parent
 # each run is compared with the reference run of its name's first word (the same domain and setpoint)
 REFERENCE = {"ib70": "ib70-reward-scale-0.01", "inventory": "inventory-paper"}
-POLICIES = ("best", "ensemble")
 
 
 def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
@@ -52,47 +49,6 @@ def package(runs: Path, name: str, out_root: Path, episodes: int) -> Path:
               "commit": commit, "commands": {"best": _shown(aac, ev), "ensemble": _shown(aac, ev + ["--ensemble"])}}
     (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")
     return out
-
-
-def add_returns(results: Path, name: str) -> list[str]:
-    """Per-episode returns for a packaged eval.json that has none: its own commands run again, which
-    must give its recorded means exactly (else nothing is written). Returns the policies it filled."""
-    path = results / name / "eval.json"
-    if not path.exists():
-        raise SystemExit(f"{path} does not exist: package the run first (ablation_table.py --package {name})")
-    ev = json.loads(path.read_text())
-    filled = []
-    for key in POLICIES:
-        if "returns" in ev[key]:
-            continue
-        shown = ev["commands"][key]
-        r = subprocess.run(shlex.split(shown) + ["--json"], cwd=ROOT, capture_output=True, text=True)
-        if r.returncode:
-            raise SystemExit(f"{shown} failed (exit {r.returncode}); it needs the run's folder and its pinned code "
-                             f"(benchmarks/pin_code.sh):\n{r.stderr[-1500:]}")
-        res = json.loads(r.stdout)
-        if res["mean"] != ev[key]["mean"] or len(res["returns"]) != ev[key]["episodes"]:
-            raise SystemExit(f"{name}: `{shown}` now gives mean {res['mean']!r} over {len(res['returns'])} episodes, "
-                             f"packaged {ev[key]['mean']!r} over {ev[key]['episodes']}: not the same evaluation, "
-                             f"so its returns are not added")
-        ev[key]["returns"] = [float(x) for x in res["returns"]]
-        filled.append(key)
-    if filled:
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(ev, indent=1) + "\n")
-        tmp.replace(path)
-    return filled
-
-
-def paired(ev: dict, ref: dict, key: str) -> tuple[float, float] | None:
-    """Mean of ev's returns minus ref's, episode by episode, and its standard error; None unless both
-    kept their returns over the same seeds."""
-    a, b = ev[key].get("returns"), ref[key].get("returns")
-    if not a or not b or len(a) != len(b) or len(a) < 2 or ev.get("eval_seeds") != ref.get("eval_seeds"):
-        return None
-    d = [x - y for x, y in zip(a, b)]
-    mean = sum(d) / len(d)
-    return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
 
 
 def rows(runs: Path, results: Path):

@@ -19,6 +19,12 @@ pinned code that trained it (``runs/paper/.code-<name>``, else ``runs/paper-code
 them can be run again.
 
     python benchmarks/paper_results.py newsvendor-aac-500k [--runs runs/paper] [--episodes N]
+    python benchmarks/paper_results.py inventory-sac-500k --add-returns   # an eval.json packaged without them
+
+``--add-returns`` runs a packaged run's own eval commands again and adds their per-episode returns
+(checked on the recorded means); where the run folder is gone it evaluates the population
+rebuilt from ``policy.onnx`` (``paper_recover.py``) in a scratch folder instead, and eval.json
+says so (``returns_from``).
 
 Checkpoints are never copied.
 """
@@ -26,6 +32,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -35,6 +43,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
 SWEEP_K = "1-10"
+POLICIES = ("best", "ensemble")
 
 
 def pinned_aac(runs: Path, name: str) -> Path:
@@ -60,6 +69,87 @@ def summary(res: dict) -> dict:
     came from (the same fresh seeds for every run, so two runs can be compared episode by episode)."""
     return {"mean": res["mean"], "std": res["std"], "max": res["max"], "episodes": res["episodes"], "k": res["k"],
             "returns": [float(r) for r in res["returns"]]}
+
+
+def add_returns(results: Path, name: str, run: Path | None = None, rtol: float = 0.0,
+                source: str | None = None, aac: Path | None = None) -> list[str]:
+    """Per-episode returns for a packaged eval.json that has none: its own commands run again, which
+    must give its recorded means (exactly, or within ``rtol`` of their size), else nothing is
+    written. ``run``: evaluate this run folder in place of the one the commands name (a population
+    that paper_recover.py rebuilt from the export, ``source`` says so in eval.json). ``aac``: run
+    this ``aac`` in place of the recorded one (code no longer on this machine; the check on the
+    means says whether it evaluates alike). Returns the policies it filled."""
+    path = results / name / "eval.json"
+    if not path.exists():
+        raise SystemExit(f"{path} does not exist: package the run first")
+    ev = json.loads(path.read_text())
+    filled, worst = [], 0.0
+    for key in POLICIES:
+        if "returns" in ev[key]:
+            continue
+        shown = ev["commands"][key]
+        cmd = shlex.split(shown)
+        if run is not None:
+            if cmd[1:2] != ["eval"]:
+                raise SystemExit(f"{path}: the {key} command is not an `aac eval`: {shown}")
+            cmd[2] = str(run)
+        if aac is not None:
+            cmd[0] = str(aac)
+        elif not (ROOT / cmd[0]).exists():
+            raise SystemExit(f"{name}: the code that evaluated it, {cmd[0]}, is not on this machine: make it "
+                             f"(benchmarks/pin_code.sh) or pass --aac PATH (the recorded means are checked)")
+        r = subprocess.run(cmd + ["--json"], cwd=ROOT, capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(f"{' '.join(cmd)} failed (exit {r.returncode}); it needs the run's folder and its "
+                             f"pinned code (benchmarks/pin_code.sh):\n{r.stderr[-1500:]}")
+        res = json.loads(r.stdout)
+        was = ev[key]["mean"]
+        rel = abs(res["mean"] - was) / max(abs(was), 1e-12)
+        if rel > rtol or len(res["returns"]) != ev[key]["episodes"]:
+            raise SystemExit(f"{name}: `{' '.join(cmd)}` now gives mean {res['mean']!r} over {len(res['returns'])} "
+                             f"episodes, packaged {was!r} over {ev[key]['episodes']}: not the same evaluation, "
+                             f"so its returns are not added")
+        ev[key]["returns"] = [float(x) for x in res["returns"]]
+        worst = max(worst, rel)
+        filled.append(key)
+    if filled:
+        if source is not None or aac is not None:
+            ev["returns_from"] = {"source": source or "the run folder", "mean_rel_diff": worst,
+                                  **({"aac": _shown(Path(aac), [])} if aac is not None else {})}
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(ev, indent=1) + "\n")
+        tmp.replace(path)
+    return filled
+
+
+def add_returns_recovered(runs: Path, results: Path, name: str, aac: Path | None = None) -> list[str]:
+    """add_returns for a packaged paper run: from its run folder while that is there, else from its
+    population rebuilt from policy.onnx in a scratch folder (paper_recover.py), whose means may
+    differ from the packaged ones by another CPU's float rounding (paper_recover.RTOL)."""
+    import tempfile
+
+    from aactool.checkpoint import FINAL
+    from paper_recover import RTOL, recover
+
+    if (runs / name / FINAL).exists():
+        return add_returns(results, name, aac=aac)
+    with tempfile.TemporaryDirectory() as tmp:
+        scratch = Path(tmp) / "results"
+        shutil.copytree(results / name, scratch / name, ignore=shutil.ignore_patterns("eval.json"))
+        run = recover(name, Path(tmp) / "runs", scratch)
+        return add_returns(results, name, run=run, rtol=RTOL, aac=aac,
+                           source=f"the population rebuilt from {name}/policy.onnx (benchmarks/paper_recover.py)")
+
+
+def paired(ev: dict, ref: dict, key: str) -> tuple[float, float] | None:
+    """Mean of ev's returns minus ref's, episode by episode, and its standard error; None unless both
+    kept their returns over the same seeds."""
+    a, b = ev[key].get("returns"), ref[key].get("returns")
+    if not a or not b or len(a) != len(b) or len(a) < 2 or ev.get("eval_seeds") != ref.get("eval_seeds"):
+        return None
+    d = [x - y for x, y in zip(a, b)]
+    mean = sum(d) / len(d)
+    return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
 
 
 def locate(name: str, runs: Path, results: Path | None) -> Path | None:
@@ -144,7 +234,16 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper"))
     ap.add_argument("--episodes", type=int, default=None, help="default 1,000 on newsvendor, else 100")
     ap.add_argument("--sweep-episodes", type=int, default=100, help="per policy and k in the sweep and the report")
+    ap.add_argument("--add-returns", action="store_true",
+                    help="add per-episode returns to these packaged runs' eval.json (from the run, or its export)")
+    ap.add_argument("--aac", default=None, help="--add-returns: this aac, where the recorded one is not here")
     args = ap.parse_args()
+    if args.add_returns:
+        for name in args.names:
+            filled = add_returns_recovered(Path(args.runs), Path(args.out), name,
+                                           Path(args.aac).resolve() if args.aac else None)
+            print(f"{name}: returns added for {', '.join(filled)}" if filled else f"{name}: has its returns already")
+        return
     for name in args.names:
         print(package(Path(args.runs), name, Path(args.out), args.episodes, args.sweep_episodes))
 

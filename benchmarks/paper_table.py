@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import yaml
 
 from aactool.checkpoint import metric, read_metrics
+from paper_results import POLICIES, paired
 
 ROOT = Path(__file__).resolve().parent.parent
 # (domain cell prefix, row cell prefix) -> the runs in that cell, "/"-separated, and the scale
@@ -70,6 +72,32 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
     return f"running, {epochs_done(runs / name, rows)} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
 
 
+def paired_lines(results: Path) -> list[str]:
+    """Each AAC run minus the SAC run of its domain and budget, episode by episode on the fresh
+    seeds both were evaluated on (best member, then ensemble), with the standard error of that mean
+    difference, in the table's scale."""
+    scale = {name: sc for names, sc in ROWS.values() for name in names}
+    lines = []
+    for sac in (n for n in scale if "-sac-" in n):
+        aac = sac.replace("-sac-", "-aac-")
+        if aac not in scale:
+            continue
+        evs = [json.loads(p.read_text()) if (p := results / n / "eval.json").exists() else None for n in (sac, aac)]
+        if None in evs:
+            lines.append(f"{aac} − {sac}: {' and '.join(n for n, e in zip((sac, aac), evs) if e is None)} not packaged yet")
+            continue
+        diffs = [paired(evs[1], evs[0], p) for p in POLICIES]
+        if None in diffs:
+            lines.append(f"{aac} − {sac}: no per-episode returns on shared seeds "
+                         f"(python benchmarks/paper_results.py {sac} {aac} --add-returns)")
+            continue
+        sc = scale[aac]
+        shown = ", ".join(f"{what} {m * sc:+.4g} ± {se * sc:.2g}" for what, (m, se) in zip(("best member", "ensemble"), diffs))
+        unit = "" if sc == 1 else f" (×1e{round(math.log10(sc))})"
+        lines.append(f"{aac} − {sac}, paired over {evs[0]['best']['episodes']:,} fresh episodes{unit}: {shown}")
+    return lines
+
+
 def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
     out, changed, domain = [], [], ""
     start = readme.index("## Paper results")
@@ -97,7 +125,11 @@ def main():
     ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "paper"))
     ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
     ap.add_argument("--write", action="store_true", help="rewrite the cells in --readme")
+    ap.add_argument("--paired", action="store_true", help="print each SAC / AAC row's paired difference instead")
     args = ap.parse_args()
+    if args.paired:
+        print("\n".join(paired_lines(Path(args.results))))
+        return
     readme = Path(args.readme).read_text()
     new, changed = fill(readme, Path(args.results), Path(args.runs))
     if len(changed) != len(ROWS):

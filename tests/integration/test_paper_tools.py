@@ -380,6 +380,24 @@ def test_paper_recover_rebuilds_the_population_from_the_export_exactly(finished_
     assert r.returncode == 1 and "packaged already" in r.stderr
 
 
+def test_paper_results_adds_returns_to_an_old_package_from_its_export_when_the_run_is_gone(finished_run, tmp_path):
+    runs, out, name = finished_run
+    results = tmp_path / "results"
+    shutil.copytree(out / name, results / name)
+    ev = json.loads((results / name / "eval.json").read_text())
+    kept = {p: ev[p].pop("returns") for p in ("best", "ensemble")}  # as packaged before it kept them
+    (results / name / "eval.json").write_text(json.dumps(ev))
+    add = [sys.executable, str(BENCH / "paper_results.py"), name, "--out", str(results), "--add-returns"]
+    r = subprocess.run(add + ["--runs", str(tmp_path / "new-machine")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "returns added for best, ensemble" in r.stdout, r.stderr
+    back = json.loads((results / name / "eval.json").read_text())
+    assert {p: back[p]["returns"] for p in kept} == kept  # the rebuilt population: the very same episodes
+    assert "policy.onnx" in back["returns_from"]["source"] and back["returns_from"]["mean_rel_diff"] == 0.0
+    assert not (tmp_path / "new-machine").exists()  # rebuilt in a scratch folder, not in the runs root
+    r = subprocess.run(add + ["--runs", str(runs)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "has its returns already" in r.stdout, r.stderr
+
+
 def test_ablation_table_packages_a_finished_run_and_reads_it_on_a_new_machine(finished_run, tmp_path):
     runs, out, name = finished_run
     table = [sys.executable, str(BENCH / "ablation_table.py"), "--results", str(tmp_path / "abl")]
@@ -436,6 +454,28 @@ def test_ablation_table_keeps_returns_adds_them_to_old_packages_and_pairs_runs_o
     assert ablation_table.paired(other, {**ref, "best": {}}, "best") is None  # packaged without returns
     cell = ablation_table._paired_cell({"reference": "inventory-paper", "best": (m, se), "ensemble": (-2.5, 0.093)})
     assert cell == "+1.00 ± 0.58, -2.500 ± 0.093 vs inventory-paper"
+
+
+def test_paper_table_pairs_each_aac_run_with_its_sac_run_on_the_shared_seeds(tmp_path):
+    sys.path.insert(0, str(BENCH))
+    try:
+        import paper_table
+    finally:
+        sys.path.remove(str(BENCH))
+    def put(name, best, ens, seeds=2**31):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "eval.json").write_text(json.dumps(
+            {"eval_seeds": seeds, "best": {"returns": best, "episodes": len(best)}, "ensemble": {"returns": ens}}))
+    put("ib70-sac-100k", [-190_000.0, -180_000.0, -185_000.0], [-190_000.0, -180_000.0, -185_000.0])
+    put("ib70-aac-100k", [-192_000.0, -183_000.0, -186_000.0], [-190_000.0, -180_000.0, -185_000.0])
+    put("inventory-sac-500k", [380.0, 390.0], [380.0, 390.0])
+    put("inventory-aac-500k", [400.0, 410.0], [400.0, 410.0], seeds=0)  # evaluated on other seeds: no pairing
+    lines = {ln.split(" − ")[0]: ln for ln in paper_table.paired_lines(tmp_path)}
+    # differences -2000, -3000, -1000 (×1e-3: -2 ± 0.58); the ensembles' are all 0
+    assert lines["ib70-aac-100k"] == ("ib70-aac-100k − ib70-sac-100k, paired over 3 fresh episodes (×1e-3): "
+                                      "best member -2 ± 0.58, ensemble +0 ± 0")
+    assert "--add-returns" in lines["inventory-aac-500k"]
+    assert lines["newsvendor-aac-500k"].endswith("newsvendor-sac-500k and newsvendor-aac-500k not packaged yet")
 
 
 def test_ablation_table_shortens_a_long_runs_fitness_to_its_mean_and_last_epochs():
