@@ -30,6 +30,7 @@ ROWS = {
     ("Industrial Benchmark", "SAC / AAC, setpoint 70"): (["ib70-sac-100k", "ib70-aac-100k"], 1e-3),
     ("Industrial Benchmark", "SAC / AAC, setpoint 100"): (["ib100-sac-100k", "ib100-aac-100k"], 1e-3),
 }
+SCALE = {name: scale for names, scale in ROWS.values() for name in names}  # each row's run -> its scale
 PARTIAL = {"ib70-sac-100k", "ib70-aac-100k", "ib100-sac-100k", "ib100-aac-100k"}
 
 
@@ -76,11 +77,10 @@ def paired_lines(results: Path) -> list[str]:
     """Each AAC run minus the SAC run of its domain and budget, episode by episode on the fresh
     seeds both were evaluated on (best member, then ensemble), with the standard error of that mean
     difference, in the table's scale."""
-    scale = {name: sc for names, sc in ROWS.values() for name in names}
     lines = []
-    for sac in (n for n in scale if "-sac-" in n):
+    for sac in (n for n in SCALE if "-sac-" in n):
         aac = sac.replace("-sac-", "-aac-")
-        if aac not in scale:
+        if aac not in SCALE:
             continue
         evs = [json.loads(p.read_text()) if (p := results / n / "eval.json").exists() else None for n in (sac, aac)]
         if None in evs:
@@ -91,7 +91,7 @@ def paired_lines(results: Path) -> list[str]:
             lines.append(f"{aac} − {sac}: no per-episode returns on shared seeds "
                          f"(python benchmarks/paper_results.py {sac} {aac} --add-returns)")
             continue
-        sc = scale[aac]
+        sc = SCALE[aac]
         shown = ", ".join(f"{what} {m * sc:+.4g} ± {se * sc:.2g}" for what, (m, se) in zip(("best member", "ensemble"), diffs))
         unit = "" if sc == 1 else f" (×1e{round(math.log10(sc))})"
         lines.append(f"{aac} − {sac}, paired over {evs[0]['best']['episodes']:,} fresh episodes{unit}: {shown}")
