@@ -4,6 +4,7 @@ runs it: ``benchmarks/resumable.sh`` (start, resume, skip, lock, one log per run
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -503,3 +504,33 @@ def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
                        text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "| x-sac-1k | 3 | -2.5 | -3.0 | -2.0 | -3.0 | 2 of 2 |" in r.stdout
+
+
+def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path):
+    sys.path.insert(0, str(BENCH))
+    from search_edges import edges
+    from aactool.config import HParamRange
+    space = {"g": HParamRange(-6.5, -1.0, 0.5), "k": HParamRange(1, 5, 2)}
+    pop = [{"g": -1.0, "k": 1}, {"g": -1.0, "k": 5}, {"g": -3.0, "k": 5}, {"g": -6.5, "k": 2}]
+    e = edges(pop, space)
+    assert (e["g"]["at_min"], e["g"]["at_max"], e["g"]["median"]) == (1, 2, -2.0)
+    assert (e["k"]["at_min"], e["k"]["at_max"], e["k"]["median"]) == (1, 2, 3.5)
+    # the command reads the range from the run's config: k_max 3 and a g override move both edges
+    run = tmp_path / "results" / "x-aac-1k"
+    run.mkdir(parents=True)
+    (run / "config.yaml").write_text("k_max: 3\nsearch_space: {g: {max: -2.0}}\n")
+    hp = [{"a": 1, "c": 40, "k": 3, "g": -2.0, "h": 1.75}, {"a": 2, "c": 5, "k": 3, "g": -2.0, "h": 0.25}]
+    (run / "metrics.jsonl").write_text("".join(json.dumps({"epoch": ep, "best_member": b, "hparams": hp}) + "\n"
+                                               for ep, b in ((1, 1), (2, 0))))
+    r = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--runs", str(tmp_path / "gone"),
+                        "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "x-aac-1k, epoch 2, 2 members:" in r.stdout
+    assert "k [1, 3]: 0 at min, 2 at max" in r.stdout and "g [-6.5, -2]: 0 at min, 2 at max" in r.stdout
+    assert "c [1, 40]: 0 at min, 1 at max" in r.stdout and "h [0.25, 1.75]: 1 at min, 1 at max" in r.stdout
+    assert f"median gamma {1 - math.exp(-2.0):.3f}" in r.stdout
+    assert f"1: {1 - math.exp(-2.0):.3f}, 2: {1 - math.exp(-2.0):.3f}" in r.stdout
+    bad = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--epoch", "9", "--runs",
+                          str(tmp_path / "gone"), "--results", str(tmp_path / "results")],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "--epoch 9: x-aac-1k has epochs 1-2" in bad.stderr
