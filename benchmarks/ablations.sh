@@ -66,4 +66,9 @@ ablate inventory-published $INV $PUBLISHED
 # the eval noise of a paired difference is ~0.1 on inventory (ablation_table.py); what a one-seed
 # ablation cannot tell from its setting is how much another seed of the same settings moves.
 ablate inventory-paper-seed-1 ${INV/--seed 0/--seed 1}
+# Session 17: the 500k-step inventory run held gamma and h at the paper range's edge (gamma 0.632 and
+# h 1.75 for most members: benchmarks/search_edges.py). Widened, the population may go further:
+# gamma down to 0.22 and target entropy down to -2.5|A|. Added after that run finished, so the next
+# paper_runs.sh invocation trains it (~30 min) before it resumes ib70-aac-300k.
+ablate inventory-wide-g-h $INV --set search_space.g.max=-0.25 --set search_space.h.max=2.5
 exit $bad

@@ -130,7 +130,8 @@ mkdir -p "$6/$2" && echo '{}' > "$6/$2/eval.json"
 
 ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sac-bf16", "ib70-sr-anchor-none", "inventory-paper",
              "inventory-log-std-tanh", "inventory-init-orthogonal", "inventory-alpha-grad-alpha",
-             "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published", "inventory-paper-seed-1"]
+             "inventory-int-steps-2-5", "inventory-sr-anchor-none", "inventory-published", "inventory-paper-seed-1",
+             "inventory-wide-g-h"]
 
 
 PAPER = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k", "ib70-aac-100k",
