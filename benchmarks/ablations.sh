@@ -68,7 +68,7 @@ ablate inventory-published $INV $PUBLISHED
 ablate inventory-paper-seed-1 ${INV/--seed 0/--seed 1}
 # Session 17: the 500k-step inventory run held gamma and h at the paper range's edge (gamma 0.632 and
 # h 1.75 for most members: benchmarks/search_edges.py). Widened, the population may go further:
-# gamma down to 0.22 and target entropy down to -2.5|A|. Added after that run finished, so the next
-# paper_runs.sh invocation trains it (~30 min) before it resumes ib70-aac-300k.
+# gamma down to 0.22 and target entropy down to -2.5|A|. Added after that run finished; trained in
+# session 17 (04:24-04:38 UTC) with ib70-aac-300k stopped for it (a checkpoint) and resumed after.
 ablate inventory-wide-g-h $INV --set search_space.g.max=-0.25 --set search_space.h.max=2.5
 exit $bad
