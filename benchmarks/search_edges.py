@@ -61,7 +61,7 @@ def main():
         print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}; median gamma "
               f"{gamma_of(e['g']['median']):.3f}")
         best_gamma = [(m["epoch"], gamma_of(m["hparams"][m["best_member"]]["g"])) for m in metrics]
-        print(f"  best member's gamma by epoch: " + ", ".join(f"{ep}: {g:.3f}" for ep, g in best_gamma))
+        print("  best member's gamma by epoch: " + ", ".join(f"{ep}: {g:.3f}" for ep, g in best_gamma))
         rows.append({"run": name, "epoch": epoch, "members": len(pop), "edges": e, "best_gamma": best_gamma})
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in rows))

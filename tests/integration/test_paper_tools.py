@@ -520,17 +520,18 @@ def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path
     run = tmp_path / "results" / "x-aac-1k"
     run.mkdir(parents=True)
     (run / "config.yaml").write_text("k_max: 3\nsearch_space: {g: {max: -2.0}}\n")
-    hp = [{"a": 1, "c": 40, "k": 3, "g": -2.0, "h": 1.75}, {"a": 2, "c": 5, "k": 3, "g": -2.0, "h": 0.25}]
+    hp = [{"a": 1, "c": 40, "k": 3, "g": -2.0, "h": 1.75}, {"a": 2, "c": 5, "k": 3, "g": -3.0, "h": 0.25}]
     (run / "metrics.jsonl").write_text("".join(json.dumps({"epoch": ep, "best_member": b, "hparams": hp}) + "\n"
                                                for ep, b in ((1, 1), (2, 0))))
     r = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--runs", str(tmp_path / "gone"),
                         "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "x-aac-1k, epoch 2, 2 members:" in r.stdout
-    assert "k [1, 3]: 0 at min, 2 at max" in r.stdout and "g [-6.5, -2]: 0 at min, 2 at max" in r.stdout
+    assert "k [1, 3]: 0 at min, 2 at max" in r.stdout and "g [-6.5, -2]: 0 at min, 1 at max" in r.stdout
     assert "c [1, 40]: 0 at min, 1 at max" in r.stdout and "h [0.25, 1.75]: 1 at min, 1 at max" in r.stdout
-    assert f"median gamma {1 - math.exp(-2.0):.3f}" in r.stdout
-    assert f"1: {1 - math.exp(-2.0):.3f}, 2: {1 - math.exp(-2.0):.3f}" in r.stdout
+    assert f"median gamma {1 - math.exp(-2.5):.3f}" in r.stdout
+    # each epoch's own best member: member 1 (g -3) in epoch 1, member 0 (g -2) in epoch 2
+    assert f"1: {1 - math.exp(-3.0):.3f}, 2: {1 - math.exp(-2.0):.3f}" in r.stdout
     bad = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--epoch", "9", "--runs",
                           str(tmp_path / "gone"), "--results", str(tmp_path / "results")],
                          capture_output=True, text=True, timeout=60)
