@@ -13,24 +13,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 from pathlib import Path
 
 from aactool.checkpoint import read_metrics
-from aactool.config import RunConfig, gamma_of, load_yaml
+from aactool.config import gamma_of, load_yaml, search_space_of
+from aactool.evolution import edge_notes, range_edges
 from paper_results import locate
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def edges(population: list[dict], space: dict) -> dict[str, dict]:
-    """Per hyperparameter: members at the range's min, at its max, and the median value."""
-    out = {}
-    for key, rng in space.items():
-        vals = [m[key] for m in population]
-        out[key] = {"min": rng.min, "max": rng.max, "at_min": sum(abs(v - rng.min) < 1e-9 for v in vals),
-                    "at_max": sum(abs(v - rng.max) < 1e-9 for v in vals), "median": statistics.median(vals)}
-    return out
 
 
 def main():
@@ -46,7 +36,8 @@ def main():
         run = locate(name, Path(args.runs), Path(args.results))
         if run is None:
             raise SystemExit(f"{name}: no metrics.jsonl under {args.runs} or {args.results}: name a paper run")
-        space = RunConfig(**load_yaml(run / "config.yaml")).space()
+        cfg = load_yaml(run / "config.yaml")
+        space = search_space_of(int(cfg.get("k_max") or 1), cfg.get("search_space"))
         metrics = [m for m in read_metrics(run) if m.get("hparams")]
         if not metrics:
             raise SystemExit(f"{name}: its metrics.jsonl has no population hyperparameters (an AAC run has them)")
@@ -55,12 +46,14 @@ def main():
         if epoch not in by_epoch:
             raise SystemExit(f"--epoch {epoch}: {name} has epochs {metrics[0]['epoch']}-{metrics[-1]['epoch']}")
         pop = by_epoch[epoch]["hparams"]
-        e = edges(pop, space)
+        e = range_edges(pop, space, cfg.get("fixed_hparams"))
         cells = ", ".join(f"{k} [{r['min']:g}, {r['max']:g}]: {r['at_min']} at min, {r['at_max']} at max, "
                           f"median {r['median']:g}" for k, r in e.items())
         print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}; median gamma "
               f"{gamma_of(e['g']['median']):.3f}")
         best_gamma = [(m["epoch"], gamma_of(m["hparams"][m["best_member"]]["g"])) for m in metrics]
+        for note in edge_notes(e, len(pop), int(cfg.get("k_max") or 1)):
+            print("  " + note)
         print("  best member's gamma by epoch: " + ", ".join(f"{ep}: {g:.3f}" for ep, g in best_gamma))
         rows.append({"run": name, "epoch": epoch, "members": len(pop), "edges": e, "best_gamma": best_gamma})
     if args.json:

@@ -54,6 +54,14 @@ def default_search_space(k_max: int) -> dict[str, HParamRange]:
     }
 
 
+def search_space_of(k_max: int, overrides: Mapping[str, Mapping[str, float]] | None = None) -> dict[str, HParamRange]:
+    """The paper's ranges for this k_max with a config's ``search_space`` overrides applied."""
+    base = default_search_space(k_max)
+    for key, over in (overrides or {}).items():
+        base[key] = HParamRange(**{**dataclasses.asdict(base[key]), **over})
+    return base
+
+
 # Choices: each a Literal, read by the validator (and by the learner's own check)
 Algo = Literal["aac", "sac", "k-sac", "sr-sac", "rand-sac"]
 SrAnchor = Literal["step", "none"]
@@ -202,12 +210,7 @@ class RunConfig(LearnerConfig):
     (`--shards S --ray ADDR`): shards, address, cpus_per_shard (1), gpus_per_shard (0)."""
 
     def space(self) -> dict[str, HParamRange]:
-        base = default_search_space(int(self.k_max or 1))
-        for key, over in self.search_space.items():
-            cur = dataclasses.asdict(base[key])
-            cur.update(over)
-            base[key] = HParamRange(**cur)
-        return base
+        return search_space_of(int(self.k_max or 1), self.search_space)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -5,11 +5,11 @@ All functions are pure given a seeded ``numpy.random.Generator`` (DESIGN.md sect
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
-from .config import INTEGER_HPARAMS, HParamRange
+from .config import INTEGER_HPARAMS, HParamRange, gamma_of
 
 
 def sample_hparams(space: Mapping[str, HParamRange], rng: np.random.Generator,
@@ -84,3 +84,56 @@ def inherit(state, pairs: list[tuple[int, int]], space: Mapping[str, HParamRange
         state.hparams[d] = perturb_hparams(state.hparams[s], space, rng, fixed)
         state.lineage[d] = state.lineage[s]
         state.diverged[d] = False
+
+
+def range_edges(population: Sequence[Mapping[str, float]], space: Mapping[str, HParamRange],
+                fixed: Mapping[str, float] | None = None) -> dict[str, dict[str, float]]:
+    """Per searched hyperparameter (``fixed`` ones left out): the values a member can take
+    (an integer's range rounded inwards, as sampling and perturbation do), how many members sit
+    at its min and at its max, and the median value."""
+    out = {}
+    for key, r in space.items():
+        if fixed and key in fixed:
+            continue
+        lo, hi = (math.ceil(r.min), math.floor(r.max)) if key in INTEGER_HPARAMS else (r.min, r.max)
+        vals = [float(m[key]) for m in population]
+        out[key] = {"min": lo, "max": hi, "at_min": sum(abs(v - lo) < 1e-9 for v in vals),
+                    "at_max": sum(abs(v - hi) < 1e-9 for v in vals), "median": float(np.median(vals))}
+    return out
+
+
+# What each range end means, and a wider value to suggest for it (g stays < 0; an integer's
+# min goes down to 1, its floor)
+_ENDS = {("a", "min"): ("the fewest actor updates per step", lambda v: 1),
+         ("a", "max"): ("the most actor updates per step", lambda v: 2 * v),
+         ("c", "min"): ("the fewest critic updates per step", lambda v: 1),
+         ("c", "max"): ("the most critic updates per step", lambda v: 2 * v),
+         ("k", "min"): ("the shortest action persistence", lambda v: 1),
+         ("k", "max"): ("the longest action persistence", lambda v: 2 * v),
+         ("g", "min"): ("the highest discount", lambda v: v - 1.5),
+         ("g", "max"): ("the lowest discount", lambda v: v / 4),
+         ("h", "min"): ("the highest target entropy", lambda v: v / 2 if v > 0 else v - 0.25),
+         ("h", "max"): ("the lowest target entropy", lambda v: v + 0.75)}
+
+
+def edge_notes(edges: Mapping[str, Mapping[str, float]], members: int, k_max: int, share: float = 0.5) -> list[str]:
+    """One line per range end that holds at least ``share`` of the members (two or more) and
+    could be widened: the population may want a value the range does not allow. An integer's
+    min of 1 is a floor, not a choice, so it gets no line."""
+    notes = []
+    for key, e in edges.items():
+        for end in ("min", "max"):
+            n, value = e[f"at_{end}"], e[end]
+            floor = key in INTEGER_HPARAMS and end == "min" and value <= 1
+            if e["min"] == e["max"] or floor or n < max(2, share * members):
+                continue
+            means, wider = _ENDS[key, end]
+            if key == "k" and end == "max":  # k's range ends at k_max at most, a size of the run
+                fix = (f"--set k_max={wider(int(value))} (and search_space.k.max, if the config sets it)"
+                       if value >= k_max else f"--set search_space.k.max={k_max}")
+            else:
+                fix = f"--set search_space.{key}.{end}={wider(value):g}"
+            shown = f"{value:g}" + (f" (gamma {gamma_of(value):.3f})" if key == "g" else "")
+            notes.append(f"{n} of {members} members sit at {key} = {shown}, {means} the search range allows: the "
+                         f"population may want beyond it; a next run can widen it with {fix}")
+    return notes

@@ -1,6 +1,6 @@
 """``aac report RUN``: one self-contained HTML file (no server, no scripts, images inlined) with
-the run's config and wall time, fitness curves, the population's hyperparameters, the lineage,
-the sweep over k and the ensemble's evaluation."""
+the run's config and wall time, the members at the ends of their search ranges, fitness curves,
+the population's hyperparameters, the lineage, the sweep over k and the ensemble's evaluation."""
 from __future__ import annotations
 
 import base64
@@ -125,7 +125,7 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
         tmp = Path(tmp_name)
         pop = ckpt.load_population(run)
         metrics = ckpt.read_metrics(pop.path)
-        parts = [_config_section(pop, metrics), *(_curve_sections(pop, metrics, tmp) if metrics else [
+        parts = [_config_section(pop, metrics), *_range_section(pop), *(_curve_sections(pop, metrics, tmp) if metrics else [
             "<h2>Fitness</h2><p>No epoch has ended yet, so there are no curves; the members below are the "
             "checkpoint's, not yet evaluated.</p>"])]
         if evaluate:
@@ -145,6 +145,25 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     path = Path(out) if out is not None else pop.path / "report.html"
     ckpt.atomic_write_text(path, doc)
     return path
+
+
+def _range_section(pop) -> list[str]:
+    """How many of the population's members sit at each end of each searched range (an evolved
+    population of two or more only), with a note where an end holds half of them or more."""
+    from .config import search_space_of
+    from .evolution import edge_notes, range_edges
+    cfg = ckpt.read_config(pop.path)
+    if not cfg.get("evolve", True) or pop.size < 2 or not pop.hparams:
+        return []
+    edges = range_edges(pop.hparams, search_space_of(pop.k_max, cfg.get("search_space")), cfg.get("fixed_hparams"))
+    if not edges:
+        return []
+    rows = [[key, e["min"], e["max"], e["at_min"], e["at_max"], e["median"]] for key, e in edges.items()]
+    notes = "".join(f"<p class='note'>{html.escape(n)}</p>" for n in edge_notes(edges, pop.size, pop.k_max))
+    return [f"<h2>Search ranges</h2><p>The {pop.size} members of epoch {pop.epoch}'s population against the ranges "
+            "their hyperparameters are searched in (a, c: actor and critic updates per step; k: action persistence; "
+            "g: gamma = 1 - exp(g); h: target entropy = h·(−|A|)).</p>"
+            + _table(["hparam", "min", "max", "members at min", "members at max", "median"], rows) + notes]
 
 
 def _policy_map_section(pop, seed: int, tmp: Path) -> list[str]:

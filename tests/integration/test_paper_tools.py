@@ -508,12 +508,11 @@ def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
 
 
 def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path):
-    sys.path.insert(0, str(BENCH))
-    from search_edges import edges
     from aactool.config import HParamRange
+    from aactool.evolution import range_edges
     space = {"g": HParamRange(-6.5, -1.0, 0.5), "k": HParamRange(1, 5, 2)}
     pop = [{"g": -1.0, "k": 1}, {"g": -1.0, "k": 5}, {"g": -3.0, "k": 5}, {"g": -6.5, "k": 2}]
-    e = edges(pop, space)
+    e = range_edges(pop, space)
     assert (e["g"]["at_min"], e["g"]["at_max"], e["g"]["median"]) == (1, 2, -2.0)
     assert (e["k"]["at_min"], e["k"]["at_max"], e["k"]["median"]) == (1, 2, 3.5)
     # the command reads the range from the run's config: k_max 3 and a g override move both edges
@@ -530,6 +529,9 @@ def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path
     assert "k [1, 3]: 0 at min, 2 at max" in r.stdout and "g [-6.5, -2]: 0 at min, 1 at max" in r.stdout
     assert "c [1, 40]: 0 at min, 1 at max" in r.stdout and "h [0.25, 1.75]: 1 at min, 1 at max" in r.stdout
     assert f"median gamma {1 - math.exp(-2.5):.3f}" in r.stdout
+    # both members at k's max (k_max 3): a note with the fix; one of two at c's max is no note
+    assert "2 of 2 members sit at k = 3, the longest action persistence" in r.stdout and "--set k_max=6" in r.stdout
+    assert "members sit at c =" not in r.stdout
     # each epoch's own best member: member 1 (g -3) in epoch 1, member 0 (g -2) in epoch 2
     assert f"1: {1 - math.exp(-3.0):.3f}, 2: {1 - math.exp(-2.0):.3f}" in r.stdout
     bad = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--epoch", "9", "--runs",

@@ -31,12 +31,27 @@ def report(tmp_path_factory) -> Path:
 
 def test_report_is_self_contained_with_every_section(report):
     text = report.read_text()
-    for section in ("Run", "Config", "Fitness", "Hyperparameters", "Lineage", "Return vs k", "Evaluation"):
+    for section in ("Run", "Config", "Search ranges", "Fitness", "Hyperparameters", "Lineage", "Return vs k",
+                    "Evaluation"):
         assert f"<h2>{section}</h2>" in text
     imgs = re.findall(r'<img [^>]*src="([^"]+)"', text)
     assert len(imgs) == 5 and all(src.startswith("data:image/png;base64,") for src in imgs)
     assert "<script" not in text and "http://" not in text and "https://" not in text  # no server, no network
     assert "ensemble of 4" in text and "k=3" in text  # the evaluation and the sweep's table
+
+
+def test_report_counts_the_members_at_each_end_of_the_runs_own_ranges(report):
+    from aactool.checkpoint import load_population
+    hp = load_population(report.parent).hparams
+    text = report.read_text()
+    # TINY's c range is [1, 2]: the table's c row counts the final members at each end
+    at_1, at_2 = sum(h["c"] == 1 for h in hp), sum(h["c"] == 2 for h in hp)
+    assert re.search(rf"<td class=\"l\">c</td><td class=\"\">1</td><td class=\"\">2</td><td class=\"\">{at_1}</td>"
+                     rf"<td class=\"\">{at_2}</td>", text)
+    # half of the 4 members or more at c's max: a note with the fix (c = 1 is a floor: never one)
+    assert (f"{at_2} of 4 members sit at c = 2, the most critic updates" in text) == (at_2 >= 2)
+    assert ("--set search_space.c.max=4" in text) == (at_2 >= 2)
+    assert "members sit at c = 1" not in text
 
 
 def test_report_without_evaluation_runs_no_episodes(report, tmp_path):

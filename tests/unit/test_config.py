@@ -185,3 +185,35 @@ def test_a_time_budget_that_is_no_duration_is_named(text):
     from aactool.schedules import parse_duration
     with pytest.raises(ConfigError, match="not a duration.*1h30m"):
         parse_duration(text)
+
+
+def test_range_edges_count_members_at_each_reachable_end_and_notes_say_how_to_widen():
+    from aactool.config import search_space_of
+    from aactool.evolution import edge_notes, range_edges
+    space = search_space_of(5, {"a": {"min": 1.5, "max": 9.7}})
+    pop = ([{"a": 2, "c": 1, "k": 5, "g": -1.0, "h": 1.0}] * 12 + [{"a": 9, "c": 40, "k": 3, "g": -6.5, "h": 0.25}] * 8)
+    e = range_edges(pop, space, fixed={"h": 1.0})
+    assert "h" not in e  # a fixed hparam is not searched
+    assert (e["a"]["min"], e["a"]["max"], e["a"]["at_min"], e["a"]["at_max"]) == (2, 9, 12, 8)  # rounded inwards
+    assert (e["g"]["at_min"], e["g"]["at_max"], e["g"]["median"]) == (8, 12, -1.0)
+    notes = edge_notes(e, 20, k_max=5)
+    # half or more at an end that could widen: g's max, k's max and a's min (2 here; 1 is the floor)
+    assert len(notes) == 3, notes
+    a_note, g_note, k_note = sorted(notes, key=lambda n: n.split(" = ")[0][-1])
+    assert a_note.startswith("12 of 20 members sit at a = 2, the fewest actor updates per step")
+    assert a_note.endswith("--set search_space.a.min=1")
+    assert g_note.startswith("12 of 20 members sit at g = -1 (gamma 0.632), the lowest discount")
+    assert k_note.startswith("12 of 20 members sit at k = 5, the longest action persistence")
+    assert "--set k_max=10" in k_note
+    # 8 of 20 (below half) at g's min and c's max: no note
+    assert not any(" g = -6.5" in n or " c = " in n for n in notes)
+    # each suggested fix is a valid config that lets the population go past the old end
+    fix = g_note.split("--set ")[1].split()[0]
+    key, value = fix.split("=")
+    cfg = resolve({"search_space": {"g": {"max": float(value)}}})
+    assert key == "search_space.g.max" and -1.0 < cfg.space()["g"].max < 0
+    # a k range set below k_max widens up to k_max, not by raising it; k = 1 is a floor
+    e = range_edges([{"k": 3}] * 4 + [{"k": 1}] * 4, {"k": search_space_of(8, {"k": {"max": 3}})["k"]})
+    assert edge_notes(e, 8, k_max=8) == [
+        "4 of 8 members sit at k = 3, the longest action persistence the search range allows: the population may "
+        "want beyond it; a next run can widen it with --set search_space.k.max=8"]
