@@ -90,9 +90,11 @@ main() {  # in a function, so that bash has read the whole script before it runs
         "ib100-aac-100k $IB=100"
         "ablations"  # issue 24's "if AAC falls short" (ablations.sh): AAC IB 70 scored below our SAC
         "inventory-aac-500k --domain inventory --steps 500000"
-        # not a paper row: the budget check of the ablations' README. AAC IB 70 at 100k steps (5 epochs
+        # not paper rows: the budget check of the ablations' README. AAC IB 70 at 100k steps (5 epochs
         # per member, the paper's settings imply ~50) scored below our SAC, and no published choice
-        # tried explains it; three times the budget says whether AAC is only slower to get there
+        # tried explains it; three times the budget says whether AAC is only slower to get there, and
+        # SAC given the same three times (~1.2 h, so first) is what it must then pass
+        "ib70-sac-300k --domain industrial-benchmark --steps 300000 --env-kwargs setpoint=70 --algo sac"
         "ib70-aac-300k --domain industrial-benchmark --steps 300000 --env-kwargs setpoint=70"
     )
     claims=$RUNS/.claims-$$

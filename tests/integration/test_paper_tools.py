@@ -135,7 +135,7 @@ ABLATIONS = ["ib70-reward-scale-0.01", "ib70-reward-scale-1", "ib70-sac-bf16", "
 
 
 PAPER = ["newsvendor-aac-500k", "inventory-aac-500k", "newsvendor-sac-500k", "inventory-sac-500k", "ib70-aac-100k",
-         "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k", "ib70-aac-300k"]  # the queue's own runs
+         "ib100-aac-100k", "ib70-sac-100k", "ib100-sac-100k", "ib70-sac-300k", "ib70-aac-300k"]  # the queue's own
 
 
 def _trained(calls):
@@ -178,7 +178,9 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert "--threads 2" in ib and "--precision auto" in ib and "--threads" not in calls[0]  # one lane: 2 cores
     assert trained[1:] == ["ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k",
                            "ib70-aac-100k", "ib100-aac-100k", *ABLATIONS, "inventory-aac-500k",
-                           "ib70-aac-300k"]  # one at a time, shortest first; the budget check last
+                           "ib70-sac-300k", "ib70-aac-300k"]  # one at a time, shortest first; the budget check last
+    sac3 = next(c for c in calls if "/ib70-sac-300k " in c)  # the last --steps given wins: 300k, like AAC's
+    assert "--threads 2 --domain industrial-benchmark --steps 300000 --env-kwargs setpoint=70 --algo sac " in sac3
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
     again = _queue(tmp_path)  # all finished and packaged: nothing to do
