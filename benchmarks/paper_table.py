@@ -32,6 +32,16 @@ ROWS = {
 }
 SCALE = {name: scale for names, scale in ROWS.values() for name in names}  # each row's run -> its scale
 PARTIAL = {"ib70-sac-100k", "ib70-aac-100k", "ib100-sac-100k", "ib100-aac-100k"}
+# the queue's runs with no paper row: the budget check of the IB 70 ablations (benchmarks/paper_runs.sh)
+BUDGET_CHECK = {"ib70-sac-300k": 1e-3, "ib70-aac-300k": 1e-3}
+
+
+def scale_of(name: str) -> float:
+    """A run's table scale: its row's, else its domain's (Newsvendor ×1e-4, IB ×1e-3)."""
+    known = SCALE | BUDGET_CHECK
+    if name in known:
+        return known[name]
+    return 1e-4 if name.startswith("newsvendor") else 1e-3 if name.startswith("ib") else 1.0
 
 
 def _num(x: float, scale: float) -> str:
@@ -73,29 +83,28 @@ def cell(name: str, scale: float, results: Path, runs: Path, last: int = 5) -> s
     return f"running, {epochs_done(runs / name, rows)} epochs: best training fitness (10 episodes) after epochs {span}: {fits}"
 
 
+def pair_line(name: str, ref: str, results: Path) -> str:
+    """``name`` minus ``ref``, episode by episode on the fresh seeds both were evaluated on (best
+    member, then ensemble), with the standard error of that mean difference, in name's scale."""
+    evs = [json.loads(p.read_text()) if (p := results / n / "eval.json").exists() else None for n in (ref, name)]
+    if None in evs:
+        return f"{name} − {ref}: {' and '.join(n for n, e in zip((ref, name), evs) if e is None)} not packaged yet"
+    diffs = [paired(evs[1], evs[0], p) for p in POLICIES]
+    if None in diffs:
+        return (f"{name} − {ref}: no per-episode returns on shared seeds "
+                f"(python benchmarks/paper_results.py {ref} {name} --add-returns)")
+    sc = scale_of(name)
+    shown = ", ".join(f"{what} {m * sc:+.4g} ± {se * sc:.2g}" for what, (m, se) in zip(("best member", "ensemble"), diffs))
+    unit = "" if sc == 1 else f" (×1e{round(math.log10(sc))})"
+    return f"{name} − {ref}, paired over {evs[0]['best']['episodes']:,} fresh episodes{unit}: {shown}"
+
+
 def paired_lines(results: Path) -> list[str]:
-    """Each AAC run minus the SAC run of its domain and budget, episode by episode on the fresh
-    seeds both were evaluated on (best member, then ensemble), with the standard error of that mean
-    difference, in the table's scale."""
-    lines = []
-    for sac in (n for n in SCALE if "-sac-" in n):
-        aac = sac.replace("-sac-", "-aac-")
-        if aac not in SCALE:
-            continue
-        evs = [json.loads(p.read_text()) if (p := results / n / "eval.json").exists() else None for n in (sac, aac)]
-        if None in evs:
-            lines.append(f"{aac} − {sac}: {' and '.join(n for n, e in zip((sac, aac), evs) if e is None)} not packaged yet")
-            continue
-        diffs = [paired(evs[1], evs[0], p) for p in POLICIES]
-        if None in diffs:
-            lines.append(f"{aac} − {sac}: no per-episode returns on shared seeds "
-                         f"(python benchmarks/paper_results.py {sac} {aac} --add-returns)")
-            continue
-        sc = SCALE[aac]
-        shown = ", ".join(f"{what} {m * sc:+.4g} ± {se * sc:.2g}" for what, (m, se) in zip(("best member", "ensemble"), diffs))
-        unit = "" if sc == 1 else f" (×1e{round(math.log10(sc))})"
-        lines.append(f"{aac} − {sac}, paired over {evs[0]['best']['episodes']:,} fresh episodes{unit}: {shown}")
-    return lines
+    """Each AAC run (the table's and the budget check's) minus the SAC run of its domain and
+    budget: :func:`pair_line`."""
+    runs = SCALE | BUDGET_CHECK
+    return [pair_line(sac.replace("-sac-", "-aac-"), sac, results) for sac in runs
+            if "-sac-" in sac and sac.replace("-sac-", "-aac-") in runs]
 
 
 def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
@@ -126,9 +135,12 @@ def main():
     ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
     ap.add_argument("--write", action="store_true", help="rewrite the cells in --readme")
     ap.add_argument("--paired", action="store_true", help="print each SAC / AAC row's paired difference instead")
+    ap.add_argument("--pair", nargs=2, action="append", metavar=("RUN", "REF"), default=[],
+                    help="print RUN − REF, paired on their shared fresh seeds, for any two packaged runs (repeatable)")
     args = ap.parse_args()
-    if args.paired:
-        print("\n".join(paired_lines(Path(args.results))))
+    if args.paired or args.pair:
+        print("\n".join((paired_lines(Path(args.results)) if args.paired else [])
+                        + [pair_line(a, b, Path(args.results)) for a, b in args.pair]))
         return
     readme = Path(args.readme).read_text()
     new, changed = fill(readme, Path(args.results), Path(args.runs))

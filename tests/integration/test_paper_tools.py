@@ -480,6 +480,15 @@ def test_paper_table_pairs_each_aac_run_with_its_sac_run_on_the_shared_seeds(tmp
                                       "best member -2 ± 0.58, ensemble +0 ± 0")
     assert "--add-returns" in lines["inventory-aac-500k"]
     assert lines["newsvendor-aac-500k"].endswith("newsvendor-sac-500k and newsvendor-aac-500k not packaged yet")
+    assert lines["ib70-aac-300k"].endswith("ib70-sac-300k and ib70-aac-300k not packaged yet")  # the budget check
+    # any two packaged runs, in the first one's scale (an IB name: ×1e-3), from the command line too
+    put("ib70-sac-300k", [-189_000.0, -181_000.0, -184_000.0], [-189_000.0, -181_000.0, -184_000.0])
+    want = ("ib70-sac-300k − ib70-sac-100k, paired over 3 fresh episodes (×1e-3): best member +0.3333 ± 0.67, "
+            "ensemble +0.3333 ± 0.67")  # differences +1000, -1000, +1000: se sqrt(4/9)
+    assert paper_table.pair_line("ib70-sac-300k", "ib70-sac-100k", tmp_path) == want
+    r = subprocess.run([sys.executable, str(BENCH / "paper_table.py"), "--pair", "ib70-sac-300k", "ib70-sac-100k",
+                        "--results", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == want, r.stderr
 
 
 def test_ablation_table_shortens_a_long_runs_fitness_to_its_mean_and_last_epochs():
