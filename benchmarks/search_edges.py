@@ -46,7 +46,7 @@ def main():
         if epoch not in by_epoch:
             raise SystemExit(f"--epoch {epoch}: {name} has epochs {metrics[0]['epoch']}-{metrics[-1]['epoch']}")
         pop = by_epoch[epoch]["hparams"]
-        e = range_edges(pop, space, cfg.get("fixed_hparams"))
+        e = range_edges(pop, space, set(cfg.get("fixed_hparams") or {}))
         cells = ", ".join(f"{k} [{r['min']:g}, {r['max']:g}]: {r['at_min']} at min, {r['at_max']} at max, "
                           f"median {r['median']:g}" for k, r in e.items())
         print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}; median gamma "

@@ -5,7 +5,7 @@ All functions are pure given a seeded ``numpy.random.Generator`` (DESIGN.md sect
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from typing import Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -87,13 +87,13 @@ def inherit(state, pairs: list[tuple[int, int]], space: Mapping[str, HParamRange
 
 
 def range_edges(population: Sequence[Mapping[str, float]], space: Mapping[str, HParamRange],
-                fixed: Mapping[str, float] | None = None) -> dict[str, dict[str, float]]:
-    """Per searched hyperparameter (``fixed`` ones left out): the values a member can take
-    (an integer's range rounded inwards, as sampling and perturbation do), how many members sit
-    at its min and at its max, and the median value."""
+                skip: Collection[str] = ()) -> dict[str, dict[str, float]]:
+    """Per searched hyperparameter (those in ``skip``, fixed or scheduled, left out): the values a
+    member can take (an integer's range rounded inwards, as sampling and perturbation do), how
+    many members sit at its min and at its max, and the median value."""
     out = {}
     for key, r in space.items():
-        if fixed and key in fixed:
+        if key in skip:
             continue
         lo, hi = (math.ceil(r.min), math.floor(r.max)) if key in INTEGER_HPARAMS else (r.min, r.max)
         vals = [float(m[key]) for m in population]

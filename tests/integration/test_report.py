@@ -54,6 +54,22 @@ def test_report_counts_the_members_at_each_end_of_the_runs_own_ranges(report):
     assert "members sit at c = 1" not in text
 
 
+def test_report_leaves_out_the_search_ranges_nothing_evolves(tmp_path):
+    from types import SimpleNamespace
+    from aactool.report import _range_section
+    hp = [{"a": 10, "c": 40, "k": 3, "g": -1.0, "h": 1.75}] * 4
+    pop = SimpleNamespace(path=tmp_path, size=4, hparams=hp, k_max=3, epoch=2)
+    (tmp_path / "config.yaml").write_text("k_schedule: sampled\nfixed_hparams: {h: 1.75}\n")
+    text = "".join(_range_section(pop))
+    assert "<td class=\"l\">a</td>" in text and "<td class=\"l\">k</td>" not in text  # k is drawn, not evolved
+    assert "<td class=\"l\">h</td>" not in text and "members sit at h" not in text  # h is fixed
+    assert "4 of 4 members sit at a = 10" in text
+    (tmp_path / "config.yaml").write_text("evolve: false\n")  # sampled once and kept: no edge to widen
+    assert _range_section(pop) == []
+    (tmp_path / "config.yaml").write_text("algo: sac\n")
+    assert _range_section(SimpleNamespace(path=tmp_path, size=1, hparams=hp[:1], k_max=3, epoch=2)) == []
+
+
 def test_report_without_evaluation_runs_no_episodes(report, tmp_path):
     out = build_report(report.parent, out=tmp_path / "r.html", evaluate=False)
     text = out.read_text()

@@ -192,8 +192,8 @@ def test_range_edges_count_members_at_each_reachable_end_and_notes_say_how_to_wi
     from aactool.evolution import edge_notes, range_edges
     space = search_space_of(5, {"a": {"min": 1.5, "max": 9.7}})
     pop = ([{"a": 2, "c": 1, "k": 5, "g": -1.0, "h": 1.0}] * 12 + [{"a": 9, "c": 40, "k": 3, "g": -6.5, "h": 0.25}] * 8)
-    e = range_edges(pop, space, fixed={"h": 1.0})
-    assert "h" not in e  # a fixed hparam is not searched
+    e = range_edges(pop, space, skip={"h"})
+    assert "h" not in e  # a fixed (or scheduled) hparam is not searched
     assert (e["a"]["min"], e["a"]["max"], e["a"]["at_min"], e["a"]["at_max"]) == (2, 9, 12, 8)  # rounded inwards
     assert (e["g"]["at_min"], e["g"]["at_max"], e["g"]["median"]) == (8, 12, -1.0)
     notes = edge_notes(e, 20, k_max=5)
