@@ -1,0 +1,54 @@
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0001
+init_alpha: 0.1
+sr_anchor: step
+log_std_bound: clamp
+weight_init: linear
+alpha_grad: log-alpha
+target_tau: 0.005
+target_delay: 2
+member_chunk: null
+chunk_bytes: 4194304
+device: auto
+precision: bf16
+cuda_graphs: true
+domain: industrial-benchmark
+env_kwargs:
+  setpoint: 70
+algo: sac
+total_steps: 300000
+population: 1
+epoch_steps: 1000
+batch_size: 128
+eval_episodes: 10
+common_eval_seeds: true
+warmup_steps: 1000
+reward_scale: 0.01
+k_max: 15
+buffer_size: 2000000
+elite_fraction: 0.2
+search_space: {}
+fixed_hparams:
+  a: 1
+  c: 1
+  k: 1
+  g: -4.605170185988091
+  h: 1.0
+evolve: false
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+threads: 2
+seed: 0
+checkpoint_every: 1
+init_from: null
+time_budget: null
+checkpoint_seconds: 300.0
+runs_root: runs
+run_dir: runs/paper/ib70-sac-300k
+ray: {}
