@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
@@ -21,15 +22,17 @@ from paper_results import locate
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def spread(best: list[float | None], last: int) -> dict:
-    """The last ``last`` epochs' best fitness (an epoch where every member diverged is left out) and the
-    final epoch's rank among them: 1 is the highest, ``n`` the lowest."""
+def spread(best: list[float | None], last: int, at_least: list[float] = ()) -> dict:
+    """The last ``last`` epochs' best fitness (an epoch where every member diverged is left out): mean,
+    median, min, max, the final epoch's rank among them (1 is the highest, ``n`` the lowest) and, per
+    value of ``at_least``, how many of them reach it."""
     window = [f for f in best[-last:] if f is not None]
     if not window or best[-1] is None:
         raise ValueError("no finite fitness in the final epoch: nothing to rank")
     final = best[-1]
-    return {"epochs": len(best), "window": len(window), "mean": sum(window) / len(window), "min": min(window),
-            "max": max(window), "final": final, "final_rank": 1 + sum(f > final for f in window)}
+    return {"epochs": len(best), "window": len(window), "mean": sum(window) / len(window),
+            "median": statistics.median(window), "min": min(window), "max": max(window), "final": final,
+            "final_rank": 1 + sum(f > final for f in window), "at_least": [sum(f >= v for f in window) for v in at_least]}
 
 
 def main():
@@ -37,26 +40,31 @@ def main():
     ap.add_argument("names", nargs="+", help="paper run names, e.g. ib70-sac-100k")
     ap.add_argument("--last", type=int, default=25, help="epochs at the end of the curve to compare with (default 25)")
     ap.add_argument("--scale", type=float, default=1.0, help="print fitness times this (1e-3 for the IB table)")
+    ap.add_argument("--at-least", type=float, action="append", default=[], metavar="V",
+                    help="also count the window's epochs at or above V (in the printed scale; repeatable)")
     ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
     ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "paper"))
     ap.add_argument("--json", default=None, help="also write the rows here, one JSON object per line")
     args = ap.parse_args()
     if args.last < 1:
         raise SystemExit(f"--last {args.last}: give at least 1 epoch")
-    print(f"| run | epochs | last {args.last}: mean | min | max | final epoch | its rank |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    extra = "".join(f" ≥ {v:g} |" for v in args.at_least)
+    print(f"| run | epochs | last {args.last}: mean | median | min | max | final epoch | its rank |{extra}")
+    print("| --- " * (8 + len(args.at_least)) + "|")
     rows = []
     for name in args.names:
         run = locate(name, Path(args.runs), Path(args.results))
         if run is None:
             raise SystemExit(f"{name}: no metrics.jsonl under {args.runs} or {args.results}: name a paper run")
         try:
-            s = spread([metric(m, "fitness/best") for m in read_metrics(run)], args.last)
+            s = spread([metric(m, "fitness/best") for m in read_metrics(run)], args.last,
+                       [v / args.scale for v in args.at_least])
         except ValueError as e:  # a run whose last epoch diverged everywhere
             raise SystemExit(f"{name}: {e}") from None
-        v = {k: s[k] * args.scale for k in ("mean", "min", "max", "final")}
-        print(f"| {name} | {s['epochs']} | {v['mean']:.1f} | {v['min']:.1f} | {v['max']:.1f} | {v['final']:.1f} "
-              f"| {s['final_rank']} of {s['window']} |")
+        v = {k: s[k] * args.scale for k in ("mean", "median", "min", "max", "final")}
+        counts = "".join(f" {n} of {s['window']} |" for n in s["at_least"])
+        print(f"| {name} | {s['epochs']} | {v['mean']:.1f} | {v['median']:.1f} | {v['min']:.1f} | {v['max']:.1f} "
+              f"| {v['final']:.1f} | {s['final_rank']} of {s['window']} |{counts}")
         rows.append({"run": name, **s})
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in rows))

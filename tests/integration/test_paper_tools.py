@@ -504,7 +504,8 @@ def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
     from training_spread import spread
     s = spread([-9.0, -5.0, None, -1.0, -3.0], last=4)  # window: -5, -1, -3 (the all-diverged epoch left out)
     assert (s["window"], s["min"], s["max"], s["final"], s["final_rank"]) == (3, -5.0, -1.0, -3.0, 2)
-    assert s["mean"] == pytest.approx(-3.0)
+    assert s["mean"] == pytest.approx(-3.0) and s["median"] == -3.0
+    assert spread([-9.0, -5.0, None, -1.0, -3.0], last=4, at_least=[-3.0, 0.0])["at_least"] == [2, 0]  # -1 and -3
     with pytest.raises(ValueError):
         spread([-1.0, None], last=2)
     run = tmp_path / "results" / "x-sac-1k"
@@ -512,10 +513,11 @@ def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
     (run / "metrics.jsonl").write_text("".join(json.dumps({"epoch": i + 1, "fitness/best": f}) + "\n"
                                                for i, f in enumerate([-4.0, -2.0, -3.0])))
     r = subprocess.run([sys.executable, str(BENCH / "training_spread.py"), "x-sac-1k", "--last", "2", "--runs",
-                        str(tmp_path / "gone"), "--results", str(tmp_path / "results")], capture_output=True,
-                       text=True, timeout=60)
+                        str(tmp_path / "gone"), "--results", str(tmp_path / "results"), "--scale", "10",
+                        "--at-least", "-25"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
-    assert "| x-sac-1k | 3 | -2.5 | -3.0 | -2.0 | -3.0 | 2 of 2 |" in r.stdout
+    # epochs 2-3 (-2, -3) times 10; the threshold is in the printed scale: -2 reaches -2.5, -3 does not
+    assert "| x-sac-1k | 3 | -25.0 | -25.0 | -30.0 | -20.0 | -30.0 | 2 of 2 | 1 of 2 |" in r.stdout
 
 
 def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path):
