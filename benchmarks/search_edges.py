@@ -48,9 +48,9 @@ def main():
         pop = by_epoch[epoch]["hparams"]
         e = range_edges(pop, space, set(cfg.get("fixed_hparams") or {}))
         cells = ", ".join(f"{k} [{r['min']:g}, {r['max']:g}]: {r['at_min']} at min, {r['at_max']} at max, "
-                          f"median {r['median']:g}" for k, r in e.items())
-        print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}; median gamma "
-              f"{gamma_of(e['g']['median']):.3f}")
+                          f"median {r['median']:g}" for k, r in e.items()) or "none searched (all fixed)"
+        gamma = f"; median gamma {gamma_of(e['g']['median']):.3f}" if "g" in e else ""  # g fixed: SAC, k-SAC
+        print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}{gamma}")
         best_gamma = [(m["epoch"], gamma_of(m["hparams"][m["best_member"]]["g"])) for m in metrics]
         for note in edge_notes(e, len(pop), int(cfg.get("k_max") or 1)):
             print("  " + note)

@@ -88,7 +88,7 @@ def inherit(state, pairs: list[tuple[int, int]], space: Mapping[str, HParamRange
 
 def range_edges(population: Sequence[Mapping[str, float]], space: Mapping[str, HParamRange],
                 skip: Collection[str] = ()) -> dict[str, dict[str, float]]:
-    """Per searched hyperparameter (those in ``skip``, fixed or scheduled, left out): the values a
+    """Per searched hyperparameter (those in ``skip``, e.g. the fixed ones, left out): the values a
     member can take (an integer's range rounded inwards, as sampling and perturbation do), how
     many members sit at its min and at its max, and the median value."""
     out = {}
@@ -110,8 +110,8 @@ _ENDS = {("a", "min"): ("the fewest actor updates per step", lambda v: 1),
          ("c", "max"): ("the most critic updates per step", lambda v: 2 * v),
          ("k", "min"): ("the shortest action persistence", lambda v: 1),
          ("k", "max"): ("the longest action persistence", lambda v: 2 * v),
-         ("g", "min"): ("the highest discount", lambda v: v - 1.5),
-         ("g", "max"): ("the lowest discount", lambda v: v / 4),
+         ("g", "min"): ("the highest discount (longest horizon)", lambda v: v - 1.5),
+         ("g", "max"): ("the lowest discount (shortest horizon)", lambda v: v / 4),
          ("h", "min"): ("the highest target entropy", lambda v: v / 2 if v > 0 else v - 0.25),
          ("h", "max"): ("the lowest target entropy", lambda v: v + 0.75)}
 

@@ -155,8 +155,8 @@ def _range_section(pop) -> list[str]:
     cfg = ckpt.read_config(pop.path)
     if not cfg.get("evolve", True) or pop.size < 2 or not pop.hparams:
         return []
-    skip = set(cfg.get("fixed_hparams") or {}) | ({"k"} if cfg.get("k_schedule", "evolved") != "evolved" else set())
-    edges = range_edges(pop.hparams, search_space_of(pop.k_max, cfg.get("search_space")), skip)
+    # k-SAC's schedules that draw k need evolve: false (config.finalize), so past here k evolves
+    edges = range_edges(pop.hparams, search_space_of(pop.k_max, cfg.get("search_space")), set(cfg.get("fixed_hparams") or {}))
     if not edges:
         return []
     rows = [[key, e["min"], e["max"], e["at_min"], e["at_max"], e["median"]] for key, e in edges.items()]

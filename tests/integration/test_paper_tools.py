@@ -179,7 +179,7 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
     assert trained[1:] == ["ib70-sac-100k", "ib100-sac-100k", "newsvendor-sac-500k", "inventory-sac-500k",
                            "ib70-aac-100k", "ib100-aac-100k", *ABLATIONS, "inventory-aac-500k",
                            "ib70-sac-300k", "ib70-aac-300k"]  # one at a time, shortest first; the budget check last
-    sac3 = next(c for c in calls if "/ib70-sac-300k " in c)  # the last --steps given wins: 300k, like AAC's
+    sac3 = next(c for c in calls if "/ib70-sac-300k " in c)  # the same 300k steps as ib70-aac-300k
     assert "--threads 2 --domain industrial-benchmark --steps 300000 --env-kwargs setpoint=70 --algo sac " in sac3
     assert not list((tmp_path / "runs").glob(".claims-*"))
 
@@ -547,6 +547,13 @@ def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path
     assert "members sit at c =" not in r.stdout
     # each epoch's own best member: member 1 (g -3) in epoch 1, member 0 (g -2) in epoch 2
     assert f"1: {1 - math.exp(-3.0):.3f}, 2: {1 - math.exp(-2.0):.3f}" in r.stdout
+    sac = tmp_path / "results" / "x-sac-1k"  # every hparam fixed, g too: no row, and no crash on the gamma
+    sac.mkdir()
+    (sac / "config.yaml").write_text("k_max: 3\nfixed_hparams: {a: 1, c: 1, k: 1, g: -4.6, h: 1.0}\n")
+    (sac / "metrics.jsonl").write_text(json.dumps({"epoch": 1, "best_member": 0, "hparams": hp[:1]}) + "\n")
+    r = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-sac-1k", "--runs", str(tmp_path / "gone"),
+                        "--results", str(tmp_path / "results")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "x-sac-1k, epoch 1, 1 members: none searched (all fixed)\n" in r.stdout, r.stderr
     bad = subprocess.run([sys.executable, str(BENCH / "search_edges.py"), "x-aac-1k", "--epoch", "9", "--runs",
                           str(tmp_path / "gone"), "--results", str(tmp_path / "results")],
                          capture_output=True, text=True, timeout=60)

@@ -48,26 +48,25 @@ def test_report_counts_the_members_at_each_end_of_the_runs_own_ranges(report):
     at_1, at_2 = sum(h["c"] == 1 for h in hp), sum(h["c"] == 2 for h in hp)
     assert re.search(rf"<td class=\"l\">c</td><td class=\"\">1</td><td class=\"\">2</td><td class=\"\">{at_1}</td>"
                      rf"<td class=\"\">{at_2}</td>", text)
-    # half of the 4 members or more at c's max: a note with the fix (c = 1 is a floor: never one)
-    assert (f"{at_2} of 4 members sit at c = 2, the most critic updates" in text) == (at_2 >= 2)
-    assert ("--set search_space.c.max=4" in text) == (at_2 >= 2)
-    assert "members sit at c = 1" not in text
+    assert "members sit at c = 1" not in text  # c = 1 is a floor: never a note
 
 
-def test_report_leaves_out_the_search_ranges_nothing_evolves(tmp_path):
+def test_report_notes_a_range_end_that_holds_half_the_members_and_leaves_out_what_is_not_searched(tmp_path):
     from types import SimpleNamespace
     from aactool.report import _range_section
-    hp = [{"a": 10, "c": 40, "k": 3, "g": -1.0, "h": 1.75}] * 4
+    hp = [{"a": 10, "c": 40, "k": 3, "g": -1.0, "h": 1.75}] * 3 + [{"a": 4, "c": 1, "k": 1, "g": -3.0, "h": 1.75}]
     pop = SimpleNamespace(path=tmp_path, size=4, hparams=hp, k_max=3, epoch=2)
-    (tmp_path / "config.yaml").write_text("k_schedule: sampled\nfixed_hparams: {h: 1.75}\n")
+    (tmp_path / "config.yaml").write_text("fixed_hparams: {h: 1.75}\nsearch_space: {c: {max: 30}}\n")
     text = "".join(_range_section(pop))
-    assert "<td class=\"l\">a</td>" in text and "<td class=\"l\">k</td>" not in text  # k is drawn, not evolved
-    assert "<td class=\"l\">h</td>" not in text and "members sit at h" not in text  # h is fixed
-    assert "4 of 4 members sit at a = 10" in text
-    (tmp_path / "config.yaml").write_text("evolve: false\n")  # sampled once and kept: no edge to widen
+    assert "<td class=\"l\">h</td>" not in text and "members sit at h" not in text  # h is fixed: not searched
+    # 3 of 4 at a's max and at g's max: notes with the fix; c's range is the config's [1, 30], so c = 40 is at no end
+    assert "3 of 4 members sit at a = 10, the most actor updates per step" in text and "search_space.a.max=20" in text
+    assert "3 of 4 members sit at g = -1 (gamma 0.632)" in text and "search_space.g.max=-0.25" in text
+    assert "3 of 4 members sit at k = 3" in text and "--set k_max=6" in text
+    assert re.search(r'<td class="l">c</td><td class="">1</td><td class="">30</td><td class="">1</td><td class="">0</td>',
+                     text) and "members sit at c" not in text
+    (tmp_path / "config.yaml").write_text("evolve: false\n")  # sampled once and kept: no range to widen
     assert _range_section(pop) == []
-    (tmp_path / "config.yaml").write_text("algo: sac\n")
-    assert _range_section(SimpleNamespace(path=tmp_path, size=1, hparams=hp[:1], k_max=3, epoch=2)) == []
 
 
 def test_report_without_evaluation_runs_no_episodes(report, tmp_path):
