@@ -147,24 +147,33 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     return path
 
 
-def _range_section(pop) -> list[str]:
-    """How many of the population's members sit at each end of each searched range (an evolved
-    population of two or more only), with a note where an end holds half of them or more."""
+def range_edges_of_run(run_dir: Path, hparams: list[dict], k_max: int) -> tuple[dict, list[str]] | None:
+    """An evolved population's :func:`~aactool.evolution.range_edges` against the run's own ranges
+    (its config's k_max and ``search_space``, fixed hparams left out) and the notes on the ends that
+    hold half of it or more; None for a run that evolves nothing (SAC, k-SAC, ``evolve: false``)."""
     from .config import search_space_of
     from .evolution import edge_notes, range_edges
-    cfg = ckpt.read_config(pop.path)
-    if not cfg.get("evolve", True) or pop.size < 2 or not pop.hparams:
-        return []
+    cfg = ckpt.read_config(run_dir)
+    if not cfg.get("evolve", True) or len(hparams) < 2:
+        return None
     # k-SAC's schedules that draw k need evolve: false (config.finalize), so past here k evolves
-    edges = range_edges(pop.hparams, search_space_of(pop.k_max, cfg.get("search_space")), set(cfg.get("fixed_hparams") or {}))
-    if not edges:
+    edges = range_edges(hparams, search_space_of(k_max, cfg.get("search_space")), set(cfg.get("fixed_hparams") or {}))
+    return (edges, edge_notes(edges, len(hparams), k_max)) if edges else None
+
+
+def _range_section(pop) -> list[str]:
+    """How many of the population's members sit at each end of each searched range, with a note
+    where an end holds half of them or more."""
+    found = range_edges_of_run(pop.path, pop.hparams, pop.k_max)
+    if found is None:
         return []
+    edges, notes = found
     rows = [[key, e["min"], e["max"], e["at_min"], e["at_max"], e["median"]] for key, e in edges.items()]
-    notes = "".join(f"<p class='note'>{html.escape(n)}</p>" for n in edge_notes(edges, pop.size, pop.k_max))
     return [f"<h2>Search ranges</h2><p>The {pop.size} members of epoch {pop.epoch}'s population against the ranges "
             "their hyperparameters are searched in (a, c: actor and critic updates per step; k: action persistence; "
             "g: gamma = 1 - exp(g); h: target entropy = h·(−|A|)).</p>"
-            + _table(["hparam", "min", "max", "members at min", "members at max", "median"], rows) + notes]
+            + _table(["hparam", "min", "max", "members at min", "members at max", "median"], rows)
+            + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)]
 
 
 def _policy_map_section(pop, seed: int, tmp: Path) -> list[str]:

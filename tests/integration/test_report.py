@@ -99,3 +99,25 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     pixels = imread(shot)
     assert pixels.shape[:2] == (3000, 1100)
     assert pixels.std() > 0.05  # not a blank page: text, tables and plots
+
+
+def test_aac_train_ends_with_the_same_notes_on_the_final_population(tmp_path, monkeypatch):
+    import json
+    from types import SimpleNamespace
+    import aactool.plots
+    from aactool.cli.app import console
+    from aactool.cli.train import _print_done
+    hp = [{"a": 1, "c": 5, "k": 1, "g": -3.0, "h": 1.75}] * 3 + [{"a": 2, "c": 6, "k": 2, "g": -2.0, "h": 1.0}]
+    (tmp_path / "config.yaml").write_text("k_max: 4\n")
+    (tmp_path / "metrics.jsonl").write_text(json.dumps({"epoch": 3, "fitness/best": -1.5, "hparams": hp}) + "\n")
+    run = SimpleNamespace(path=tmp_path, metrics=lambda: aactool.checkpoint.read_metrics(tmp_path))
+    monkeypatch.setattr(aactool.plots, "run_plots", lambda path: [])
+    with console.capture() as cap:
+        _print_done(run)
+    out = cap.get()
+    assert "done" in out and "3 of 4 members sit at h = 1.75, the lowest target entropy" in out
+    assert "--set search_space.h.max=2.5" in out and out.count("search range:") == 1  # a = 1, k = 1: floors
+    (tmp_path / "config.yaml").write_text("k_max: 4\nevolve: false\n")
+    with console.capture() as cap:
+        _print_done(run)
+    assert "search range" not in cap.get()

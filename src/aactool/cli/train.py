@@ -231,6 +231,11 @@ def _print_done(run) -> None:
     best = ckpt.metric(m[-1], "fitness/best") if m else None
     console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
                   f"next: aac eval {run.path} --ensemble")
+    from ..report import range_edges_of_run
+    found = range_edges_of_run(run.path, m[-1]["hparams"], ckpt.read_config(run.path)["k_max"]) \
+        if m and m[-1].get("hparams") else None
+    for note in found[1] if found else []:  # where the population piles up at a range's end
+        console.print(f"[yellow]search range[/]: {escape(note)}", soft_wrap=True)
     try:  # the training plots, when matplotlib is there (it is optional)
         import matplotlib  # noqa: F401
     except ImportError:
