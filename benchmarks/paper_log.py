@@ -22,11 +22,9 @@ from pathlib import Path
 
 from aactool.checkpoint import metric, read_metrics
 from paper_results import locate
-from paper_table import BUDGET_CHECK, SCALE as ROW_SCALE, epochs_done, fit_text
+from paper_table import SCALE, epochs_done, fit_text
 
 ROOT = Path(__file__).resolve().parent.parent
-# the paper rows' runs, and the queue's budget check (benchmarks/paper_runs.sh), which has no paper row
-SCALE = ROW_SCALE | BUDGET_CHECK
 UNIT = {1e-4: " (×1e-4)", 1e-3: " (×1e-3)", 1.0: ""}
 HEADER = ("| run | steps | status | epochs done | best training fitness per epoch (10 common-seed episodes) "
           "| wall per epoch (s) | last epoch ended |")

@@ -29,18 +29,17 @@ ROWS = {
     ("InvManagement-v1", "SAC / AAC, 500k steps"): (["inventory-sac-500k", "inventory-aac-500k"], 1.0),
     ("Industrial Benchmark", "SAC / AAC, setpoint 70"): (["ib70-sac-100k", "ib70-aac-100k"], 1e-3),
     ("Industrial Benchmark", "SAC / AAC, setpoint 100"): (["ib100-sac-100k", "ib100-aac-100k"], 1e-3),
+    # no paper row: the budget check of the IB 70 ablations (benchmarks/paper_runs.sh queues it)
+    ("Industrial Benchmark", "budget check: SAC / AAC, setpoint 70"): (["ib70-sac-300k", "ib70-aac-300k"], 1e-3),
 }
 SCALE = {name: scale for names, scale in ROWS.values() for name in names}  # each row's run -> its scale
-PARTIAL = {"ib70-sac-100k", "ib70-aac-100k", "ib100-sac-100k", "ib100-aac-100k"}
-# the queue's runs with no paper row: the budget check of the IB 70 ablations (benchmarks/paper_runs.sh)
-BUDGET_CHECK = {"ib70-sac-300k": 1e-3, "ib70-aac-300k": 1e-3}
+PARTIAL = {"ib70-sac-100k", "ib70-aac-100k", "ib100-sac-100k", "ib100-aac-100k", "ib70-sac-300k", "ib70-aac-300k"}
 
 
 def scale_of(name: str) -> float:
     """A run's table scale: its row's, else its domain's (Newsvendor ×1e-4, IB ×1e-3)."""
-    known = SCALE | BUDGET_CHECK
-    if name in known:
-        return known[name]
+    if name in SCALE:
+        return SCALE[name]
     return 1e-4 if name.startswith("newsvendor") else 1e-3 if name.startswith("ib") else 1.0
 
 
@@ -100,11 +99,9 @@ def pair_line(name: str, ref: str, results: Path) -> str:
 
 
 def paired_lines(results: Path) -> list[str]:
-    """Each AAC run (the table's and the budget check's) minus the SAC run of its domain and
-    budget: :func:`pair_line`."""
-    runs = SCALE | BUDGET_CHECK
-    return [pair_line(sac.replace("-sac-", "-aac-"), sac, results) for sac in runs
-            if "-sac-" in sac and sac.replace("-sac-", "-aac-") in runs]
+    """Each AAC run of the table minus the SAC run of its domain and budget: :func:`pair_line`."""
+    return [pair_line(sac.replace("-sac-", "-aac-"), sac, results) for sac in SCALE
+            if "-sac-" in sac and sac.replace("-sac-", "-aac-") in SCALE]
 
 
 def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
@@ -119,7 +116,7 @@ def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
                 if domain.startswith(dom) and parts[1].startswith(row):
                     parts[3] = " / ".join(cell(n, scale, results, runs) for n in names)
                     if set(names) & PARTIAL:
-                        parts[3] += " (100k steps: a partial budget)"
+                        parts[3] += f" ({names[0].rsplit('-', 1)[1]} steps: a partial budget)"
                     line = " | ".join(parts)
                     changed.append(f"{dom} {row}: {parts[3]}")
         out.append(line)
