@@ -12,7 +12,7 @@ from typing import Any, Mapping
 from . import checkpoint as ckpt
 from .config import RunConfig
 from .errors import RunDirError
-from .runner import build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
+from .runner import anchor_layer, build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
 
 
 class Run:
@@ -111,7 +111,10 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
         # only what the caller changed: RunConfig's own defaults must not mask domain defaults/presets
         defaults = RunConfig().to_dict()
         config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
-    cfg, _ = build_config([dict(config)])
+    cfg, domain = build_config([dict(config)])
+    anchor = anchor_layer(cfg, domain)  # an anchored run's heuristic parameters, tuned if not given
+    if anchor:
+        cfg, _ = build_config([dict(config), anchor])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     ckpt.make_run_dir(run_dir)
     return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks)

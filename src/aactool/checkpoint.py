@@ -32,6 +32,7 @@ import torch
 import yaml
 
 from .config import gamma_of, target_entropy_of
+from .anchor import interface_of
 from .errors import AacError, RunDirError, UsageError
 from .population import MLPLayout, actor_layout
 
@@ -311,8 +312,10 @@ def save_final(t, epoch: int) -> None:
         "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
         "epoch": epoch, "steps": s.steps,
         **({"eval_k": list(s.eval_k)} if s.eval_k else {}),
+        **({"interface": interface_of(cfg)} if interface_of(cfg) else {}),
     }
     atomic_torch_save(Path(t.run_dir) / FINAL, final)
+
 
 
 def slug(name: str) -> str:
@@ -566,11 +569,18 @@ class TrainedPopulation:
     eval_k: list[int] | None = None  # the k each member's fitness was measured at, when the run saved it
     learned_k: bool = False  # the policy's last action coordinate chooses k (k_schedule: learned)
     source: str = FINAL  # the file the members were read from (CHECKPOINT: a run stopped before final.pt)
+    interface: dict[str, Any] | None = None  # the anchor / observation scaling (aactool.anchor), if any
     _domain: Any = field(default=None, repr=False)
 
     @property
     def size(self) -> int:
         return int(self.actor.shape[0])
+
+    @property
+    def raw_obs_dim(self) -> int:
+        """The env's own observation size: the networks' input less k and an anchor's proposal."""
+        anchored = bool(self.interface) and self.interface.get("anchor", "none") != "none"
+        return self.obs_dim - 1 - ((self.act_dim - int(self.learned_k)) if anchored else 0)
 
     actor_sizes: tuple[int, ...] | None = None  # layer sizes, as final.pt stores them
 
@@ -618,7 +628,8 @@ class TrainedPopulation:
 
     def make_env(self):
         from .envs import make_wrapped
-        return make_wrapped(self.domain(), self.env_kwargs, self.k_max, k=1, reward_scale=self.reward_scale)
+        return make_wrapped(self.domain(), self.env_kwargs, self.k_max, k=1, reward_scale=self.reward_scale,
+                            interface=self.interface)
 
 
 def load_population(run: str | Path | None = None, runs_root: str | Path = "runs") -> TrainedPopulation:
@@ -656,7 +667,7 @@ def load_population(run: str | Path | None = None, runs_root: str | Path = "runs
         epoch=int(st.get("epoch", 0)), steps=int(st.get("steps", 0)), status=str(info.get("status", "?")),
         eval_k=list(st["eval_k"]) if isinstance(st.get("eval_k"), (list, tuple))
         and len(st["eval_k"]) == actor.shape[0] else None, learned_k=bool(st.get("learned_k", False)),
-        actor_sizes=sizes, source=st.get("source", FINAL))
+        actor_sizes=sizes, source=st.get("source", FINAL), interface=st.get("interface"))
 
 
 def _population_of_checkpoint(path: Path) -> dict[str, Any]:
@@ -690,7 +701,8 @@ def _population_of_checkpoint(path: Path) -> dict[str, Any]:
             "reward_scale": float(cfg.get("reward_scale", 1.0)), "learned_k": cfg.get("k_schedule") == "learned",
             "actor_sizes": list(actor_layout(obs_dim, act_dim, hidden).sizes), "actor": st["learner"]["actor"],
             "hparams": state.get("hparams", []), "fitness": fitness, "epoch": epoch, "steps": steps,
-            "source": CHECKPOINT, **({"eval_k": eval_k} if eval_k else {})}
+            "source": CHECKPOINT, **({"eval_k": eval_k} if eval_k else {}),
+            **({"interface": interface_of(cfg)} if interface_of(cfg) else {})}
 
 
 def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) -> dict[str, Any]:

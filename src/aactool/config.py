@@ -71,6 +71,7 @@ AlphaGrad = Literal["log-alpha", "alpha"]
 Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
+ObsScaling = Literal["none", "bounds"]
 
 
 def choices_of(cls) -> dict[str, tuple[str, ...]]:
@@ -160,6 +161,23 @@ class RunConfig(LearnerConfig):
     """Reward multiplier for learning; reported returns stay in the env's units."""
     k_max: int | None = None
     """Largest action persistence searched."""
+    anchor: str = "none"
+    """none, or the name of one of the domain's heuristics (e.g. base-stock): every member's
+    action is then clip(heuristic(obs; anchor_params) + anchor_scale * u, the env's bounds), u in
+    [-1, 1] the squashed policy output, starting from u = 0, and the networks also see the
+    heuristic's proposed action (aactool.anchor)."""
+    anchor_params: dict[str, float] = field(default_factory=dict)
+    """The anchored heuristic's parameters (empty: tuned by CMA-ES when the run starts, as
+    `aac baseline` tunes them); `--anchor-params FILE` takes them from an `aac baseline` JSON."""
+    anchor_scale: float | None = None
+    """How far (env units) the learned correction may move the heuristic's action; null: the
+    heuristic's own residual_scale, else a tenth of each action dimension's range."""
+    anchor_source: dict[str, Any] = field(default_factory=dict)
+    """Where anchor_params came from (the tuning record, or the baseline file); written by
+    `aac train`, shown by `aac eval` and `aac report`."""
+    obs_scaling: ObsScaling = "none"
+    """What the networks see: none (raw observations), or bounds (each feature mapped from the
+    env's declared bounds to [-1, 1]; features without finite bounds stay raw)."""
     buffer_size: int = 2_000_000
     """Replay capacity (transitions); oldest overwritten."""
     elite_fraction: float = 0.2

@@ -59,6 +59,13 @@ class Heuristic:
     policy: Callable[[dict[str, float], Any], Any]
     bounds: dict[str, tuple[float, float]]
     description: str = ""
+    torch_policy: Callable[[dict[str, float], Any], Any] | None = None
+    """The same policy on a batch, in torch: ``torch_policy(params, obs [B, O] float64) -> [B, A]
+    float64``, written with traceable tensor ops only (no numpy, no Python branches on values),
+    so an anchored run's exported ONNX carries it. Needed for ``aac train --anchor NAME``."""
+    residual_scale: float | tuple[float, ...] | None = None
+    """Env units the learned correction may move this policy's action (per action dimension or
+    one for all); None: a tenth of each dimension's range."""
 
 
 @dataclass(frozen=True)

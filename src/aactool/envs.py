@@ -70,7 +70,7 @@ class PersistenceWrapper(gym.Wrapper):
     """Action persistence with a k-aware state and reward arrays (Appendix B)."""
 
     def __init__(self, env: gym.Env, k_max: int, k: int = 1, reward_scale: float = 1.0,
-                 rescale_actions: bool = True):
+                 rescale_actions: bool = True, interface=None):
         check_spaces(env)
         super().__init__(env)
         self.k_max = _check_k(k_max, "k_max")
@@ -80,9 +80,14 @@ class PersistenceWrapper(gym.Wrapper):
             raise ValueError(f"reward_scale must be finite and non-zero, got {reward_scale!r}")
         self.reward_scale = float(reward_scale)
         self.rescale_actions = rescale_actions
+        # an aactool.anchor.Interface: what the networks see and what their action does (a
+        # heuristic anchor, scaled observations); None: the raw observation, actions rescaled
+        self.interface = interface
+        self._raw: np.ndarray | None = None  # the raw observation the next action is decided at
         inner_obs = env.observation_space
-        low = np.concatenate([[1.0], np.asarray(inner_obs.low, np.float64)]).astype(np.float32)
-        high = np.concatenate([[np.inf], np.asarray(inner_obs.high, np.float64)]).astype(np.float32)
+        feat_low, feat_high = (inner_obs.low, inner_obs.high) if interface is None else interface.observed_bounds
+        low = np.concatenate([[1.0], np.asarray(feat_low, np.float64)]).astype(np.float32)
+        high = np.concatenate([[np.inf], np.asarray(feat_high, np.float64)]).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         act = env.action_space
         self._act_low = np.asarray(act.low, np.float64)
@@ -128,12 +133,21 @@ class PersistenceWrapper(gym.Wrapper):
 
     # -- gymnasium API -----------------------------------------------------------------
     def _augment(self, obs: np.ndarray) -> np.ndarray:
-        flat = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if self.interface is not None:
+            self._raw = np.asarray(obs, dtype=np.float64).reshape(-1)
+            flat = self.interface.observe(self._raw)
+        else:
+            flat = np.asarray(obs, dtype=np.float32).reshape(-1)
         return np.concatenate([np.array([self.observed_k], np.float32), flat])
 
     def env_action(self, action: np.ndarray) -> np.ndarray:
-        """Map a policy action in [-1, 1] to the env's own bounds."""
+        """Map a policy action in [-1, 1] to the env's own action (rescaled to its bounds, or
+        the anchored heuristic's action at the current state plus the bounded correction)."""
         a = np.asarray(action, dtype=np.float64).reshape(self._act_low.shape)
+        if self.interface is not None:
+            if self._raw is None:
+                raise RuntimeError("PersistenceWrapper: reset() before step()")
+            return self.interface.act(self._raw, a)
         if not self.rescale_actions:
             return a
         a = np.clip(a, -1.0, 1.0)
@@ -160,18 +174,24 @@ class PersistenceWrapper(gym.Wrapper):
             if terminated or truncated:
                 break
         info = dict(info)
+        info["env_action"] = env_action
         info["n_steps"] = n
         info["raw_return"] = raw_return
         return self._augment(obs), rewards, bool(terminated), bool(truncated), info
 
 
 def make_wrapped(domain, env_kwargs: dict | None, k_max: int, k: int = 1,
-                 reward_scale: float = 1.0) -> PersistenceWrapper:
-    """Build one member's env: the domain's env inside the persistence wrapper."""
+                 reward_scale: float = 1.0, interface: dict | None = None) -> PersistenceWrapper:
+    """Build one member's env: the domain's env inside the persistence wrapper. ``interface``:
+    an anchor / observation-scaling spec (:meth:`aactool.anchor.Interface.spec`), or None."""
     env = domain.make(**(env_kwargs or {}))
     try:
         check_spaces(env, f"domain {domain.name!r}")
-    except DomainError:
+        iface = None
+        if interface:
+            from .anchor import from_spec
+            iface = from_spec(domain, env, interface)
+    except Exception:
         env.close()
         raise
-    return PersistenceWrapper(env, k_max=k_max, k=k, reward_scale=reward_scale)
+    return PersistenceWrapper(env, k_max=k_max, k=k, reward_scale=reward_scale, interface=iface)

@@ -130,7 +130,7 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc
                 if record is not None:  # one decision: (group, episode, t, k, state, env action, reward, info)
-                    record(g, e, decisions - 1, env.k, obs[g, e].copy(), env.env_action(act), info["raw_return"], info)
+                    record(g, e, decisions - 1, env.k, obs[g, e].copy(), info["env_action"], info["raw_return"], info)
                 returns[g, e] += info["raw_return"]
                 obs[g, e] = o
                 if term or trunc:

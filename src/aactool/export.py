@@ -91,16 +91,24 @@ class EnsemblePolicy(nn.Module):
             raise ValueError("the persistence k must be >= 1")
         return kt.reshape(-1, 1).expand(batch, 1)
 
-    def _state(self, obs: torch.Tensor, k: Optional[Union[int, float, torch.Tensor]]) -> torch.Tensor:
-        x = obs.to(torch.float32)
+    def _raw(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs
         if x.dim() == 1:
             x = x.unsqueeze(0)
         if x.dim() != 2 or x.shape[1] != self.obs_dim:
             raise ValueError("obs must have shape [obs_dim] or [B, obs_dim] (the raw env observation, "
                              "without k); see the model card for obs_dim")
-        return torch.cat([self._k_column(k, x.shape[0]), x], dim=1)  # [B, obs_dim + 1]
+        return x
 
-    def _to_env(self, a: torch.Tensor) -> torch.Tensor:
+    def _features(self, raw: torch.Tensor) -> torch.Tensor:
+        """What the networks see of the raw observation (itself here; :class:`AnchoredPolicy`: more)."""
+        return raw.to(torch.float32)
+
+    def _state(self, obs: torch.Tensor, k: Optional[Union[int, float, torch.Tensor]]) -> torch.Tensor:
+        x = self._features(self._raw(obs))
+        return torch.cat([self._k_column(k, x.shape[0]), x], dim=1)  # [B, features + 1]
+
+    def _to_env(self, a: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
         a = a[:, :self.env_act_dim].to(torch.float64).clamp(-1.0, 1.0)
         return self.low + (a + 1.0) * 0.5 * (self.high - self.low)
 
@@ -127,8 +135,27 @@ class EnsemblePolicy(nn.Module):
     def forward(self, obs: torch.Tensor,
                 k: Optional[Union[int, float, torch.Tensor]] = None) -> torch.Tensor:
         """Action in env units (float64); ``k`` defaults to the k the policy was tuned for."""
-        a = self._to_env(self._mean_action(self._state(obs, k)))
+        a = self._to_env(self._mean_action(self._state(obs, k)), self._raw(obs))
         return a.squeeze(0) if obs.dim() == 1 else a
+
+
+class AnchoredPolicy(EnsemblePolicy):
+    """An anchored or observation-scaled run's ensemble (:mod:`aactool.anchor`): the raw
+    observation becomes the features the networks saw in training (the heuristic's proposal
+    appended, scaled by the declared bounds), and the mean correction ``u`` becomes
+    ``clip(heuristic(obs) + scale * u, low, high)``, all inside the one exported graph."""
+
+    def __init__(self, actor: torch.Tensor, layout: MLPLayout, act_dim: int, low, high,
+                 k_tuned: int, k_max: int, learned_k: bool, interface: nn.Module):
+        super().__init__(actor, layout, act_dim, low, high, k_tuned, k_max, learned_k)
+        self.interface = interface
+        self.obs_dim = int(interface.raw_dim)
+
+    def _features(self, raw: torch.Tensor) -> torch.Tensor:
+        return self.interface.features(raw)
+
+    def _to_env(self, a: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
+        return self.interface.act(raw, a[:, :self.env_act_dim])
 
 
 class ExplicitK(nn.Module):
@@ -141,8 +168,8 @@ class ExplicitK(nn.Module):
 
     def forward(self, obs: torch.Tensor, k: torch.Tensor):
         k_col = k.to(torch.float32).reshape(-1, 1)
-        a = self.policy._mean_action(torch.cat([k_col, obs.to(torch.float32)], dim=1))
-        action = self.policy._to_env(a)
+        a = self.policy._mean_action(torch.cat([k_col, self.policy._features(obs)], dim=1))
+        action = self.policy._to_env(a, obs)
         if self.policy.learned_k:
             return action, self.policy._next_k(a, k_col)
         return action
@@ -153,6 +180,9 @@ def _example(policy: EnsemblePolicy, batch: int = 2) -> tuple[torch.Tensor, torc
 
 
 def script(policy: EnsemblePolicy) -> torch.jit.ScriptModule:
+    if isinstance(policy, AnchoredPolicy):
+        raise UsageError("an anchored run's policy carries its heuristic as Python torch code, which TorchScript "
+                         "cannot compile", "export it with --format onnx (the default) or --format pt2")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # torch >= 2.9 deprecates TorchScript
         return torch.jit.script(policy)
@@ -238,6 +268,7 @@ def build_policy(pop: TrainedPopulation, sel):
     from . import __version__
     env = pop.make_env()
     try:
+        iface = env.interface
         low, high = env.action_low, env.action_high
         inner_obs = env.inner_observation_space
         obs_low = np.asarray(inner_obs.low, np.float64).reshape(-1)
@@ -246,8 +277,12 @@ def build_policy(pop: TrainedPopulation, sel):
         env.close()
     k_tuned = pop.own_k(sel.k_member)
     idx = torch.as_tensor(sel.members, dtype=torch.long)
-    policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
-                            learned_k=pop.learned_k)
+    if iface is None:
+        policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
+                                learned_k=pop.learned_k)
+    else:
+        policy = AnchoredPolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
+                                pop.learned_k, iface.module())
     policy.eval()
     bound = lambda xs: [finite_or_none(x) for x in xs]  # noqa: E731  (null = unbounded)
     card = {
@@ -257,7 +292,7 @@ def build_policy(pop: TrainedPopulation, sel):
         "source_run": str(pop.path), "epoch": pop.epoch, "steps": pop.steps,
         "policy": sel.kind, "label": sel.label, "members": sel.members, "ensemble_size": len(sel.members),
         "best_member": pop.best, "k_tuned": k_tuned, "k_max": pop.k_max,
-        "observation": {"dim": pop.obs_dim - 1, "low": bound(obs_low), "high": bound(obs_high),
+        "observation": {"dim": policy.obs_dim, "low": bound(obs_low), "high": bound(obs_high),
                         "note": "the raw env observation; the policy prepends k itself (network input [k, *obs])"},
         "persistence": {"argument": "k (int, float or tensor of one k per row; default k_tuned)",
                         "trained_range": [1, pop.k_max], "learned": pop.learned_k,
@@ -266,7 +301,11 @@ def build_policy(pop: TrainedPopulation, sel):
                                    "next decision's k"},
         "action": {"dim": pop.act_dim - int(pop.learned_k), "low": bound(low), "high": bound(high), "units": "env",
                    "dtype": "float64",
-                   "how": "mean over members of tanh(mu_i([k, *obs])) in [-1, 1], rescaled to [low, high]"},
+                   "how": "mean over members of tanh(mu_i([k, *obs])) in [-1, 1], rescaled to [low, high]"
+                   if iface is None or not iface.anchored else
+                   f"clip({iface.anchor}(obs; params) + scale * u, low, high), u the mean over members of "
+                   "tanh(mu_i([k, *features(obs)])) in [-1, 1]"},
+        **({"interface": iface.spec()} if iface is not None else {}),
         "fitness": {str(i): finite_or_none(pop.fitness[i]) for i in sel.members},
         "hparams": [pop.member_card(i) for i in sel.members],
     }

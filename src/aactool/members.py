@@ -25,7 +25,9 @@ from .streams import CounterDraws, MemberStreams, init_generators
 
 def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
     """One member's env, as training and fitness evaluation use it."""
-    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale)
+    from .anchor import interface_of
+    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale,
+                        interface=interface_of(cfg))
 
 
 def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:
@@ -88,6 +90,8 @@ class LocalMembers:
         self.obs_dim, self.act_dim = self.collector.obs_dim, self.collector.act_dim
         self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
                                          init_generators=init_generators(cfg.seed, range(lo, hi)))
+        if cfg.anchor != "none":  # every member starts at the heuristic: a zero correction
+            self.learner.zero_action_mean()
         if self.learner.device.type == "cpu":  # this machine's memory holds the buffer
             try:
                 ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)

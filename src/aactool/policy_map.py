@@ -18,7 +18,7 @@ from .errors import UsageError
 def feature_index(pop: TrainedPopulation, feature: str | int) -> tuple[int, str]:
     """A feature by the domain's name for it (``Domain.features``) or by its index in the raw observation."""
     names = dict(getattr(pop.domain(), "features", {}) or {})
-    dim = pop.obs_dim - 1
+    dim = pop.raw_obs_dim
     if isinstance(feature, str) and feature in names:
         return int(names[feature]), feature
     try:

@@ -320,6 +320,16 @@ class Population:
         self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
         self._critic_grad = torch.empty_like(self.critic)
 
+    def zero_action_mean(self) -> None:
+        """Zero the last layer's mean outputs of every actor: each member's deterministic action
+        is then tanh(0) = 0 (an anchored member's zero correction) while its log-std and the
+        gradient into the layer stay as initialized."""
+        w, b = self.actor_layout.layers(self.actor)[-1]
+        w[:, :, :self.act_dim] = 0.0
+        b[:, :, :self.act_dim] = 0.0
+        self._sync_working_copies()
+        self.state_version += 1
+
     def set_hparams(self, gamma, target_entropy) -> None:
         self.gamma.copy_(torch.as_tensor(gamma, dtype=torch.float32))
         self.target_entropy.copy_(torch.as_tensor(target_entropy, dtype=torch.float32))

@@ -30,7 +30,29 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
     domain = resolve(name)
     algo = merged.get("algo", "aac")
     cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain, int(merged.get("seed", 0))))
+    from .anchor import check_config
+    check_config(cfg, domain)
     return cfg, domain
+
+
+def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None = None) -> dict[str, Any]:
+    """The config layer that fixes an anchored run's heuristic parameters before it starts: from
+    ``params_file`` (an ``aac baseline --out`` JSON), else tuned now by ``aac baseline``'s CMA-ES
+    (on its own tuning seeds); empty where the run is not anchored or already has them."""
+    from .anchor import params_file as read_params, tuned_params
+    from .errors import ConfigError
+    if cfg.anchor == "none":
+        if params_file is not None:
+            raise ConfigError("--anchor-params needs --anchor NAME", "add --anchor base-stock (or the heuristic "
+                              "the file holds)")
+        return {}
+    if params_file is not None:
+        got = read_params(params_file, domain, cfg.anchor)
+    elif cfg.anchor_params:
+        return {}
+    else:
+        got = tuned_params(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
+    return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Path:

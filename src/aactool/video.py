@@ -62,7 +62,10 @@ def _render_env(pop: TrainedPopulation, put: Callable[[np.ndarray], None]):
         inner.close()
         raise DomainError(f"domain {pop.domain_name!r} does not render rgb_array frames",
                           "videos need an env with render_modes ['rgb_array']")
-    return PersistenceWrapper(_Frames(inner, put), k_max=pop.k_max, k=1, reward_scale=pop.reward_scale), \
+    from .anchor import from_spec
+    frames = _Frames(inner, put)
+    return PersistenceWrapper(frames, k_max=pop.k_max, k=1, reward_scale=pop.reward_scale,
+                              interface=from_spec(domain, frames, pop.interface)), \
         int((inner.metadata or {}).get("render_fps", 30))
 
 

@@ -40,6 +40,12 @@ def train(
     shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
     threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help=field_help("init_from")),
+    anchor: Optional[str] = typer.Option(None, "--anchor", help="none (the paper's AAC), or a heuristic of the domain "
+                                         "(e.g. base-stock) whose action every member learns a bounded correction of; "
+                                         "the run's anchor, anchor_params and anchor_scale fields."),
+    anchor_params: Optional[Path] = typer.Option(None, "--anchor-params", help="The anchored heuristic's parameters "
+                                                 "from an `aac baseline --out FILE` JSON (default: tuned by CMA-ES "
+                                                 "when the run starts)."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -59,7 +65,8 @@ def train(
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, steps, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, time_budget, threads, init_from)) or set_ or env_kwargs
+                                        k_schedule, run_dir, runs_root, time_budget, threads, init_from,
+                                        anchor, anchor_params)) or set_ or env_kwargs
                 or seeds != 1 or (ray is not None and shards is None)):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
                              "(but --shards S --ray ADDR, to re-shard it)", "drop the other flags, or start a new run")
@@ -81,11 +88,12 @@ def train(
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
         ("precision", precision), ("threads", threads), ("run_dir", str(run_dir) if run_dir else None),
         ("init_from", str(ckpt.resolve_run(init_from)) if init_from else None),
-        ("runs_root", str(runs_root) if runs_root else None),
+        ("runs_root", str(runs_root) if runs_root else None), ("anchor", anchor),
         ("env_kwargs", env_kwargs_of(env_kwargs) if env_kwargs else None),
         ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
-    _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers)
+    _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers,
+                       anchor_params)
 
 
 def _warn_if_busy(threads: int | None) -> None:
@@ -108,12 +116,21 @@ def _torch_threads() -> int:
     return torch.get_num_threads()
 
 
-def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers) -> None:
+def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers,
+                       anchor_params: Path | None = None) -> None:
     """A new run (or seed group, sequential or on Ray) from merged config layers."""
     cfg, dom = api.build_config(layers)
+    if cfg.anchor != "none" and not cfg.anchor_params and anchor_params is None:
+        console.print(f"tuning the {escape(cfg.anchor)} anchor by CMA-ES, as `aac baseline` does "
+                      "(--anchor-params FILE skips this)")
+    anchor = api.anchor_layer(cfg, dom, anchor_params)
+    if anchor:  # before the flags, so a seed group's runs (which replace the last layer) keep it
+        layers = [*layers[:-1], anchor, layers[-1]]
+        cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
+    from ..anchor import interface_of
     from ..envs import make_wrapped
-    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max)
+    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max, interface=interface_of(cfg))
     env.close()
     if cfg.init_from:  # a source whose members do not fit fails before a run directory exists
         learned = int(cfg.k_schedule == "learned")

@@ -39,6 +39,12 @@ def newsvendor_base_stock(params, obs):
     return np.array([max(0.0, mu + params["z"] * np.sqrt(mu))])
 
 
+def newsvendor_base_stock_torch(params, obs):
+    """:func:`newsvendor_base_stock` on a batch ``obs [B, 5 + L]`` (float64), in traceable torch."""
+    mu = obs[:, 4:5]
+    return (mu + params["z"] * mu.sqrt()).clamp(min=0.0)
+
+
 INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
 
 
@@ -52,6 +58,17 @@ def inventory_base_stock(params, obs):
     return np.array([max(0.0, params[f"S{i + 1}"] - position[i]) for i in range(S)])
 
 
+def inventory_base_stock_torch(params, obs):
+    """:func:`inventory_base_stock` on a batch ``obs [B, S + lt_max·S]`` (float64), in traceable torch."""
+    import torch
+    S = len(INVENTORY_LEAD_TIMES)
+    rows = obs[:, S:].reshape(obs.shape[0], -1, S)
+    n = rows.shape[1]
+    position = torch.stack([obs[:, i] + rows[:, n - L:, i].sum(dim=1) for i, L in enumerate(INVENTORY_LEAD_TIMES)], 1)
+    target = torch.tensor([params[f"S{i + 1}"] for i in range(S)], dtype=obs.dtype)
+    return (target - position).clamp(min=0.0)
+
+
 newsvendor = Domain(
     name="newsvendor",
     description="OR-Gym Newsvendor-v0: multi-period newsvendor with a 5-period lead time, "
@@ -59,7 +76,8 @@ newsvendor = Domain(
     make_env=NewsvendorEnv,
     defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
     heuristics={"base-stock": Heuristic(newsvendor_base_stock, {"z": (-4.0, 4.0)},
-                                        "order mu + z·sqrt(mu) each period (stock expires each period)")},
+                                        "order mu + z·sqrt(mu) each period (stock expires each period)",
+                                        torch_policy=newsvendor_base_stock_torch, residual_scale=50.0)},
     oracle=newsvendor_oracle,
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
@@ -71,7 +89,8 @@ inventory = Domain(
     make_env=InvManagementEnv,
     defaults=OR_DEFAULTS,
     heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
-                                        "per-echelon order-up-to S_i on the stage's inventory position")},
+                                        "per-echelon order-up-to S_i on the stage's inventory position",
+                                        torch_policy=inventory_base_stock_torch, residual_scale=20.0)},
     oracle=inventory_oracle,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )

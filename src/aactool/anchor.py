@@ -1,0 +1,268 @@
+"""Heuristic-anchored members: what the networks see and what their action does to the env.
+
+Without an anchor a member's action ``u`` in ``[-1, 1]`` is rescaled to the env's bounds. With
+``anchor: NAME`` (one of the domain's :class:`~aactool.domains.Heuristic` families, at
+``anchor_params``) it is a bounded correction of the heuristic's own action, taken at the state
+the decision is made in and held with it for the k periods of persistence:
+
+    action = clip(heuristic(obs; params) + scale * u, low, high)
+
+and the networks see the raw observation with the heuristic's proposed action appended. With
+``obs_scaling: bounds`` every feature with finite declared bounds is mapped to ``[-1, 1]`` (the
+proposal by the action bounds). :class:`Interface` does this in numpy for the envs;
+:class:`InterfaceModule` does the same in torch, so an exported policy takes the raw
+observation and returns the env action. An anchor needs the heuristic's ``torch_policy``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+from .domains import Domain, Heuristic
+from .errors import ConfigError
+
+DEFAULT_SCALE_FRACTION = 0.1
+"""Without a declared residual_scale, the correction reaches a tenth of each action dimension's range."""
+
+
+def _heuristic(domain: Domain, name: str) -> Heuristic:
+    if not domain.heuristics:
+        raise ConfigError(f"--anchor {name}: domain {domain.name!r} declares no heuristics",
+                          "use --anchor none, or declare Domain(heuristics={...}) in the plugin")
+    if name not in domain.heuristics:
+        raise ConfigError(f"--anchor {name!r}: domain {domain.name!r} has no such heuristic",
+                          f"choose one of: none, {', '.join(sorted(domain.heuristics))}")
+    h = domain.heuristics[name]
+    if h.torch_policy is None:
+        raise ConfigError(f"--anchor {name}: heuristic {name!r} of {domain.name!r} has no tensor form",
+                          "give its Heuristic a torch_policy (the same policy on a [B, O] float64 tensor) "
+                          "so the exported policy can carry it")
+    return h
+
+
+def check_params(domain: Domain, name: str, params: Mapping[str, Any], where: str = "anchor_params") -> dict[str, float]:
+    """The heuristic's parameters, every one named and inside its bounds; else one line with the fix."""
+    h = _heuristic(domain, name)
+    missing = [n for n in h.bounds if n not in params]
+    extra = [n for n in params if n not in h.bounds]
+    if missing or extra:
+        what = "; ".join(x for x in (f"missing {', '.join(missing)}" if missing else "",
+                                     f"unknown {', '.join(extra)}" if extra else "") if x)
+        raise ConfigError(f"{where} for {domain.name}'s {name} heuristic: {what}",
+                          f"give exactly {', '.join(h.bounds)} (as `aac baseline --domain {domain.name} "
+                          f"--heuristic {name} --out FILE` writes them)")
+    out = {}
+    for n, (lo, hi) in h.bounds.items():
+        v = params[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise ConfigError(f"{where}.{n} is {v!r}, not a finite number", f"give {n} a number in [{lo:g}, {hi:g}]")
+        if not lo <= float(v) <= hi:
+            raise ConfigError(f"{where}.{n} = {float(v):g} is outside the heuristic's bounds [{lo:g}, {hi:g}]",
+                              f"give {n} a value in [{lo:g}, {hi:g}]")
+        out[n] = float(v)
+    return out
+
+
+def check_config(cfg, domain: Domain) -> None:
+    """The run's anchor settings against its domain (before any run directory exists)."""
+    if cfg.anchor == "none":
+        if cfg.anchor_params or cfg.anchor_scale is not None:
+            raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
+                              "add --anchor NAME (e.g. --anchor base-stock), or drop them")
+        return
+    _heuristic(domain, cfg.anchor)
+    if cfg.anchor_params:
+        check_params(domain, cfg.anchor, cfg.anchor_params)
+    if cfg.anchor_scale is not None and not cfg.anchor_scale > 0:
+        raise ConfigError(f"config field 'anchor_scale' must be > 0, got {cfg.anchor_scale}",
+                          "give the correction's reach in env units, e.g. --set anchor_scale=50")
+
+
+def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
+    """``--anchor-params FILE``: an ``aac baseline --out`` JSON for this domain and heuristic."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"--anchor-params {path}: no such file",
+                          f"write one with `aac baseline --domain {domain.name} --heuristic {name} --out {path}`") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--anchor-params {path} is not a JSON file ({exc})",
+                          "pass the JSON that `aac baseline --out FILE` writes") from None
+    if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
+        raise ConfigError(f"--anchor-params {path} has no 'params' mapping",
+                          "pass the JSON that `aac baseline --out FILE` writes")
+    if data.get("domain") not in (None, domain.name):
+        raise ConfigError(f"--anchor-params {path} is for domain {data.get('domain')!r}, not {domain.name!r}",
+                          f"tune this domain's with `aac baseline --domain {domain.name} --heuristic {name} --out FILE`")
+    if data.get("heuristic") not in (None, name):
+        raise ConfigError(f"--anchor-params {path} holds heuristic {data.get('heuristic')!r}, not {name!r}",
+                          f"pass --anchor {data.get('heuristic')}, or a file for {name}")
+    params = check_params(domain, name, data["params"], where=f"--anchor-params {path}: params")
+    return {"params": params, "source": {"how": "file", "file": str(path.resolve()),
+                                         **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
+
+
+def tuned_params(domain: Domain, name: str, env_kwargs: Mapping[str, Any], seed: int = 0,
+                 trials: int = 200, tune_episodes: int = 30) -> dict[str, Any]:
+    """``aac baseline``'s CMA-ES tuning, run when an anchored run starts without parameters."""
+    from .baseline import tune
+    rec = tune(domain, name, env_kwargs, trials=trials, tune_episodes=tune_episodes, seed=seed)
+    return {"params": dict(rec["params"]),
+            "source": {"how": "tuned", **{k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes",
+                                                               "tune_seeds", "seconds")}}}
+
+
+@dataclass(frozen=True)
+class Interface:
+    """The numpy side: ``observe(raw) -> what the networks see`` and ``act(raw, u) -> env action``."""
+
+    act_low: np.ndarray
+    act_high: np.ndarray
+    raw_low: np.ndarray
+    raw_high: np.ndarray
+    obs_scaling: str = "none"
+    anchor: str = "none"
+    params: tuple[tuple[str, float], ...] = ()
+    scale: np.ndarray | None = None
+    heuristic: Heuristic | None = None
+
+    @property
+    def anchored(self) -> bool:
+        return self.anchor != "none"
+
+    @property
+    def raw_dim(self) -> int:
+        return int(self.raw_low.shape[0])
+
+    @property
+    def feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.anchored:
+            return self.raw_low, self.raw_high
+        return np.concatenate([self.raw_low, self.act_low]), np.concatenate([self.raw_high, self.act_high])
+
+    @property
+    def observed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of what :meth:`observe` returns."""
+        (lo, hi), (center, half) = self.feature_bounds, self._center_half()
+        return (lo - center) / half, (hi - center) / half
+
+    @property
+    def feature_dim(self) -> int:
+        return int(self.feature_bounds[0].shape[0])
+
+    def _center_half(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.feature_bounds
+        ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (self.obs_scaling == "bounds")
+        center = np.where(ok, (lo + hi) / 2, 0.0)
+        half = np.where(ok, (hi - lo) / 2, 1.0)
+        return center, half
+
+    def proposal(self, raw: np.ndarray) -> np.ndarray:
+        """The heuristic's action at ``raw``, clipped to the env's bounds (float64)."""
+        a = np.asarray(self.heuristic.policy(dict(self.params), raw), dtype=np.float64).reshape(self.act_low.shape)
+        return np.clip(a, self.act_low, self.act_high)
+
+    def observe(self, raw: np.ndarray) -> np.ndarray:
+        x = np.asarray(raw, dtype=np.float64).reshape(-1)
+        if self.anchored:
+            x = np.concatenate([x, self.proposal(x)])
+        center, half = self._center_half()
+        return ((x - center) / half).astype(np.float32)
+
+    def act(self, raw: np.ndarray, u: np.ndarray) -> np.ndarray:
+        u = np.clip(np.asarray(u, dtype=np.float64).reshape(self.act_low.shape), -1.0, 1.0)
+        if not self.anchored:
+            return self.act_low + (u + 1.0) * 0.5 * (self.act_high - self.act_low)
+        return np.clip(self.proposal(np.asarray(raw, np.float64).reshape(-1)) + self.scale * u,
+                       self.act_low, self.act_high)
+
+    def spec(self) -> dict[str, Any]:
+        """What a reader needs to rebuild it (final.pt, the model card)."""
+        return {"anchor": self.anchor, "params": dict(self.params), "obs_scaling": self.obs_scaling,
+                "scale": None if self.scale is None else [float(v) for v in self.scale]}
+
+    def module(self) -> "InterfaceModule":
+        return InterfaceModule(self)
+
+
+def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float] | None = None,
+          scale: float | None = None, obs_scaling: str = "none") -> Interface | None:
+    """The interface of an unwrapped env (None where it is the plain rescale: no anchor, raw obs)."""
+    if anchor == "none" and obs_scaling == "none":
+        return None
+    act, obs = env.action_space, env.observation_space
+    low, high = np.asarray(act.low, np.float64).reshape(-1), np.asarray(act.high, np.float64).reshape(-1)
+    h, sc, ps = None, None, ()
+    if anchor != "none":
+        h = _heuristic(domain, anchor)
+        ps = tuple(check_params(domain, anchor, params or {}).items())
+        declared = scale if scale is not None else h.residual_scale
+        if declared is None:
+            sc = DEFAULT_SCALE_FRACTION * (high - low)
+        else:
+            sc = np.broadcast_to(np.asarray(declared, np.float64), low.shape).copy()
+    return Interface(low, high, np.asarray(obs.low, np.float64).reshape(-1), np.asarray(obs.high, np.float64).reshape(-1),
+                     obs_scaling, anchor, ps, sc, h)
+
+
+def from_spec(domain: Domain, env, spec: Mapping[str, Any] | None) -> Interface | None:
+    """:func:`build` from what :meth:`Interface.spec` wrote (a run's final.pt)."""
+    if not spec:
+        return None
+    return build(domain, env, spec.get("anchor", "none"), spec.get("params") or {}, spec.get("scale"),
+                 spec.get("obs_scaling", "none"))
+
+
+class InterfaceModule(nn.Module):
+    """:class:`Interface` in torch (traceable): raw observation ``[B, O]`` -> features ``[B, F]``
+    (float32), and ``(raw, u [B, A]) -> env action [B, A]`` (float64)."""
+
+    def __init__(self, iface: Interface):
+        super().__init__()
+        center, half = iface._center_half()
+        self.register_buffer("mid", torch.as_tensor(center, dtype=torch.float64))
+        self.register_buffer("span", torch.as_tensor(half, dtype=torch.float64))
+        self.register_buffer("low", torch.as_tensor(iface.act_low, dtype=torch.float64))
+        self.register_buffer("high", torch.as_tensor(iface.act_high, dtype=torch.float64))
+        scale = iface.scale if iface.scale is not None else np.zeros_like(iface.act_low)
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float64))
+        self.anchored: bool = iface.anchored
+        self.raw_dim: int = iface.raw_dim
+        self.params = dict(iface.params)
+        self._policy = iface.heuristic.torch_policy if iface.anchored else None
+
+    def proposal(self, raw: torch.Tensor) -> torch.Tensor:
+        a = self._policy(self.params, raw.to(torch.float64))
+        return torch.minimum(torch.maximum(a, self.low), self.high)
+
+    def features(self, raw: torch.Tensor) -> torch.Tensor:
+        x = raw.to(torch.float64)
+        if self.anchored:
+            x = torch.cat([x, self.proposal(x)], dim=1)
+        return ((x - self.mid) / self.span).to(torch.float32)
+
+    def act(self, raw: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        u = u.to(torch.float64).clamp(-1.0, 1.0)
+        if not self.anchored:
+            return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
+        a = self.proposal(raw) + self.scale * u
+        return torch.minimum(torch.maximum(a, self.low), self.high)
+
+
+
+def interface_of(cfg) -> dict[str, Any] | None:
+    """A run config's (a RunConfig, or config.yaml's mapping) interface spec for
+    :func:`~aactool.envs.make_wrapped`; None: the plain one (raw observations, rescaled actions)."""
+    get = cfg.get if isinstance(cfg, Mapping) else lambda k, d=None: getattr(cfg, k, d)
+    if get("anchor", "none") == "none" and get("obs_scaling", "none") == "none":
+        return None
+    return {"anchor": get("anchor", "none"), "params": dict(get("anchor_params") or {}),
+            "scale": get("anchor_scale"), "obs_scaling": get("obs_scaling", "none")}
