@@ -143,6 +143,19 @@ w = make_wrapped(dom, {"horizon": 3}, k_max=4, k=4, reward_scale=dom.defaults.re
 w.reset(seed=0)
 _, rewards, term, trunc, info = w.step(np.zeros(1))
 assert (term, trunc, info["n_steps"], rewards.shape) == (False, True, 3, (4,)), (term, trunc, info, rewards)
+# the (s,S) rule's tensor form (what an anchored run exports) is the numpy rule, on both sides of s
+import torch
+h, params = dom.heuristics["(s,S)"], {"s": 40.0, "S": 120.0}
+states = np.stack([np.array([v, 0.3, -0.2]) for v in np.linspace(0, 200, 41)])
+ref = np.array([h.policy(params, x) for x in states])
+got = h.torch_policy(params, torch.as_tensor(states)).numpy()
+assert np.allclose(got, ref) and ref.min() == 0 and ref.max() == 120, (got, ref)
+w = make_wrapped(dom, {}, k_max=2, interface={"anchor": "(s,S)", "params": params, "scale": None,
+                                              "obs_scaling": "none"})
+w.reset(seed=0)
+stock = float(w._raw[0])
+_, _, _, _, info = w.step(np.zeros(1))
+assert np.allclose(info["env_action"], h.policy(params, w.interface and np.array([stock, 0, 0]))), info
 print("env ok")
 """
 

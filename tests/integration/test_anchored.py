@@ -1,0 +1,180 @@
+"""Heuristic-anchored AAC end to end on Newsvendor (aac-orgym): the first epoch already scores
+at the heuristic's level, the resume is bit-exact, the exported ONNX carries the whole policy
+(heuristic + correction + scaling) into a venv with only onnxruntime, and the CLI's bad input."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import aactool
+from aactool import checkpoint as ckpt
+from aactool.api import build_config
+from aactool.baseline import evaluate_heuristic
+from aactool.domains import resolve
+from aactool.errors import DomainError
+from aactool.evaluation import evaluate, select
+from aactool.export import build_policy, export_policy
+from aactool.trainer import Trainer, write_config
+
+try:
+    resolve("newsvendor")
+except DomainError:
+    pytest.skip("aac-orgym is not installed", allow_module_level=True)
+
+Z = -2.0
+TINY = {
+    "domain": "newsvendor", "population": 3, "total_steps": 3 * 40, "epoch_steps": 40, "warmup_steps": 120,
+    "hidden": 32, "eval_episodes": 2, "batch_size": 32, "k_max": 3, "device": "cpu", "seed": 5,
+    "search_space": {"c": {"max": 2}, "a": {"max": 2}},
+    "anchor": "base-stock", "anchor_params": {"z": Z}, "obs_scaling": "bounds",
+}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("anchored")
+    anchored = aactool.train({**TINY, "run_dir": str(root / "anchored")}).path
+    plain = {k: v for k, v in TINY.items() if not k.startswith("anchor") and k != "obs_scaling"}
+    return {"anchored": anchored, "plain": aactool.train({**plain, "run_dir": str(root / "plain")}).path}
+
+
+def test_epoch_one_scores_the_heuristics_level(runs):
+    heur = evaluate_heuristic(resolve("newsvendor"), "base-stock", {"z": Z}, episodes=40, seed=777)
+    got = {name: evaluate(run, member="best", episodes=40, seed=777)["mean"] for name, run in runs.items()}
+    # after one short epoch the anchored members are the heuristic plus a small correction; the
+    # paper's AAC still orders from the uniform warm-up's neighbourhood (returns of about -1e8)
+    assert abs(got["anchored"] - heur["mean"]) < 0.35 * abs(heur["mean"]), (got, heur["mean"])
+    assert got["plain"] < heur["mean"] - 10 * abs(heur["mean"]), (got, heur["mean"])
+    cfg = yaml_config(runs["anchored"])
+    assert cfg["anchor"] == "base-stock" and cfg["anchor_params"] == {"z": Z}
+
+
+def yaml_config(run: Path) -> dict:
+    return ckpt.read_config(run)
+
+
+def test_a_zero_correction_is_exactly_the_heuristic(runs):
+    pop = ckpt.load_population(runs["anchored"])
+    w, b = pop.layout.layers(pop.actor)[-1]
+    w[:, :, :1] = 0.0
+    b[:, :, :1] = 0.0
+    policy, card = build_policy(pop, select(pop, None, ensemble=True))
+    env = pop.make_env()
+    rng = np.random.default_rng(1)
+    for seed in rng.integers(0, 10_000, size=5):
+        env.reset(seed=int(seed))
+        with torch.no_grad():
+            got = policy(torch.as_tensor(env._raw, dtype=torch.float32)).numpy()
+        mu = float(env._raw[4])
+        np.testing.assert_allclose(got, [max(0.0, mu + Z * np.sqrt(mu))], rtol=1e-6)
+    assert card["interface"]["anchor"] == "base-stock" and card["observation"]["dim"] == 10
+
+
+def _trainer(run_dir: Path) -> Trainer:
+    cfg, domain = build_config([{**TINY, "total_steps": 3 * 80}])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(run_dir, cfg)
+    ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
+    return Trainer(cfg, domain, run_dir)
+
+
+def _metrics(run_dir: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / ckpt.METRICS).read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k not in ("wall_time", "epoch_seconds")} for r in rows]
+
+
+def test_an_anchored_run_resumes_bit_for_bit(tmp_path):
+    full = _trainer(tmp_path / "full")
+    full.run()
+    staged = _trainer(tmp_path / "staged")
+    staged.run(stop_after_epoch=1)
+    resumed = _trainer(tmp_path / "staged")
+    resumed.run(resume=True)
+    assert _metrics(tmp_path / "staged") == _metrics(tmp_path / "full")
+    a, b = full.members.learner.state_dict(), resumed.members.learner.state_dict()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    n = full.members.buffer.size
+    assert torch.equal(full.members.buffer.obs[:n], resumed.members.buffer.obs[:n])
+    assert torch.equal(full.members.buffer.action[:n], resumed.members.buffer.action[:n])
+
+
+_ORT = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    import onnxruntime as ort
+    s = ort.InferenceSession("anchored.onnx", providers=["CPUExecutionProvider"])
+    d = np.load("in.npz")
+    np.save("out.npy", s.run(None, {"obs": d["obs"], "k": d["k"]})[0])
+    print(json.dumps(sorted(sys.modules.keys() & {"torch", "aactool", "aac_orgym"})))
+""")
+
+
+def test_the_anchored_onnx_is_the_whole_policy_in_an_onnxruntime_only_venv(runs, tmp_path):
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "onnxruntime", "numpy"],
+                   check=True, timeout=600)
+    export_policy(tmp_path / "anchored.onnx", run=runs["anchored"])
+    card = json.loads((tmp_path / "anchored.json").read_text())
+    pop = ckpt.load_population(runs["anchored"])
+    env = pop.make_env()
+    obs = []
+    for seed in range(40):  # raw observations the env produces, mid-episode ones included
+        env.reset(seed=seed)
+        for _ in range(seed % 4):
+            env.step(np.zeros(1, np.float32))
+        obs.append(env._raw.astype(np.float32))
+    obs = np.stack(obs)
+    k = np.full(len(obs), float(card["k_tuned"]), np.float32)
+    np.savez(tmp_path / "in.npz", obs=obs, k=k)
+    (tmp_path / "run.py").write_text(_ORT)
+    proc = subprocess.run([str(py), "run.py"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == []
+    got = np.load(tmp_path / "out.npy")
+    # the reference, in numpy: the env's own interface around the members' mean correction
+    policy, _ = build_policy(pop, select(pop, None, ensemble=True))
+    iface = env.interface
+    for i in range(len(obs)):
+        x = np.concatenate([[k[i]], iface.observe(obs[i].astype(np.float64))]).astype(np.float32)
+        with torch.no_grad():
+            u = policy._mean_action(torch.as_tensor(x)[None]).double().numpy()[0]
+        np.testing.assert_allclose(got[i], iface.act(obs[i].astype(np.float64), u), rtol=1e-5, atol=1e-4)
+
+
+def _aac(args, cwd):
+    return subprocess.run([sys.executable, "-m", "aactool.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_cli_bad_anchor_input_is_one_line_and_writes_nothing(tmp_path):
+    other = tmp_path / "inv.json"
+    other.write_text(json.dumps({"domain": "inventory", "heuristic": "base-stock", "params": {"S1": 1, "S2": 2, "S3": 3}}))
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps({"domain": "newsvendor", "heuristic": "base-stock", "params": {}}))
+    for args, text in (
+            (["--domain", "gym:Pendulum-v1", "--anchor", "base-stock"], "declares no heuristics"),
+            (["--domain", "newsvendor", "--anchor", "base-stok"], "has no such heuristic"),
+            (["--domain", "newsvendor", "--anchor", "base-stock", "--anchor-params", str(other)],
+             "is for domain 'inventory', not 'newsvendor'"),
+            (["--domain", "newsvendor", "--anchor", "base-stock", "--anchor-params", str(partial)], "missing z"),
+            (["--domain", "newsvendor", "--anchor", "base-stock", "--set", "anchor_params.z=9"],
+             "outside the heuristic's bounds"),
+            (["--domain", "newsvendor", "--anchor-params", str(partial)], "--anchor-params needs --anchor NAME"),
+            (["--domain", "newsvendor", "--algo", "sac", "--anchor", "base-stock", "--anchor-params",
+              str(tmp_path / "nope.json")], "no such file")):
+        r = _aac(["train", *args, "--steps", "100"], tmp_path)
+        assert r.returncode != 0, args
+        lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+        assert any(text in ln for ln in lines), (args, r.stderr)
+        assert len(lines) <= 2, r.stderr  # the error and its fix
+        assert not (tmp_path / "runs").exists(), args

@@ -1,0 +1,178 @@
+"""Heuristic-anchored actions (aactool.anchor): the action is the heuristic's plus the scaled
+correction, clipped; what the networks see; the torch form equals the numpy one; bad input."""
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from aactool import anchor
+from aactool.domains import Domain, Heuristic
+from aactool.envs import PersistenceWrapper, make_wrapped
+from aactool.errors import ConfigError
+from aactool.population import Population
+
+
+class Shelf(gym.Env):
+    """obs [stock, demand level] in [0, 50] x [0, 10]; orders in [0, 40]; records what it got."""
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Box(np.zeros(2, np.float32), np.array([50, 10], np.float32))
+        self.action_space = gym.spaces.Box(np.zeros(1, np.float32), np.array([40], np.float32))
+        self.got = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = np.array([float(self.np_random.integers(0, 20)), 5.0], np.float32)
+        return self.state.copy(), {}
+
+    def step(self, action):
+        a = float(np.asarray(action).reshape(-1)[0])
+        self.got.append(a)
+        self.state = np.array([min(50.0, max(0.0, self.state[0] + a - 5)), 5.0], np.float32)
+        return self.state.copy(), -abs(float(self.state[0]) - 10), False, len(self.got) >= 6, {}
+
+
+def order_up_to(params, obs):
+    return np.array([max(0.0, params["S"] - float(obs[0]))])
+
+
+def order_up_to_torch(params, obs):
+    return (params["S"] - obs[:, 0:1]).clamp(min=0.0)
+
+
+SHELF = Domain("shelf", "test shelf", Shelf, heuristics={
+    "order-up-to": Heuristic(order_up_to, {"S": (0.0, 60.0)}, torch_policy=order_up_to_torch, residual_scale=8.0),
+    "numpy-only": Heuristic(order_up_to, {"S": (0.0, 60.0)})})
+SPEC = {"anchor": "order-up-to", "params": {"S": 30.0}, "scale": None, "obs_scaling": "none"}
+
+
+def _wrapped(spec=SPEC, k=1):
+    env = Shelf()
+    return PersistenceWrapper(env, k_max=3, k=k, interface=anchor.from_spec(SHELF, env, spec)), env
+
+
+@pytest.mark.parametrize("u", [-1.0, -0.4, 0.0, 0.7, 1.0])
+def test_the_action_is_the_heuristic_plus_the_scaled_correction_clipped(u):
+    w, env = _wrapped()
+    obs, _ = w.reset(seed=3)
+    stock = float(env.state[0])
+    for _ in range(3):
+        _, _, _, _, info = w.step(np.array([u], np.float32))
+        expected = min(40.0, max(0.0, max(0.0, 30.0 - stock) + 8.0 * u))
+        assert env.got[-1] == pytest.approx(expected) and info["env_action"][0] == pytest.approx(expected)
+        stock = float(env.state[0])
+
+
+def test_the_correction_is_clipped_at_the_env_bounds_and_held_for_k_periods():
+    w, env = _wrapped({**SPEC, "params": {"S": 60.0}}, k=3)
+    w.reset(seed=0)
+    w.step(np.array([1.0], np.float32))
+    assert env.got == [40.0, 40.0, 40.0]  # 60 - stock + 8 > 40: clipped; held k = 3 periods
+    w2, env2 = _wrapped({**SPEC, "params": {"S": 0.0}})
+    w2.reset(seed=0)
+    w2.step(np.array([-1.0], np.float32))
+    assert env2.got == [0.0]
+
+
+def test_the_networks_see_the_observation_and_the_proposal_scaled_by_the_bounds():
+    w, env = _wrapped()
+    obs, _ = w.reset(seed=3)
+    stock = float(env.state[0])
+    assert obs.tolist() == pytest.approx([1.0, stock, 5.0, max(0.0, 30 - stock)])
+    assert w.observation_space.shape == (4,)
+    ws, env = _wrapped({**SPEC, "obs_scaling": "bounds"})
+    obs, _ = ws.reset(seed=3)
+    stock = float(env.state[0])
+    # each feature from its declared bounds to [-1, 1]: stock in [0, 50], level [0, 10], proposal [0, 40]
+    assert obs.tolist() == pytest.approx([1.0, stock / 25 - 1, 0.0, max(0.0, 30 - stock) / 20 - 1], abs=1e-6)
+    assert ws.observation_space.low[1:].tolist() == [-1, -1, -1] and ws.observation_space.high[1:].tolist() == [1, 1, 1]
+
+
+def test_the_default_scale_is_a_tenth_of_the_range_and_anchor_scale_overrides_it():
+    env = Shelf()
+    no_declared = Domain("s", "", Shelf, heuristics={"h": Heuristic(order_up_to, {"S": (0.0, 60.0)},
+                                                                     torch_policy=order_up_to_torch)})
+    assert anchor.build(no_declared, env, "h", {"S": 1.0}).scale.tolist() == [4.0]
+    assert anchor.build(SHELF, env, "order-up-to", {"S": 1.0}).scale.tolist() == [8.0]
+    assert anchor.build(SHELF, env, "order-up-to", {"S": 1.0}, scale=2.5).scale.tolist() == [2.5]
+
+
+def test_the_torch_form_gives_what_the_numpy_interface_gives():
+    env = Shelf()
+    iface = anchor.build(SHELF, env, "order-up-to", {"S": 30.0}, obs_scaling="bounds")
+    mod = iface.module()
+    rng = np.random.default_rng(0)
+    raw = rng.uniform([0, 0], [50, 10], size=(32, 2))
+    u = rng.uniform(-1.2, 1.2, size=(32, 1))
+    feats = mod.features(torch.as_tensor(raw)).numpy()
+    acts = mod.act(torch.as_tensor(raw), torch.as_tensor(u)).numpy()
+    for i in range(32):
+        np.testing.assert_allclose(feats[i], iface.observe(raw[i]), rtol=1e-6)
+        np.testing.assert_allclose(acts[i], iface.act(raw[i], u[i]), rtol=1e-12)
+
+
+def test_zero_action_mean_starts_every_member_at_a_zero_correction():
+    pop = Population(3, 4, 2)
+    pop.zero_action_mean()
+    layers = pop.actor_layout.layers(pop.actor)
+    x = torch.randn(3, 5, 4)
+    for w, b in layers[:-1]:
+        x = torch.relu(torch.baddbmm(b, x, w))
+    w, b = layers[-1]
+    out = torch.baddbmm(b, x, w)
+    assert torch.equal(out[..., :2], torch.zeros(3, 5, 2))
+    assert out[..., 2:].abs().sum() > 0  # the log-std head is left as initialized
+
+
+class _Cfg:
+    def __init__(self, **kw):
+        self.anchor, self.anchor_params, self.anchor_scale = "none", {}, None
+        self.__dict__.update(kw)
+
+
+@pytest.mark.parametrize("cfg,text", [
+    (_Cfg(anchor="base-stock"), "has no such heuristic"),
+    (_Cfg(anchor="numpy-only"), "has no tensor form"),
+    (_Cfg(anchor="order-up-to", anchor_params={"T": 3}), "missing S; unknown T"),
+    (_Cfg(anchor="order-up-to", anchor_params={"S": 99.0}), "outside the heuristic's bounds [0, 60]"),
+    (_Cfg(anchor="order-up-to", anchor_params={"S": "x"}), "not a finite number"),
+    (_Cfg(anchor="order-up-to", anchor_scale=-1.0), "must be > 0"),
+    (_Cfg(anchor_params={"S": 3.0}), "anchor is none"),
+])
+def test_bad_anchor_settings_are_one_line_with_the_fix(cfg, text):
+    with pytest.raises(ConfigError, match=text.replace("[", r"\[").replace("]", r"\]")) as e:
+        anchor.check_config(cfg, SHELF)
+    assert "\n" not in e.value.message and e.value.hint
+
+
+def test_a_domain_without_heuristics_is_refused():
+    with pytest.raises(ConfigError, match="declares no heuristics"):
+        anchor.check_config(_Cfg(anchor="base-stock"), Domain("bare", "", Shelf))
+
+
+def test_params_file_checks_domain_heuristic_and_values(tmp_path):
+    good = {"domain": "shelf", "heuristic": "order-up-to", "params": {"S": 12.0}, "mean": 1.0}
+    (tmp_path / "ok.json").write_text(json.dumps(good))
+    got = anchor.params_file(tmp_path / "ok.json", SHELF, "order-up-to")
+    assert got["params"] == {"S": 12.0} and got["source"]["how"] == "file"
+    for name, data, text in (("other.json", {**good, "domain": "newsvendor"}, "is for domain 'newsvendor'"),
+                             ("h.json", {**good, "heuristic": "numpy-only"}, "holds heuristic 'numpy-only'"),
+                             ("oob.json", {**good, "params": {"S": -1}}, "outside the heuristic's bounds"),
+                             ("none.json", {"x": 1}, "has no 'params' mapping")):
+        (tmp_path / name).write_text(json.dumps(data))
+        with pytest.raises(ConfigError, match=text):
+            anchor.params_file(tmp_path / name, SHELF, "order-up-to")
+    with pytest.raises(ConfigError, match="no such file"):
+        anchor.params_file(tmp_path / "missing.json", SHELF, "order-up-to")
+
+
+def test_make_wrapped_without_a_spec_is_the_plain_wrapper():
+    w = make_wrapped(SHELF, {}, 3)
+    assert w.interface is None and w.observation_space.shape == (3,)
+    w.reset(seed=0)
+    w.step(np.array([0.0], np.float32))
+    assert w.env.unwrapped.got == [20.0]  # the middle of [0, 40]
