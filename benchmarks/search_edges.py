@@ -15,9 +15,9 @@ import argparse
 import json
 from pathlib import Path
 
-from aactool.checkpoint import read_metrics
-from aactool.config import gamma_of, load_yaml, search_space_of
-from aactool.evolution import edge_notes, range_edges
+from aactool.config import gamma_of, load_yaml
+from aactool.report import range_edges_of_run
+from aactool.rundir import read_metrics
 from paper_results import locate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,7 +37,6 @@ def main():
         if run is None:
             raise SystemExit(f"{name}: no metrics.jsonl under {args.runs} or {args.results}: name a paper run")
         cfg = load_yaml(run / "config.yaml")
-        space = search_space_of(int(cfg.get("k_max") or 1), cfg.get("search_space"))
         metrics = [m for m in read_metrics(run) if m.get("hparams")]
         if not metrics:
             raise SystemExit(f"{name}: its metrics.jsonl has no population hyperparameters (an AAC run has them)")
@@ -46,13 +45,13 @@ def main():
         if epoch not in by_epoch:
             raise SystemExit(f"--epoch {epoch}: {name} has epochs {metrics[0]['epoch']}-{metrics[-1]['epoch']}")
         pop = by_epoch[epoch]["hparams"]
-        e = range_edges(pop, space, set(cfg.get("fixed_hparams") or {}))
+        e, notes = range_edges_of_run(run, pop, int(cfg.get("k_max") or 1)) or ({}, [])
         cells = ", ".join(f"{k} [{r['min']:g}, {r['max']:g}]: {r['at_min']} at min, {r['at_max']} at max, "
                           f"median {r['median']:g}" for k, r in e.items()) or "none searched (all fixed)"
         gamma = f"; median gamma {gamma_of(e['g']['median']):.3f}" if "g" in e else ""  # g fixed: SAC, k-SAC
         print(f"{name}, epoch {epoch}, {len(pop)} members: {cells}{gamma}")
         best_gamma = [(m["epoch"], gamma_of(m["hparams"][m["best_member"]]["g"])) for m in metrics]
-        for note in edge_notes(e, len(pop), int(cfg.get("k_max") or 1)):
+        for note in notes:
             print("  " + note)
         print("  best member's gamma by epoch: " + ", ".join(f"{ep}: {g:.3f}" for ep, g in best_gamma))
         rows.append({"run": name, "epoch": epoch, "members": len(pop), "edges": e, "best_gamma": best_gamma})

@@ -110,16 +110,6 @@ def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
                                          **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
 
 
-def tuned_params(domain: Domain, name: str, env_kwargs: Mapping[str, Any], seed: int = 0,
-                 trials: int = 200, tune_episodes: int = 30) -> dict[str, Any]:
-    """``aac baseline``'s CMA-ES tuning, run when an anchored run starts without parameters."""
-    from .baseline import tune
-    rec = tune(domain, name, env_kwargs, trials=trials, tune_episodes=tune_episodes, seed=seed)
-    return {"params": dict(rec["params"]),
-            "source": {"how": "tuned", **{k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes",
-                                                               "tune_seeds", "seconds")}}}
-
-
 @dataclass(frozen=True)
 class Interface:
     """The numpy side: ``observe(raw) -> what the networks see`` and ``act(raw, u) -> env action``."""
@@ -266,3 +256,21 @@ def interface_of(cfg) -> dict[str, Any] | None:
         return None
     return {"anchor": get("anchor", "none"), "params": dict(get("anchor_params") or {}),
             "scale": get("anchor_scale"), "obs_scaling": get("obs_scaling", "none")}
+
+
+def describe(cfg: Mapping[str, Any]) -> str | None:
+    """One line on a run's anchor from its config.yaml mapping (None where it has none), for
+    ``aac eval`` and ``aac report``."""
+    if cfg.get("anchor", "none") == "none":
+        return "none (the paper's AAC)" + (", observations scaled by their bounds"
+                                           if cfg.get("obs_scaling") == "bounds" else "") \
+            if cfg.get("obs_scaling", "none") != "none" else None
+    params = ", ".join(f"{k}={v:.4g}" for k, v in (cfg.get("anchor_params") or {}).items())
+    src = cfg.get("anchor_source") or {}
+    how = {"tuned": f"tuned by CMA-ES at the start ({src.get('trials')} candidates x {src.get('tune_episodes')} "
+                    f"episodes, tuning mean {src.get('tuned_mean', float('nan')):.4g})",
+           "file": f"from {src.get('file')}"}.get(src.get("how"), "given in the config")
+    scale = cfg.get("anchor_scale")
+    reach = "± the heuristic's residual_scale" if scale is None else f"± {scale:g} env units"
+    return (f"{cfg['anchor']} ({params}), {how}; correction {reach}"
+            + (", observations scaled by their bounds" if cfg.get("obs_scaling") == "bounds" else ""))

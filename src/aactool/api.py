@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import checkpoint as ckpt
+from . import rundir as ckpt
 from .config import RunConfig
 from .errors import RunDirError
 from .runner import anchor_layer, build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)

@@ -31,7 +31,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from .checkpoint import TrainedPopulation, check_out_file, finite_or_none, load_population
+from .rundir import TrainedPopulation, check_out_file, finite_or_none, load_population
 from .envs import PersistenceWrapper
 from .errors import AacError, AacWarning, EnvFault, RunDirError, UsageError
 from .population import deterministic_action, mlp_forward
@@ -396,7 +396,7 @@ class TrajectoryWriter:
     def write(self, path: str | Path) -> Path:
         import csv
         import io
-        from . import checkpoint as ckpt
+        from . import rundir as ckpt
         cols: list[str] = []
         for row in self.rows:
             cols += [c for c in row if c not in cols]

@@ -34,8 +34,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from . import checkpoint as ckpt
-from .checkpoint import TrainedPopulation, check_out_file, finite_or_none, load_population
+from . import rundir as ckpt
+from .rundir import TrainedPopulation, check_out_file, finite_or_none, load_population
 from .errors import AacWarning, UsageError
 from .population import MLPLayout
 

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
-from .checkpoint import metric
+from .rundir import metric
 from .config import gamma_of
 from .errors import UsageError
 
@@ -41,7 +41,7 @@ def _figure(**kwargs):
 
 
 def _save(fig, path: Path) -> Path:
-    from .checkpoint import atomic_write_bytes
+    from .rundir import atomic_write_bytes
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     path = Path(path)
@@ -304,7 +304,7 @@ def _colormap(n: int):
 
 def run_plots(run_dir) -> list[Path]:
     """The training plots of a run directory, written into it (needs matplotlib)."""
-    from . import checkpoint as ckpt
+    from . import rundir as ckpt
     pop = ckpt.load_population(run_dir)
     metrics = ckpt.read_metrics(pop.path)
     if not metrics:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .checkpoint import TrainedPopulation, load_population
+from .rundir import TrainedPopulation, load_population
 from .errors import UsageError
 
 

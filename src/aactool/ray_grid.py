@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from . import checkpoint as ckpt
+from . import rundir as ckpt
 from .cluster import check_gpus, init
 from .errors import AacError
 

@@ -13,7 +13,7 @@ from typing import Any, Callable
 
 import yaml
 
-from . import checkpoint as ckpt
+from . import rundir as ckpt
 from . import plots
 from .errors import AacWarning
 
@@ -63,6 +63,9 @@ def _config_section(pop, metrics: list[dict[str, Any]]) -> str:
              ["epochs", last["epoch"]], ["steps (population)", last["steps"]], ["raw env steps", last["raw_steps"]],
              ["wall time of the epochs", f"{wall / 60:.1f} min ({wall:.0f} s)"],
              ["population", cfg.get("population")], ["seed", cfg.get("seed")]]
+    from .anchor import describe
+    if describe(cfg):
+        facts.append(["anchor", describe(cfg)])
     rows = [[k, v] for k, v in flat_config(cfg).items()]
     half = (len(rows) + 1) // 2
     return ("<h2>Run</h2>" + _table(None, facts, left=2)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import checkpoint as ckpt
+from . import rundir as ckpt
 from .config import RunConfig, resolve_config
 from .domains import Domain, resolve
 from .errors import RunDirError
@@ -39,7 +39,8 @@ def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None 
     """The config layer that fixes an anchored run's heuristic parameters before it starts: from
     ``params_file`` (an ``aac baseline --out`` JSON), else tuned now by ``aac baseline``'s CMA-ES
     (on its own tuning seeds); empty where the run is not anchored or already has them."""
-    from .anchor import params_file as read_params, tuned_params
+    from .anchor import params_file as read_params
+    from .baseline import tune
     from .errors import ConfigError
     if cfg.anchor == "none":
         if params_file is not None:
@@ -50,8 +51,10 @@ def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None 
         got = read_params(params_file, domain, cfg.anchor)
     elif cfg.anchor_params:
         return {}
-    else:
-        got = tuned_params(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
+    else:  # aac baseline's defaults: 200 CMA-ES candidates, each on the same 30 tuning episodes
+        rec = tune(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
+        got = {"params": dict(rec["params"]), "source": {"how": "tuned", **{
+            k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds", "seconds")}}}
     return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 

@@ -16,9 +16,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from . import checkpoint as ckpt
+from . import rundir as ckpt
 from .callbacks import CallbackList, Callbacks, Progress  # noqa: F401  (Callbacks: re-exported)
-from .checkpoint import MetricSums, TrainerState
+from .rundir import MetricSums
+from .rundir import state as run_state
+from .rundir.state import TrainerState
 from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .errors import DivergenceError, Interrupted
@@ -92,7 +94,7 @@ class Trainer:
                     self._fit_budget()
                     due = self.final_due(stop_after_epoch)
                     if due:
-                        ckpt.save_final(self, epoch=self.state.epoch + 1)  # the population as evaluated
+                        run_state.save_final(self, epoch=self.state.epoch + 1)  # the population as evaluated
                     pairs = self.select(fitness)
                     record = self.end_epoch(fitness, pairs, due)
                     if stop_after_epoch is not None and stop_after_epoch <= self.state.epoch < self.horizon.epochs:
@@ -127,7 +129,7 @@ class Trainer:
             torch.set_num_threads(self.cfg.threads)
         self.horizon.clock.begin_session()
         if resume:
-            ckpt.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
+            run_state.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
             self.horizon.clock.before = self.state.elapsed  # the load itself counts as this session's time
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
             if self.horizon.budget is not None and self.state.budget_epochs:
@@ -135,7 +137,7 @@ class Trainer:
             self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, self.state.steps)
         else:
             if self.cfg.init_from:
-                self._message(ckpt.warm_start(self, self.cfg.init_from))
+                self._message(run_state.warm_start(self, self.cfg.init_from))
             self.cb.on_start(self.run_dir, self.cfg.to_dict(), False, 0)
             t0 = time.monotonic()
             self.warmup()
@@ -275,7 +277,7 @@ class Trainer:
         self.metric_sums.read_into(self.state.metric_sums)
         self.state.epoch_seconds = time.monotonic() - self._epoch_start if self.state.epoch_step else 0.0
         self.state.elapsed = self.horizon.clock.elapsed()
-        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, ckpt.trainer_state(self, **self.members.state()))
+        ckpt.atomic_torch_save(self.run_dir / ckpt.CHECKPOINT, run_state.trainer_state(self, **self.members.state()))
         if status:
             ckpt.write_run_json(self.run_dir, status=status)
         self._last_ckpt_time = time.monotonic()

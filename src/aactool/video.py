@@ -9,7 +9,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from .checkpoint import TrainedPopulation, load_population
+from .rundir import TrainedPopulation, load_population
 from .errors import DomainError, UsageError
 
 

@@ -13,7 +13,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from .. import checkpoint as ckpt
+from .. import rundir as ckpt
 from ..errors import AacWarning, UsageError
 
 
@@ -106,7 +106,11 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         return
     if vid is not None:
         res["videos"] = vid["videos"]
+    from ..anchor import describe
     from ..baseline import saved_baselines
+    anchor = describe(ckpt.read_config(Path(res["run"])))
+    if anchor:
+        res["anchor"] = anchor
     baselines = saved_baselines(Path(res["run"]))
     if baselines:
         res["baselines"] = baselines
@@ -133,6 +137,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
     console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
+    if anchor:
+        console.print(f"anchor: {anchor}", soft_wrap=True)
     for p in (res.get("plots", []) + ([res["trajectory"]] if "trajectory" in res else []) + res.get("videos", [])
               + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)

@@ -98,7 +98,7 @@ def baseline(
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ):
     """Tune a domain's heuristic policy (e.g. base-stock) by simulation and evaluate it on fresh seeds."""
-    from .. import checkpoint as ckpt
+    from .. import rundir as ckpt
     from ..baseline import evaluate_heuristic, heuristic_of, tune
     from ..domains import resolve
     from ..errors import UsageError
@@ -144,7 +144,7 @@ def _save_baseline(res: dict, name: str, domain: str, out, run, json_out: bool, 
     print it: as JSON, or ``what`` and its statistics in one line."""
     import json
 
-    from .. import checkpoint as ckpt
+    from .. import rundir as ckpt
     path = out or ((ckpt.resolve_run(run) / f"{'' if name == 'oracle' else 'baseline-'}{name}.json")
                    if run is not None else Path("baselines") / f"{ckpt.slug(domain)}-{name}.json")
     path.parent.mkdir(parents=True, exist_ok=True)

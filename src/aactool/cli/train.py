@@ -50,7 +50,7 @@ def train(
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
     from ..config import load_yaml, parse_set_flags
-    from .. import checkpoint as ckpt
+    from .. import rundir as ckpt
 
     from ..callbacks import make_tracker
 
@@ -243,7 +243,7 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str])
 
 
 def _print_done(run) -> None:
-    from .. import checkpoint as ckpt
+    from .. import rundir as ckpt
     m = run.metrics()
     best = ckpt.metric(m[-1], "fitness/best") if m else None
     console.print(f"[green]done[/]: {run.path} (best fitness {best if best is None else f'{best:.4g}'}); "
