@@ -178,3 +178,20 @@ def test_cli_bad_anchor_input_is_one_line_and_writes_nothing(tmp_path):
         assert any(text in ln for ln in lines), (args, r.stderr)
         assert len(lines) <= 2, r.stderr  # the error and its fix
         assert not (tmp_path / "runs").exists(), args
+
+
+def test_the_anchored_onnx_plays_upstream_orgym_as_aac_eval_scores_it(runs, tmp_path):
+    """benchmarks/orgym_onnx_check.py: the export in or-gym 0.5.0 itself (not our port) on the
+    seeds `aac eval --seed S` plays gives the same returns, episode by episode."""
+    pytest.importorskip("or_gym")
+    export_policy(tmp_path / "p.onnx", run=runs["anchored"])
+    res = evaluate(runs["anchored"], ensemble=True, episodes=6, seed=2**31)
+    (tmp_path / "eval.json").write_text(json.dumps({"eval_seeds": 2**31, "ensemble": {
+        "returns": res["returns"], "mean": res["mean"], "episodes": 6}}))
+    bench = Path(__file__).resolve().parents[2] / "benchmarks" / "orgym_onnx_check.py"
+    r = subprocess.run([sys.executable, str(bench), str(tmp_path / "p.onnx"), "--domain", "newsvendor", "--episodes",
+                        "6", "--eval", str(tmp_path / "eval.json"), "--json"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    np.testing.assert_allclose(out["returns"], res["returns"], rtol=1e-6, atol=1.0)
+    assert out["within_2se_of_eval_mean"] and out["max_abs_episode_diff"] < 1.0

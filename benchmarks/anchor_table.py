@@ -1,0 +1,98 @@
+"""Issue 42's table: heuristic-anchored AAC against the paper's AAC (--anchor none) and the tuned
+base-stock, on the paper table's fresh episodes (seeds from 2**31: 1,000 Newsvendor episodes, 100
+inventory), every difference paired episode by episode (mean ± standard error).
+
+For each run of ``benchmarks/anchor_runs.sh``: its best member and its ensemble, each paired
+against the tuned base-stock of the paper table (``benchmarks/results/paper/DOMAIN-aac-500k/
+baseline-base-stock.json``, the parameters every anchored run starts from) and against the
+perfect-information bound on the same seeds (computed once by ``aac baseline --oracle``'s code and
+kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``); "gap closed" is (policy − base-stock) /
+(bound − base-stock). A run not packaged yet shows where it stands in ``runs/anchor/``.
+
+    python benchmarks/anchor_table.py [--runs runs/anchor] [--results benchmarks/results/anchor] [--markdown]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from aactool.rundir import metric, read_metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+FRESH_SEED = 2**31
+EPISODES = {"newsvendor": 1000, "inventory": 100}
+SCALE = {"newsvendor": 1e-4, "inventory": 1.0}
+CONFIGS = ("anchored", "none", "residual-only", "scaling-only")
+
+
+def names() -> list[tuple[str, str, int]]:
+    """(domain, configuration, seed) in the queue's order of importance."""
+    out = [(d, c, s) for c in ("anchored", "none") for d in EPISODES for s in (0, 1, 2)]
+    return out + [(d, c, 0) for c in ("residual-only", "scaling-only") for d in EPISODES]
+
+
+def paired(a: list[float], b: list[float]) -> tuple[float, float]:
+    d = [x - y for x, y in zip(a, b, strict=True)]
+    mean = sum(d) / len(d)
+    return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
+
+
+def reference(domain: str, results: Path) -> tuple[dict, dict]:
+    """The tuned base-stock's and the bound's returns on the fresh seeds (the bound computed once)."""
+    base = json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
+                       "baseline-base-stock.json").read_text())
+    path = results / f"oracle-{domain}.json"
+    if not path.exists():
+        from aactool.baseline import oracle
+        from aactool.domains import resolve
+        results.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(oracle(resolve(domain), episodes=EPISODES[domain], seed=FRESH_SEED), indent=1) + "\n")
+    bound = json.loads(path.read_text())
+    for what, ref in (("base-stock", base), ("bound", bound)):
+        if ref["seeds"][0] != FRESH_SEED or len(ref["returns"]) != EPISODES[domain]:
+            raise SystemExit(f"{domain}: the {what} returns are not on the {EPISODES[domain]} fresh seeds from 2**31")
+    return base, bound
+
+
+def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) -> list[str]:
+    name = f"{domain}-{config}-100k-s{seed}"
+    sc = SCALE[domain]
+    ev_path = results / name / "eval.json"
+    if not ev_path.exists():
+        recs = read_metrics(runs / name) if (runs / name / "metrics.jsonl").exists() else []
+        where = (f"training: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
+                 if recs else "queued")
+        return [name, where] + [""] * 6
+    ev = json.loads(ev_path.read_text())
+    base, bound = refs
+    if ev.get("eval_seeds") != FRESH_SEED:
+        raise SystemExit(f"{ev_path}: evaluated from seed {ev.get('eval_seeds')}, not 2**31")
+    cells = [name, "packaged"]
+    for key in ("best", "ensemble"):
+        r = ev[key]["returns"]
+        m, se = paired(r, base["returns"])
+        gap = (sum(bound["returns"]) - sum(base["returns"])) / len(r)
+        cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}", f"{m / gap:+.1%}"]
+    return cells
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "anchor"))
+    ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "anchor"))
+    args = ap.parse_args()
+    runs, results = Path(args.runs), Path(args.results)
+    refs = {d: reference(d, results) for d in EPISODES}
+    print("| run | status | best | best − base-stock | gap closed | ensemble | ensemble − base-stock | gap closed |")
+    print("|---|---|---|---|---|---|---|---|")
+    for d, c, s in names():
+        print("| " + " | ".join(row(d, c, s, runs, results, refs[d])) + " |")
+    for d, (base, bound) in refs.items():
+        print(f"\n{d} (×{SCALE[d]:g}): tuned base-stock {base['mean'] * SCALE[d]:.2f}, bound {bound['mean'] * SCALE[d]:.2f} "
+              f"over the same {EPISODES[d]} fresh episodes")
+
+
+if __name__ == "__main__":
+    main()
