@@ -2,11 +2,11 @@
 PYTHON ?= python
 PIP = $(PYTHON) -m pip
 
-.PHONY: install test test-fast
+.PHONY: install test test-fast docs
 
 install:
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e ".[dev,ray,tensorboard,wandb,mlflow,onnx,video,baseline]"
+	$(PIP) install -e ".[dev,docs,ray,tensorboard,wandb,mlflow,onnx,video,baseline]"
 	# the versions the DMC plugin was tested with (the plugin itself allows newer)
 	$(PIP) install dm-control==1.0.52 mujoco==4.0.1
 	$(PIP) install -e domains/aac-orgym -e domains/aac-industrial-benchmark -e domains/aac-dmc
@@ -24,3 +24,6 @@ test:  # one worker per core (tests/conftest.py groups them)
 
 test-fast:
 	$(PYTHON) -m pytest -q -n auto --dist loadgroup -m "not slow"
+
+docs:  # the documentation site, served at http://127.0.0.1:8000 (built by a test of the suite too)
+	$(PYTHON) -m mkdocs serve

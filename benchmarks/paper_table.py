@@ -1,10 +1,10 @@
-"""Fill the "ours" cells of the README's Paper results table (issue 24) from the runs: a
+"""Fill the "ours" cells of the Paper results table (docs/results/paper.md) (issue 24) from the runs: a
 finished run's committed ``benchmarks/results/paper/<name>/eval.json`` (made by
 ``paper_results.py``), else where the run stands in ``runs/paper/<name>`` (epochs done and the
 best member's training fitness, which is not the final evaluation), else "queued".
 
     python benchmarks/paper_table.py            # print the cells
-    python benchmarks/paper_table.py --write    # and rewrite them in README.md
+    python benchmarks/paper_table.py --write    # and rewrite them in docs/results/paper.md
 
 Only the SAC and AAC rows are ours to fill; the other rows (random policy, heuristics, oracle)
 come from their own commands and are left as they are.
@@ -127,7 +127,7 @@ def fill(readme: str, results: Path, runs: Path) -> tuple[str, list[str]]:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--readme", default=str(ROOT / "README.md"))
+    ap.add_argument("--readme", default=str(ROOT / "docs" / "results" / "paper.md"))
     ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "paper"))
     ap.add_argument("--runs", default=str(ROOT / "runs" / "paper"))
     ap.add_argument("--write", action="store_true", help="rewrite the cells in --readme")

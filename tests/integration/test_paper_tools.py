@@ -292,7 +292,7 @@ def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
         import paper_table
     finally:
         sys.path.remove(str(BENCH))
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "results" / "paper.md").read_text()
     new, changed = paper_table.fill(readme, out, runs)
     ev = json.loads((out / name / "eval.json").read_text())
     row = next(c for c in changed if c.startswith("Newsvendor AAC"))

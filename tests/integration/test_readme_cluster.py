@@ -1,4 +1,4 @@
-"""The README's "Running on a cluster (Ray)" section, every command as written, from an empty
+"""The cluster guide (docs/guides/cluster.md), every command as written, from an empty
 folder: the steps shrunk by ``--set``, ``/shared/`` made a relative ``shared/`` (what a user
 types is relative more often than not), ``HEAD:6379`` a head started here by the section's own
 ``ray start --head``. After each command, what it promised is on disk where the user asked."""
@@ -26,9 +26,7 @@ SHRINK = {"epoch_steps": 10, "warmup_steps": 20, "eval_episodes": 1, "batch_size
 
 
 def readme_commands() -> list[str]:
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Running on a cluster (Ray)"):]
-    section = section[:section.index("\n## ", 4)]
+    section = (ROOT / "docs" / "guides" / "cluster.md").read_text()  # the cluster guide, every block
     lines = []
     for block in re.findall(r"```bash\n(.*?)```", section, re.S):
         lines += [line.split("  #")[0].strip() for line in block.splitlines() if line.strip()]
