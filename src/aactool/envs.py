@@ -105,6 +105,12 @@ class PersistenceWrapper(gym.Wrapper):
         return self._act_high.copy()
 
     @property
+    def raw_observation(self) -> np.ndarray | None:
+        """The wrapped env's own observation the next action is decided at (with an interface:
+        the raw one, before scaling and the anchor's proposal), without k."""
+        return None if self._raw is None else self._raw.copy()
+
+    @property
     def inner_observation_space(self) -> gym.spaces.Box:
         """The wrapped env's observation space, without the leading k feature."""
         return self.env.observation_space

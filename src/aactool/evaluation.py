@@ -119,6 +119,9 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                     continue
                 env = grid.envs[g][e]
                 act = actions[g, e]
+                # the state as the env gave it (an anchored run's networks see it scaled, with the proposal)
+                seen = obs[g, e].copy() if env.interface is None or record is None else \
+                    np.concatenate([obs[g, e, :1], env.raw_observation]).astype(np.float32)
                 if k_from_action is not None:
                     env.set_k(k_of_action(act[-1], k_from_action))
                     act = act[:-1]
@@ -130,7 +133,7 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                     raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised "
                                    f"{type(exc).__name__}: {exc}", "fix the environment") from exc
                 if record is not None:  # one decision: (group, episode, t, k, state, env action, reward, info)
-                    record(g, e, decisions - 1, env.k, obs[g, e].copy(), info["env_action"], info["raw_return"], info)
+                    record(g, e, decisions - 1, env.k, seen, info["env_action"], info["raw_return"], info)
                 returns[g, e] += info["raw_return"]
                 obs[g, e] = o
                 if term or trunc:
@@ -383,7 +386,7 @@ class TrajectoryWriter:
         row.update({f"action_{i}": float(v) for i, v in enumerate(np.asarray(action).reshape(-1))})
         row["reward"] = float(reward)
         for key, value in info.items():
-            if key in ("raw_return",):
+            if key in ("raw_return", "env_action"):  # the action columns hold it already
                 continue
             arr = np.asarray(value)
             if arr.dtype.kind in "biuf":

@@ -71,8 +71,8 @@ def test_a_zero_correction_is_exactly_the_heuristic(runs):
     for seed in rng.integers(0, 10_000, size=5):
         env.reset(seed=int(seed))
         with torch.no_grad():
-            got = policy(torch.as_tensor(env._raw, dtype=torch.float32)).numpy()
-        mu = float(env._raw[4])
+            got = policy(torch.as_tensor(env.raw_observation, dtype=torch.float32)).numpy()
+        mu = float(env.raw_observation[4])
         np.testing.assert_allclose(got, [max(0.0, mu + Z * np.sqrt(mu))], rtol=1e-6)
     assert card["interface"]["anchor"] == "base-stock" and card["observation"]["dim"] == 10
 
@@ -132,7 +132,7 @@ def test_the_anchored_onnx_is_the_whole_policy_in_an_onnxruntime_only_venv(runs,
         env.reset(seed=seed)
         for _ in range(seed % 4):
             env.step(np.zeros(1, np.float32))
-        obs.append(env._raw.astype(np.float32))
+        obs.append(env.raw_observation.astype(np.float32))
     obs = np.stack(obs)
     k = np.full(len(obs), float(card["k_tuned"]), np.float32)
     np.savez(tmp_path / "in.npz", obs=obs, k=k)
@@ -195,3 +195,15 @@ def test_the_anchored_onnx_plays_upstream_orgym_as_aac_eval_scores_it(runs, tmp_
     out = json.loads(r.stdout)
     np.testing.assert_allclose(out["returns"], res["returns"], rtol=1e-6, atol=1.0)
     assert out["within_2se_of_eval_mean"] and out["max_abs_episode_diff"] < 1.0
+
+
+def test_an_anchored_trajectory_holds_the_raw_states_the_env_gave(runs, tmp_path):
+    import csv
+    evaluate(runs["anchored"], member="best", episodes=2, seed=3, trajectory=tmp_path / "t.csv")
+    rows = list(csv.DictReader(open(tmp_path / "t.csv")))
+    assert len(rows) >= 2 * 40 // TINY["k_max"]  # two 40-period episodes, each order held k <= k_max periods
+    obs_cols = [c for c in rows[0] if c.startswith("obs_")]
+    assert len(obs_cols) == 10 and "env_action_0" not in rows[0]  # newsvendor's own 5 + 5-period pipeline
+    for r in rows:
+        price, cost, mu = float(r["obs_0"]), float(r["obs_1"]), float(r["obs_4"])
+        assert 1 <= price <= 100 and 1 <= cost <= price and 0 <= mu <= 200  # env units, not scaled to [-1, 1]

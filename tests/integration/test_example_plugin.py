@@ -153,7 +153,7 @@ assert np.allclose(got, ref) and ref.min() == 0 and ref.max() == 120, (got, ref)
 w = make_wrapped(dom, {}, k_max=2, interface={"anchor": "(s,S)", "params": params, "scale": None,
                                               "obs_scaling": "none"})
 w.reset(seed=0)
-stock = float(w._raw[0])
+stock = float(w.raw_observation[0])
 _, _, _, _, info = w.step(np.zeros(1))
 assert np.allclose(info["env_action"], h.policy(params, w.interface and np.array([stock, 0, 0]))), info
 print("env ok")
