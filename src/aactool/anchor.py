@@ -40,6 +40,10 @@ def _heuristic(domain: Domain, name: str) -> Heuristic:
         raise ConfigError(f"--anchor {name!r}: domain {domain.name!r} has no such heuristic",
                           f"choose one of: none, {', '.join(sorted(domain.heuristics))}")
     h = domain.heuristics[name]
+    scale = np.asarray(h.residual_scale if h.residual_scale is not None else 1.0, np.float64)
+    if not (np.all(np.isfinite(scale)) and np.all(scale > 0)) or scale.ndim > 1:
+        raise ConfigError(f"heuristic {name!r} of {domain.name!r} declares residual_scale {h.residual_scale!r}",
+                          "declare a positive number, or one per action dimension (or None for a tenth of the range)")
     if h.torch_policy is None:
         raise ConfigError(f"--anchor {name}: heuristic {name!r} of {domain.name!r} has no tensor form",
                           "give its Heuristic a torch_policy (the same policy on a [B, O] float64 tensor) "
@@ -198,7 +202,11 @@ def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float]
         if declared is None:
             sc = DEFAULT_SCALE_FRACTION * (high - low)
         else:
-            sc = np.broadcast_to(np.asarray(declared, np.float64), low.shape).copy()
+            declared = np.asarray(declared, np.float64).reshape(-1)
+            if declared.size not in (1, low.size):
+                raise ConfigError(f"anchor {anchor!r}: a residual scale of {declared.size} values for "
+                                  f"{low.size} action dimensions", "give one value, or one per action dimension")
+            sc = np.broadcast_to(declared, low.shape).copy()
     return Interface(low, high, np.asarray(obs.low, np.float64).reshape(-1), np.asarray(obs.high, np.float64).reshape(-1),
                      obs_scaling, anchor, ps, sc, h)
 
@@ -271,6 +279,7 @@ def describe(cfg: Mapping[str, Any]) -> str | None:
                     f"episodes, tuning mean {src.get('tuned_mean', float('nan')):.4g})",
            "file": f"from {src.get('file')}"}.get(src.get("how"), "given in the config")
     scale = cfg.get("anchor_scale")
-    reach = "± the heuristic's residual_scale" if scale is None else f"± {scale:g} env units"
+    reach = ("± the heuristic's declared residual_scale (a tenth of each action's range where it declares none)"
+             if scale is None else f"± {scale:g} env units")
     return (f"{cfg['anchor']} ({params}), {how}; correction {reach}"
             + (", observations scaled by their bounds" if cfg.get("obs_scaling") == "bounds" else ""))

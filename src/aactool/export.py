@@ -181,8 +181,9 @@ def _example(policy: EnsemblePolicy, batch: int = 2) -> tuple[torch.Tensor, torc
 
 def script(policy: EnsemblePolicy) -> torch.jit.ScriptModule:
     if isinstance(policy, AnchoredPolicy):
-        raise UsageError("an anchored run's policy carries its heuristic as Python torch code, which TorchScript "
-                         "cannot compile", "export it with --format onnx (the default) or --format pt2")
+        raise UsageError("this run's policy maps the raw observation through its anchor or scaling in Python "
+                         "torch code, which TorchScript cannot compile",
+                         "export it with --format onnx (the default) or --format pt2")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # torch >= 2.9 deprecates TorchScript
         return torch.jit.script(policy)
@@ -293,7 +294,9 @@ def build_policy(pop: TrainedPopulation, sel):
         "policy": sel.kind, "label": sel.label, "members": sel.members, "ensemble_size": len(sel.members),
         "best_member": pop.best, "k_tuned": k_tuned, "k_max": pop.k_max,
         "observation": {"dim": policy.obs_dim, "low": bound(obs_low), "high": bound(obs_high),
-                        "note": "the raw env observation; the policy prepends k itself (network input [k, *obs])"},
+                        "note": "the raw env observation; the policy prepends k itself (network input [k, *obs])"
+                        if iface is None else "the raw env observation; the policy scales it, appends the anchor's "
+                        "proposal and prepends k itself (network input [k, *features(obs)])"},
         "persistence": {"argument": "k (int, float or tensor of one k per row; default k_tuned)",
                         "trained_range": [1, pop.k_max], "learned": pop.learned_k,
                         "meaning": "repeat each returned action k times in the env" if not pop.learned_k else

@@ -91,7 +91,7 @@ class LocalMembers:
         self.learner = PopulationLearner(self.m, self.obs_dim, self.act_dim, cfg,  # a RunConfig is a LearnerConfig
                                          init_generators=init_generators(cfg.seed, range(lo, hi)))
         if cfg.anchor != "none":  # every member starts at the heuristic: a zero correction
-            self.learner.zero_action_mean()
+            self.learner.zero_action_mean(self.act_dim - int(self.learned_k))  # not a learned k's coordinate
         if self.learner.device.type == "cpu":  # this machine's memory holds the buffer
             try:
                 ReplayBuffer.check_fits(cfg.buffer_size, self.obs_dim, self.act_dim, cfg.k_max)

@@ -320,13 +320,15 @@ class Population:
         self._actor_grad = torch.empty_like(self.actor)  # reused gradient buffers (fp32, like Adam)
         self._critic_grad = torch.empty_like(self.critic)
 
-    def zero_action_mean(self) -> None:
-        """Zero the last layer's mean outputs of every actor: each member's deterministic action
-        is then tanh(0) = 0 (an anchored member's zero correction) while its log-std and the
-        gradient into the layer stay as initialized."""
+    def zero_action_mean(self, dims: int | None = None) -> None:
+        """Zero the last layer's mean outputs of every actor for the first ``dims`` action
+        coordinates (default all): each member's deterministic action there is then tanh(0) = 0
+        (an anchored member's zero correction) while its log-std, any other coordinate (a learned
+        k's) and the gradient into the layer stay as initialized."""
+        n = self.act_dim if dims is None else int(dims)
         w, b = self.actor_layout.layers(self.actor)[-1]
-        w[:, :, :self.act_dim] = 0.0
-        b[:, :, :self.act_dim] = 0.0
+        w[:, :, :n] = 0.0
+        b[:, :, :n] = 0.0
         self._sync_working_copies()
         self.state_version += 1
 

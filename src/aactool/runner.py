@@ -54,7 +54,8 @@ def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None 
     else:  # aac baseline's defaults: 200 CMA-ES candidates, each on the same 30 tuning episodes
         rec = tune(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
         got = {"params": dict(rec["params"]), "source": {"how": "tuned", **{
-            k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds", "seconds")}}}
+            k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds")}}}  # no wall time: the
+    # same command again (a seed group continued) tunes to the same record, which its plan check compares
     return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 

@@ -207,3 +207,19 @@ def test_an_anchored_trajectory_holds_the_raw_states_the_env_gave(runs, tmp_path
     for r in rows:
         price, cost, mu = float(r["obs_0"]), float(r["obs_1"]), float(r["obs_4"])
         assert 1 <= price <= 100 and 1 <= cost <= price and 0 <= mu <= 200  # env units, not scaled to [-1, 1]
+
+
+def test_final_pt_keeps_the_scale_it_trained_with_and_a_warm_start_must_match(runs, tmp_path):
+    final = ckpt.load_state(runs["anchored"] / ckpt.FINAL, "final population")
+    assert final["interface"]["scale"] == [50.0]  # resolved from the plugin when it trained
+    assert "seconds" not in (ckpt.read_config(runs["anchored"]).get("anchor_source") or {})
+    from aactool.errors import RunDirError
+    from aactool.rundir import init_source
+    with pytest.raises(RunDirError, match="trained on anchor base-stock"):
+        init_source(runs["anchored"], 12, 1, 3, None)  # this run: raw observations, no anchor
+    with pytest.raises(RunDirError, match="trained on the raw observation"):
+        init_source(runs["plain"], 12, 1, 3, {"anchor": "base-stock", "params": {"z": Z}, "scale": None,
+                                              "obs_scaling": "bounds"})
+    src = init_source(runs["anchored"], 12, 1, 3, {"anchor": "base-stock", "params": {"z": Z}, "scale": None,
+                                                    "obs_scaling": "bounds"})
+    assert src["run"] == str(runs["anchored"])

@@ -176,3 +176,22 @@ def test_make_wrapped_without_a_spec_is_the_plain_wrapper():
     w.reset(seed=0)
     w.step(np.array([0.0], np.float32))
     assert w.env.unwrapped.got == [20.0]  # the middle of [0, 40]
+
+
+def test_zero_action_mean_leaves_a_learned_k_coordinate_alone():
+    pop = Population(2, 4, 3)  # two env coordinates and a learned k's
+    before = pop.actor.clone()
+    pop.zero_action_mean(2)
+    w, b = pop.actor_layout.layers(pop.actor)[-1]
+    w0, b0 = pop.actor_layout.layers(before)[-1]
+    assert torch.equal(w[:, :, :2], torch.zeros_like(w[:, :, :2])) and torch.equal(b[:, :, :2], torch.zeros_like(b[:, :, :2]))
+    assert torch.equal(w[:, :, 2:], w0[:, :, 2:]) and torch.equal(b[:, :, 2:], b0[:, :, 2:])
+
+
+@pytest.mark.parametrize("scale,text", [(-1.0, "declares residual_scale"), (0.0, "declares residual_scale"),
+                                        ((1.0, 2.0), "2 values for 1 action dimensions")])
+def test_a_bad_declared_residual_scale_is_one_line(scale, text):
+    dom = Domain("s", "", Shelf, heuristics={"h": Heuristic(order_up_to, {"S": (0.0, 60.0)},
+                                                           torch_policy=order_up_to_torch, residual_scale=scale)})
+    with pytest.raises(ConfigError, match=text):
+        anchor.build(dom, Shelf(), "h", {"S": 1.0})

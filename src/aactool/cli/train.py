@@ -135,7 +135,7 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
     if cfg.init_from:  # a source whose members do not fit fails before a run directory exists
         learned = int(cfg.k_schedule == "learned")
         ckpt.init_source(cfg.init_from, env.observation_space.shape[0], env.action_space.shape[0] + learned,
-                         cfg.population)
+                         cfg.population, interface_of(cfg))
     if ray is not None:
         _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds, ray)
         return

@@ -12,7 +12,8 @@ from typing import Any
 
 from ..anchor import interface_of
 from ..errors import RunDirError
-from .files import CHECKPOINT, FINAL, FORMAT_VERSION, atomic_torch_save, is_seed_group, load_state, read_run_json, write_run_json
+from .files import (CHECKPOINT, FINAL, FORMAT_VERSION, atomic_torch_save, is_seed_group, load_state, read_config,
+                    read_run_json, write_run_json)
 from .lifecycle import check_started
 from .reading import resolve_run
 
@@ -86,11 +87,19 @@ def load_trainer(t, st: dict[str, Any]) -> None:
     t.members.load(st["learner"], st["buffer"], st["streams"], st.get("envs"), [int(h["k"]) for h in t.state.hparams])
 
 
+def _same_map(spec: dict[str, Any] | None) -> tuple:
+    """What of an interface spec decides what the networks see and what their action does."""
+    if not spec:
+        return ()
+    return (spec.get("anchor"), tuple(sorted((spec.get("params") or {}).items())), spec.get("scale"),
+            spec.get("obs_scaling"))
+
+
 def warm_start(t, run: str) -> str:
     """``--init-from RUN``: the source run's members (weights, Adam moments, alpha) and hparams
     into a fresh trainer ``t``; the buffer and the epochs are its own. The lineage goes into
     run.json; returns the line that says what was taken."""
-    src = init_source(run, t.obs_dim, t.act_dim, t.M)
+    src = init_source(run, t.obs_dim, t.act_dim, t.M, interface_of(t.cfg))
     t.members.load_learner(src["learner"])
     if src["hparams"]:
         k_hi = int(t.space["k"].max)
@@ -100,7 +109,8 @@ def warm_start(t, run: str) -> str:
             f"{', mid-epoch' if src['mid_epoch'] else ''}); fresh buffer and epochs")
 
 
-def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) -> dict[str, Any]:
+def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int,
+                interface: dict[str, Any] | None = None) -> dict[str, Any]:
     """A warm start's source (``--init-from RUN``): its checkpoint's learner state and hparams,
     after checking that its members fit this run (a clear error otherwise, before any work)."""
     src = resolve_run(run)
@@ -109,6 +119,13 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int) ->
         raise RunDirError(f"--init-from {src} is a seed group", "start from one of its runs, e.g. --init-from "
                           f"{src / (info.get('runs') or ['seed-N'])[0]}")
     check_started(src, info)
+    theirs = interface_of(read_config(src))
+    if _same_map(theirs) != _same_map(interface):
+        def say(spec):
+            return "the raw observation and rescaled actions" if not spec else \
+                f"anchor {spec.get('anchor')} {spec.get('params') or ''}, obs_scaling {spec.get('obs_scaling')}"
+        raise RunDirError(f"--init-from {src}: its members were trained on {say(theirs)}, this run uses {say(interface)}",
+                          "start from a run with the same --anchor, anchor_params, anchor_scale and obs_scaling")
     st = load_state(src / CHECKPOINT, "checkpoint", mmap=True)
     for key, mine in (("obs_dim", obs_dim), ("act_dim", act_dim), ("population", population)):
         if st.get(key) != mine:
@@ -134,6 +151,21 @@ def save_final(t, epoch: int) -> None:
         "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
         "epoch": epoch, "steps": s.steps,
         **({"eval_k": list(s.eval_k)} if s.eval_k else {}),
-        **({"interface": interface_of(cfg)} if interface_of(cfg) else {}),
+        **({"interface": trained_interface(t)} if interface_of(cfg) else {}),
     }
     atomic_torch_save(Path(t.run_dir) / FINAL, final)
+
+
+def trained_interface(t) -> dict[str, Any]:
+    """The run's anchor / scaling spec with its correction's scale resolved (what the plugin
+    declared when the run trained), so a later plugin version cannot change how it is read."""
+    spec = getattr(t, "_interface_spec", None)
+    if spec is None:
+        from ..envs import make_wrapped
+        env = make_wrapped(t.domain, t.cfg.env_kwargs, t.cfg.k_max, interface=interface_of(t.cfg))
+        try:
+            spec = t._interface_spec = env.interface.spec()
+        finally:
+            env.close()
+    return spec
+

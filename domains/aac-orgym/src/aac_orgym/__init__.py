@@ -65,7 +65,7 @@ def inventory_base_stock_torch(params, obs):
     rows = obs[:, S:].reshape(obs.shape[0], -1, S)
     n = rows.shape[1]
     position = torch.stack([obs[:, i] + rows[:, n - L:, i].sum(dim=1) for i, L in enumerate(INVENTORY_LEAD_TIMES)], 1)
-    target = torch.tensor([params[f"S{i + 1}"] for i in range(S)], dtype=obs.dtype)
+    target = obs.new_tensor([params[f"S{i + 1}"] for i in range(S)])  # on obs's device and dtype
     return (target - position).clamp(min=0.0)
 
 
