@@ -35,11 +35,16 @@ plugins:
             show_root_heading: true
 hooks:
   - docs/hooks.py
-validation:
-  omitted_files: warn
-  absolute_links: warn
-  unrecognized_links: warn
-  anchors: warn
+validation:  # --strict turns each of these warnings into a failed build
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
 nav:
   - Home: index.md
   - Getting started:
