@@ -63,7 +63,7 @@ def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) ->
     if not ev_path.exists():
         recs = read_metrics(runs / name) if (runs / name / "metrics.jsonl").exists() else []
         where = (f"training: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
-                 if recs else "queued")
+                 if recs else "started, in its first epoch" if (runs / name / "run.json").exists() else "queued")
         return [name, where] + [""] * 6
     ev = json.loads(ev_path.read_text())
     base, bound = refs
