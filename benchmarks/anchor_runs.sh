@@ -48,4 +48,10 @@ for d in newsvendor inventory; do
     run "$d-residual-only-100k-s0" --domain "$d" --steps $STEPS --seed 0 $P --anchor base-stock --anchor-params "$(base $d)"
     run "$d-scaling-only-100k-s0" --domain "$d" --steps $STEPS --seed 0 $P --set obs_scaling=bounds
 done
+# a domain none of us tuned: the lot-sizing template's (s,S) rule (its plugin into the pinned venv first;
+# the anchored run tunes (s,S) by CMA-ES when it starts). Appended below the loops above, which a running
+# invocation has already read: bash reads a script as it goes, so nothing above this line may change.
+"$(dirname "$AAC")/python" -c "import aac_lotsizing" 2>/dev/null || "$(dirname "$AAC")/python" -m pip install -q ./examples/lot-sizing-plugin
+run "lot-sizing-anchored-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P --anchor "(s,S)" --set obs_scaling=bounds
+run "lot-sizing-none-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P
 exit $bad
