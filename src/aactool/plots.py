@@ -102,6 +102,10 @@ def fitness_plot(metrics: Sequence[dict[str, Any]], path: Path, title: str = "")
     med = [_or_nan(metric(r, "fitness/median")) for r in metrics]
     ax.plot(steps, best, color="black", linewidth=2.2, marker="o", markersize=4, label="best")
     ax.plot(steps, med, color="tab:orange", linewidth=1.6, linestyle="--", label="median")
+    anchor = [_or_nan(r.get("fitness/anchor")) for r in metrics]
+    if any(not math.isnan(y) for y in anchor):  # an anchored run: its heuristic on the same episodes
+        ax.plot(steps, anchor, color="tab:green", linewidth=1.4, linestyle=":", marker="x", markersize=4,
+                label="heuristic alone (same episodes)")
     # early random members can score orders of magnitude worse; keep the interesting range
     good = sorted(y for y in med + best if not math.isnan(y))
     if finite and good:

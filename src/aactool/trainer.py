@@ -8,6 +8,7 @@ run continues bit for bit on CPU, wherever the cut fell.
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from pathlib import Path
@@ -24,7 +25,7 @@ from .rundir.state import TrainerState
 from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .errors import DivergenceError, Interrupted
-from .evaluation import member_fitness
+from .evaluation import episode_seeds, member_fitness
 from .evolution import inherit, sample_hparams, selection_pairs
 from .members import LocalMembers, Members, warm_up
 from .schedules import Horizon, loss_ratio_beta, scheduled_k, warmup_phases
@@ -40,6 +41,7 @@ class Trainer:
         """``members``: where the members are held (:class:`~aactool.members.Members`; default
         all of them in this process, :class:`~aactool.members.LocalMembers`)."""
         self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
+        self._anchor_fitness: float | None = None  # the anchored heuristic on this epoch's episodes
         self.cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
         self.metric_sums = MetricSums()
         self.M = M = cfg.population
@@ -217,6 +219,8 @@ class Trainer:
         """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k; with
         ``eval_all_k`` (k-SAC) at every k, the best k's mean counting. Diverged members: -inf."""
         cfg, s = self.cfg, self.state
+        anchor_seeds = (episode_seeds(copy.deepcopy(self.rng), 1, cfg.eval_episodes)[0]
+                        if cfg.anchor != "none" and cfg.common_eval_seeds else None)
         fitness, eval_k, k_stats = member_fitness(self.members, [h["k"] for h in s.hparams], cfg.k_max,
                                                   cfg.eval_episodes, self.rng, cfg.common_eval_seeds,
                                                   all_k=cfg.eval_all_k and not self.learned_k)
@@ -230,8 +234,17 @@ class Trainer:
             raise DivergenceError(f"every member diverged (NaN/inf) in epoch {self.state.epoch + 1}; the last good "
                                   "checkpoint is kept", "lower learning rates or reward_scale, then resume")
         self._hparams_evaluated = [dict(h) for h in self.state.hparams]
+        self._anchor_fitness = None if anchor_seeds is None else self.anchor_fitness(anchor_seeds)
         self.state.fitness = [float(f) for f in fitness]
         return fitness
+
+    def anchor_fitness(self, seeds: np.ndarray) -> float:
+        """The anchored heuristic on its own (a zero correction, k = 1) on the members' common
+        evaluation episodes: what each member's fitness is read against (``fitness/anchor``)."""
+        from .baseline import episode_returns
+        cfg = self.cfg
+        return float(episode_returns(self.domain, self.domain.heuristics[cfg.anchor], cfg.anchor_params,
+                                     cfg.env_kwargs, seeds).mean())
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed
@@ -265,6 +278,8 @@ class Trainer:
         record = ckpt.epoch_record(s, fitness, pairs, self._hparams_evaluated, steps_done, epoch_wall,
                                    eval_all_k=cfg.eval_all_k and not self.learned_k,
                                    learned_k_mean=self.members.k_chosen_mean() if self.learned_k else None)
+        if self._anchor_fitness is not None:
+            record["fitness/anchor"] = self._anchor_fitness
         ckpt.append_line(self.run_dir / ckpt.METRICS, ckpt.to_json(record))
         if due:
             self.save_checkpoint()

@@ -56,6 +56,20 @@ def test_epoch_one_scores_the_heuristics_level(runs):
     assert cfg["anchor"] == "base-stock" and cfg["anchor_params"] == {"z": Z}
 
 
+def test_each_epoch_logs_the_heuristic_on_the_members_own_episodes(runs, tmp_path):
+    # an actor learning rate of 1e-30 leaves every correction at its zero start, so on the epoch's
+    # common episodes each member scores exactly what the heuristic alone scores there (on any
+    # other episodes it would not)
+    run = aactool.train({**TINY, "total_steps": 2 * 3 * 40, "actor_lr": 1e-30, "run_dir": str(tmp_path / "r")}).path
+    rows = [json.loads(line) for line in (run / ckpt.METRICS).read_text().splitlines()]
+    assert len(rows) == 2 and all("fitness/anchor" in r for r in rows)
+    for r in rows:
+        np.testing.assert_allclose(r["fitness"], r["fitness/anchor"], rtol=1e-6)
+    assert len({r["fitness/anchor"] for r in rows}) == len(rows)  # fresh episodes each epoch
+    plain = [json.loads(line) for line in (runs["plain"] / ckpt.METRICS).read_text().splitlines()]
+    assert not any("fitness/anchor" in r for r in plain)
+
+
 def yaml_config(run: Path) -> dict:
     return ckpt.read_config(run)
 

@@ -316,7 +316,9 @@ class _Display:
         """One row of a compact table per epoch: fitness and the best member's hparams."""
         out = self.progress.console if self.progress is not None else console
         if not self._header_done:
-            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)[/]")
+            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)"
+                      + ("; heuristic: the anchor alone on the same episodes" if "fitness/anchor" in rec else "")
+                      + "[/]")
             out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(self._COLUMNS, self._WIDTHS)) + "[/]")
             self._header_done = True
         b = rec["best_member"]
@@ -328,6 +330,8 @@ class _Display:
         cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
                  hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}")
         line = " ".join(str(c).rjust(w) for c, w in zip(cells, self._WIDTHS))
+        if rec.get("fitness/anchor") is not None:
+            line += f"  [dim]heuristic {fmt(rec['fitness/anchor'])}[/]"
         if rec["diverged"]:
             line += f"  [yellow]diverged: {rec['diverged']}[/]"
         out.print(line)
