@@ -217,3 +217,14 @@ def test_range_edges_count_members_at_each_reachable_end_and_notes_say_how_to_wi
     assert edge_notes(e, 8, k_max=8) == [
         "4 of 8 members sit at k = 3, the longest action persistence the search range allows: the population may "
         "want beyond it; a next run can widen it with --set search_space.k.max=8"]
+
+
+def test_exponent_floats_are_numbers_on_the_command_line_and_in_yaml(tmp_path):
+    # PyYAML's YAML 1.1 reads 1e-4 as a string; `--set actor_lr=1e-4` used to fail as "not a number"
+    assert parse_assignments(["actor_lr=1e-4,critic_lr=3E-4,init_alpha=+2e-1"], "--set") == {
+        "actor_lr": 1e-4, "critic_lr": 3e-4, "init_alpha": 0.2}
+    assert parse_assignments(["name=1e", "tag=abc"], "--env-kwargs") == {"name": "1e", "tag": "abc"}
+    path = tmp_path / "c.yaml"
+    path.write_text("actor_lr: 1e-4\nsearch_space: {c: {max: 4}}\n")
+    assert load_yaml(path)["actor_lr"] == 1e-4
+    assert build_config([{"domain": "gym:Pendulum-v1", **load_yaml(path)}])[0].actor_lr == 1e-4
