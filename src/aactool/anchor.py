@@ -16,6 +16,7 @@ observation and returns the env action. An anchor needs the heuristic's ``torch_
 from __future__ import annotations
 
 import json
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,6 +77,9 @@ def check_params(domain: Domain, name: str, params: Mapping[str, Any], where: st
 
 def check_config(cfg, domain: Domain) -> None:
     """The run's anchor settings against its domain (before any run directory exists)."""
+    if cfg.obs_stats and cfg.obs_scaling != "measured":
+        raise ConfigError(f"obs_stats is set but obs_scaling is {cfg.obs_scaling}",
+                          "set obs_scaling=measured, or drop obs_stats")
     if cfg.anchor == "none":
         if cfg.anchor_params or cfg.anchor_scale is not None:
             raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
@@ -127,6 +131,7 @@ class Interface:
     params: tuple[tuple[str, float], ...] = ()
     scale: np.ndarray | None = None
     heuristic: Heuristic | None = None
+    stats: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # measured: (center, half)
 
     @property
     def anchored(self) -> bool:
@@ -153,6 +158,8 @@ class Interface:
         return int(self.feature_bounds[0].shape[0])
 
     def _center_half(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.obs_scaling == "measured":
+            return np.asarray(self.stats[0], np.float64), np.asarray(self.stats[1], np.float64)
         lo, hi = self.feature_bounds
         ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (self.obs_scaling == "bounds")
         center = np.where(ok, (lo + hi) / 2, 0.0)
@@ -181,14 +188,16 @@ class Interface:
     def spec(self) -> dict[str, Any]:
         """What a reader needs to rebuild it (final.pt, the model card)."""
         return {"anchor": self.anchor, "params": dict(self.params), "obs_scaling": self.obs_scaling,
-                "scale": None if self.scale is None else [float(v) for v in self.scale]}
+                "scale": None if self.scale is None else [float(v) for v in self.scale],
+                **({"stats": {"center": list(self.stats[0]), "half": list(self.stats[1])}} if self.stats else {})}
 
     def module(self) -> "InterfaceModule":
         return InterfaceModule(self)
 
 
 def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float] | None = None,
-          scale: float | None = None, obs_scaling: str = "none") -> Interface | None:
+          scale: float | None = None, obs_scaling: str = "none",
+          stats: Mapping[str, Any] | None = None) -> Interface | None:
     """The interface of an unwrapped env (None where it is the plain rescale: no anchor, raw obs)."""
     if anchor == "none" and obs_scaling == "none":
         return None
@@ -207,8 +216,55 @@ def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float]
                 raise ConfigError(f"anchor {anchor!r}: a residual scale of {declared.size} values for "
                                   f"{low.size} action dimensions", "give one value, or one per action dimension")
             sc = np.broadcast_to(declared, low.shape).copy()
-    return Interface(low, high, np.asarray(obs.low, np.float64).reshape(-1), np.asarray(obs.high, np.float64).reshape(-1),
-                     obs_scaling, anchor, ps, sc, h)
+    iface = Interface(low, high, np.asarray(obs.low, np.float64).reshape(-1), np.asarray(obs.high, np.float64).reshape(-1),
+                      obs_scaling, anchor, ps, sc, h)
+    if obs_scaling != "measured":
+        return iface
+    center, half = ((stats or {}).get(k) for k in ("center", "half"))
+    n = iface.feature_dim
+    if not (isinstance(center, list) and isinstance(half, list) and len(center) == len(half) == n):
+        raise ConfigError(f"obs_scaling measured needs obs_stats with {n} centers and half-widths (one per "
+                          f"feature), got {dict(stats or {})!r:.80}", "leave obs_stats empty: aac train measures them")
+    if not all(math.isfinite(c) for c in center) or not all(math.isfinite(v) and v > 0 for v in half):
+        raise ConfigError("obs_stats: every center must be finite and every half-width > 0",
+                          "leave obs_stats empty: aac train measures them")
+    return dataclasses.replace(iface, stats=(tuple(float(c) for c in center), tuple(float(v) for v in half)))
+
+
+MEASURE_EPISODES = 50
+MEASURE_SEED = 2**30  # apart from the evaluation seeds (12345..., 2**31...) and the tuning seeds
+
+
+def measure_obs(domain: Domain, env_kwargs: Mapping[str, Any], anchor: str = "none",
+                params: Mapping[str, float] | None = None, episodes: int = MEASURE_EPISODES) -> dict[str, Any]:
+    """``obs_scaling: measured``'s statistics: every feature's mean and std (a std of ~0 becomes 1)
+    over the states of ``episodes`` seeded episodes played by the anchored heuristic (with its
+    proposal as the last features), or by uniformly random actions where there is no anchor."""
+    env = domain.make(**dict(env_kwargs))
+    try:
+        iface = build(domain, env, anchor, params, None, "bounds")
+        low, high = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
+        rng, rows = np.random.default_rng(MEASURE_SEED), []
+        for i in range(episodes):
+            raw, _ = env.reset(seed=MEASURE_SEED + i)
+            done = False
+            while not done:
+                x = np.asarray(raw, np.float64).reshape(-1)
+                if iface.anchored:
+                    action = iface.proposal(x)
+                    x = np.concatenate([x, action])
+                else:
+                    action = rng.uniform(low, high)
+                rows.append(x)
+                raw, _, terminated, truncated, _ = env.step(action.reshape(env.action_space.shape).astype(env.action_space.dtype))
+                done = terminated or truncated
+    finally:
+        env.close()
+    X = np.stack(rows)
+    center, std = X.mean(axis=0), X.std(axis=0)
+    half = np.where(std > 1e-6 * np.maximum(1.0, np.abs(center)), std, 1.0)
+    return {"center": [float(v) for v in center], "half": [float(v) for v in half], "episodes": episodes,
+            "states": len(rows), "seed": MEASURE_SEED, "policy": anchor if iface.anchored else "uniform random"}
 
 
 def from_spec(domain: Domain, env, spec: Mapping[str, Any] | None) -> Interface | None:
@@ -216,7 +272,7 @@ def from_spec(domain: Domain, env, spec: Mapping[str, Any] | None) -> Interface 
     if not spec:
         return None
     return build(domain, env, spec.get("anchor", "none"), spec.get("params") or {}, spec.get("scale"),
-                 spec.get("obs_scaling", "none"))
+                 spec.get("obs_scaling", "none"), spec.get("stats"))
 
 
 class InterfaceModule(nn.Module):
@@ -262,17 +318,28 @@ def interface_of(cfg) -> dict[str, Any] | None:
     get = cfg.get if isinstance(cfg, Mapping) else lambda k, d=None: getattr(cfg, k, d)
     if get("anchor", "none") == "none" and get("obs_scaling", "none") == "none":
         return None
+    stats = get("obs_stats") or {}
     return {"anchor": get("anchor", "none"), "params": dict(get("anchor_params") or {}),
-            "scale": get("anchor_scale"), "obs_scaling": get("obs_scaling", "none")}
+            "scale": get("anchor_scale"), "obs_scaling": get("obs_scaling", "none"),
+            **({"stats": {k: stats.get(k) for k in ("center", "half")}} if stats else {})}
+
+
+def _scaling_words(cfg: Mapping[str, Any]) -> str:
+    how = cfg.get("obs_scaling", "none")
+    if how == "bounds":
+        return ", observations scaled by their bounds"
+    if how == "measured":
+        st = cfg.get("obs_stats") or {}
+        return (f", observations standardized by their mean and std over {st.get('states', '?')} states of "
+                f"{st.get('episodes', '?')} episodes ({st.get('policy', '?')})")
+    return ""
 
 
 def describe(cfg: Mapping[str, Any]) -> str | None:
     """One line on a run's anchor from its config.yaml mapping (None where it has none), for
     ``aac eval`` and ``aac report``."""
     if cfg.get("anchor", "none") == "none":
-        return "none (the paper's AAC)" + (", observations scaled by their bounds"
-                                           if cfg.get("obs_scaling") == "bounds" else "") \
-            if cfg.get("obs_scaling", "none") != "none" else None
+        return "none (the paper's AAC)" + _scaling_words(cfg) if cfg.get("obs_scaling", "none") != "none" else None
     params = ", ".join(f"{k}={v:.4g}" for k, v in (cfg.get("anchor_params") or {}).items())
     src = cfg.get("anchor_source") or {}
     how = {"tuned": f"tuned by CMA-ES at the start ({src.get('trials')} candidates x {src.get('tune_episodes')} "
@@ -281,5 +348,4 @@ def describe(cfg: Mapping[str, Any]) -> str | None:
     scale = cfg.get("anchor_scale")
     reach = ("± the heuristic's declared residual_scale (a tenth of each action's range where it declares none)"
              if scale is None else f"± {scale:g} env units")
-    return (f"{cfg['anchor']} ({params}), {how}; correction {reach}"
-            + (", observations scaled by their bounds" if cfg.get("obs_scaling") == "bounds" else ""))
+    return f"{cfg['anchor']} ({params}), {how}; correction {reach}" + _scaling_words(cfg)

@@ -72,7 +72,7 @@ AlphaGrad = Literal["log-alpha", "alpha"]
 Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
-ObsScaling = Literal["none", "bounds"]
+ObsScaling = Literal["none", "bounds", "measured"]
 
 
 def choices_of(cls) -> dict[str, tuple[str, ...]]:
@@ -177,8 +177,13 @@ class RunConfig(LearnerConfig):
     """Where anchor_params came from (the tuning record, or the baseline file); written by
     `aac train`, shown by `aac eval` and `aac report`."""
     obs_scaling: ObsScaling = "none"
-    """What the networks see: none (raw observations), or bounds (each feature mapped from the
-    env's declared bounds to [-1, 1]; features without finite bounds stay raw)."""
+    """What the networks see: none (raw observations); bounds (each feature mapped from the env's
+    declared bounds to [-1, 1]; features without finite bounds stay raw); or measured (each feature
+    standardized by its mean and std over states the anchored heuristic visits, or uniformly
+    random actions without an anchor, measured once when the run starts: obs_stats)."""
+    obs_stats: dict[str, Any] = field(default_factory=dict)
+    """obs_scaling measured: the features' center and half-width (mean and std) and how they
+    were measured; written by `aac train` when the run starts, then fixed for the whole run."""
     buffer_size: int = 2_000_000
     """Replay capacity (transitions); oldest overwritten."""
     elite_fraction: float = 0.2

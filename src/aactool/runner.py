@@ -38,7 +38,16 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
 def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None = None) -> dict[str, Any]:
     """The config layer that fixes an anchored run's heuristic parameters before it starts: from
     ``params_file`` (an ``aac baseline --out`` JSON), else tuned now by ``aac baseline``'s CMA-ES
-    (on its own tuning seeds); empty where the run is not anchored or already has them."""
+    (on its own tuning seeds); empty where the run is not anchored or already has them. With
+    ``obs_scaling: measured`` it also holds the features' statistics (``obs_stats``), measured now."""
+    layer = _anchor_params(cfg, domain, params_file)
+    if cfg.obs_scaling == "measured" and not cfg.obs_stats:  # measured once, at the anchor's parameters
+        from .anchor import measure_obs
+        layer["obs_stats"] = measure_obs(domain, cfg.env_kwargs, cfg.anchor, layer.get("anchor_params", cfg.anchor_params))
+    return layer
+
+
+def _anchor_params(cfg: RunConfig, domain: Domain, params_file: str | Path | None) -> dict[str, Any]:
     from .anchor import params_file as read_params
     from .baseline import tune
     from .errors import ConfigError

@@ -131,6 +131,7 @@ def test_zero_action_mean_starts_every_member_at_a_zero_correction():
 class _Cfg:
     def __init__(self, **kw):
         self.anchor, self.anchor_params, self.anchor_scale = "none", {}, None
+        self.obs_scaling, self.obs_stats = "none", {}
         self.__dict__.update(kw)
 
 
@@ -142,6 +143,7 @@ class _Cfg:
     (_Cfg(anchor="order-up-to", anchor_params={"S": "x"}), "not a finite number"),
     (_Cfg(anchor="order-up-to", anchor_scale=-1.0), "must be > 0"),
     (_Cfg(anchor_params={"S": 3.0}), "anchor is none"),
+    (_Cfg(obs_scaling="bounds", obs_stats={"center": [0.0]}), "obs_scaling is bounds"),
 ])
 def test_bad_anchor_settings_are_one_line_with_the_fix(cfg, text):
     with pytest.raises(ConfigError, match=text.replace("[", r"\[").replace("]", r"\]")) as e:
@@ -195,3 +197,42 @@ def test_a_bad_declared_residual_scale_is_one_line(scale, text):
                                                            torch_policy=order_up_to_torch, residual_scale=scale)})
     with pytest.raises(ConfigError, match=text):
         anchor.build(dom, Shelf(), "h", {"S": 1.0})
+
+
+def test_measured_scaling_standardizes_the_features_the_heuristic_visits():
+    stats = anchor.measure_obs(SHELF, {}, "order-up-to", {"S": 30.0}, episodes=8)
+    assert stats["policy"] == "order-up-to" and stats["episodes"] == 8 and len(stats["center"]) == 3
+    env = Shelf()
+    iface = anchor.build(SHELF, env, "order-up-to", {"S": 30.0}, obs_scaling="measured", stats=stats)
+    feats = []  # the same seeded episodes, played by the heuristic again
+    for i in range(8):
+        raw, _ = env.reset(seed=anchor.MEASURE_SEED + i)
+        done = False
+        while not done:
+            feats.append(iface.observe(raw))
+            raw, _, term, trunc, _ = env.step(iface.proposal(np.asarray(raw, np.float64)))
+            done = term or trunc
+    feats = np.stack(feats)
+    # stock and the proposal vary: mean 0, std 1; the constant demand level (std 0) is only centered
+    np.testing.assert_allclose(feats.mean(axis=0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(feats.std(axis=0), [1.0, 0.0, 1.0], atol=1e-5)
+    assert stats["half"][1] == 1.0 and stats["center"][1] == 5.0
+    # what final.pt keeps rebuilds the same map, and the torch form agrees
+    again = anchor.from_spec(SHELF, env, iface.spec())
+    raw = np.random.default_rng(1).uniform([0, 0], [50, 10], size=(16, 2))
+    mod = again.module()
+    got = mod.features(torch.as_tensor(raw)).numpy()
+    for i in range(16):
+        np.testing.assert_allclose(got[i], iface.observe(raw[i]), rtol=1e-6)
+    assert anchor.measure_obs(SHELF, {}, "none", episodes=2)["policy"] == "uniform random"
+
+
+@pytest.mark.parametrize("stats,text", [
+    (None, "needs obs_stats with 3 centers"),
+    ({"center": [0.0, 1.0], "half": [1.0, 1.0]}, "needs obs_stats with 3 centers"),
+    ({"center": [0.0, 1.0, 2.0], "half": [1.0, 0.0, 1.0]}, "half-width > 0"),
+])
+def test_bad_measured_stats_are_one_line(stats, text):
+    with pytest.raises(ConfigError, match=text) as e:
+        anchor.build(SHELF, Shelf(), "order-up-to", {"S": 30.0}, obs_scaling="measured", stats=stats)
+    assert "\n" not in e.value.message and e.value.hint

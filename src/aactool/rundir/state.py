@@ -91,8 +91,9 @@ def _same_map(spec: dict[str, Any] | None) -> tuple:
     """What of an interface spec decides what the networks see and what their action does."""
     if not spec:
         return ()
+    stats = spec.get("stats") or {}
     return (spec.get("anchor"), tuple(sorted((spec.get("params") or {}).items())), spec.get("scale"),
-            spec.get("obs_scaling"))
+            spec.get("obs_scaling"), tuple(tuple(stats.get(k) or ()) for k in ("center", "half")))
 
 
 def warm_start(t, run: str) -> str:
@@ -125,7 +126,7 @@ def init_source(run: str | Path, obs_dim: int, act_dim: int, population: int,
             return "the raw observation and rescaled actions" if not spec else \
                 f"anchor {spec.get('anchor')} {spec.get('params') or ''}, obs_scaling {spec.get('obs_scaling')}"
         raise RunDirError(f"--init-from {src}: its members were trained on {say(theirs)}, this run uses {say(interface)}",
-                          "start from a run with the same --anchor, anchor_params, anchor_scale and obs_scaling")
+                          "start from a run with the same --anchor, anchor_params, anchor_scale, obs_scaling and obs_stats")
     st = load_state(src / CHECKPOINT, "checkpoint", mmap=True)
     for key, mine in (("obs_dim", obs_dim), ("act_dim", act_dim), ("population", population)):
         if st.get(key) != mine:
