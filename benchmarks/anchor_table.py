@@ -24,13 +24,14 @@ ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
 EPISODES = {"newsvendor": 1000, "inventory": 100}
 SCALE = {"newsvendor": 1e-4, "inventory": 1.0}
-CONFIGS = ("anchored", "none", "residual-only", "scaling-only")
+CONFIGS = ("anchored2", "none", "residual-only", "scaling-only", "anchored")
 
 
 def names() -> list[tuple[str, str, int]]:
     """(domain, configuration, seed) in the queue's order of importance."""
-    out = [(d, c, s) for c in ("anchored", "none") for d in EPISODES for s in (0, 1, 2)]
-    return out + [(d, c, 0) for c in ("residual-only", "scaling-only") for d in EPISODES]
+    out = [(d, c, s) for c in ("anchored2", "none") for d in EPISODES for s in (0, 1, 2)]
+    # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
+    return out + [(d, c, 0) for c in ("residual-only", "scaling-only") for d in EPISODES] + [("newsvendor", "anchored", 0)]
 
 
 def paired(a: list[float], b: list[float]) -> tuple[float, float]:
@@ -62,7 +63,10 @@ def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) ->
     ev_path = results / name / "eval.json"
     if not ev_path.exists():
         recs = read_metrics(runs / name) if (runs / name / "metrics.jsonl").exists() else []
-        where = (f"training: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
+        verb = "stopped (not resumed)" if config == "anchored" else "training"
+        heur = metric(recs[-1], "fitness/anchor") if recs else None
+        where = (f"{verb}: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
+                 + ("" if heur is None else f" (heuristic {heur * sc:.2f} on the same episodes)")
                  if recs else "started, in its first epoch" if (runs / name / "run.json").exists() else "queued")
         return [name, where] + [""] * 6
     ev = json.loads(ev_path.read_text())

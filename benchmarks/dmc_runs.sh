@@ -8,28 +8,20 @@
 # member (needs EGL; skipped with a line where it cannot render).
 set -u
 cd "$(dirname "$0")/.."
-AAC=${AAC:-runs/paper-code-cf1de12/.venv/bin/aac}
+AAC=${AAC:-runs/paper-code-5dc3b3d/.venv/bin/aac}
 RUNS=${DMC_RUNS:-runs/dmc} RESULTS=${DMC_RESULTS:-benchmarks/results/dmc}
 . benchmarks/resumable.sh
 hold "$RUNS"
+# the DMC plugin (and dm-control) into the pinned venv: pin_code.sh installs the OR and IB plugins only
+"$(dirname "$AAC")/python" -c "import aac_dmc" 2>/dev/null || "$(dirname "$AAC")/python" -m pip install -q -e "$(dirname "$AAC")/../../domains/aac-dmc"
 P="--precision auto --threads 2 --seed 0 --steps 100000"
 bad=0
 
-run() {  # NAME ARGS...
-    local name=$1 py
-    if [ -f "$RESULTS/$name/eval.json" ]; then echo "$name: packaged already in $RESULTS/$name/"; return 0; fi
-    one "$RUNS" "$@"
-    py=$(dirname "$(cat "$RUNS/.code-$name" 2>/dev/null || echo "$AAC")")/python
-    echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in $RUNS/$name.log)"
-    if "$py" benchmarks/paper_results.py "$name" --runs "$RUNS" --out "$RESULTS" --episodes 10 --sweep-episodes 10 \
-            >> "$RUNS/$name.log" 2>&1; then
-        MUJOCO_GL=egl "$(dirname "$py")/aac" eval "$RUNS/$name" --video "$RESULTS/$name" --video-episodes 1 \
-            >> "$RUNS/$name.log" 2>&1 || echo "$(date -u +%FT%TZ) $name: no video (see $RUNS/$name.log)"
-        echo "$(date -u +%FT%TZ) $name: packaged in $RESULTS/$name/ (commit it)"
-    else
-        echo "$(date -u +%FT%TZ) $name: packaging failed (see $RUNS/$name.log)"; bad=1
-    fi
+after_packaging() {  # NAME PYTHON: a short MP4 of the best member
+    MUJOCO_GL=egl "$(dirname "$2")/aac" eval "$RUNS/$1" --video "$RESULTS/$1" --video-episodes 1 \
+        >> "$RUNS/$1.log" 2>&1 || echo "$(date -u +%FT%TZ) $1: no video (see $RUNS/$1.log)"
 }
+run() { packaged "$RUNS" "$RESULTS" "$1" --episodes 10 --sweep-episodes 10 -- "${@:2}"; }  # NAME ARGS...
 
 run cheetah-run-sac-100k --domain dmc:cheetah-run --algo sac $P
 run cheetah-run-aac-100k --domain dmc:cheetah-run $P

@@ -62,3 +62,25 @@ one() {
     status=$(grep -so '"status": "[a-z]*"' "$dir/run.json" | head -n 1 | cut -d'"' -f4)
     echo "$(date -u +%FT%TZ) $name: ${status:-exited 0 without a run.json status}"
 }
+
+# `packaged ROOT RESULTS NAME [PACKAGE_ARGS...] -- TRAIN_ARGS...` finishes ROOT/NAME (`one`), then
+# packages it by paper_results.py (PACKAGE_ARGS passed on) into RESULTS/NAME/ for the session to
+# commit; a run packaged there already is left alone. A failed packaging says so and sets bad=1 (the
+# script goes on to its next run). Where the script defines `after_packaging NAME PYTHON`, it is
+# called once a run is packaged (dmc_runs.sh: the video).
+packaged() {
+    local root=$1 results=$2 name=$3 py; shift 3
+    local pkg=()
+    while [ $# -gt 0 ] && [ "$1" != "--" ]; do pkg+=("$1"); shift; done
+    shift  # the --
+    if [ -f "$results/$name/eval.json" ]; then echo "$name: packaged already in $results/$name/"; return 0; fi
+    one "$root" "$name" "$@"  # a failed training ends the script (exit 1)
+    py=$(dirname "$(cat "$root/.code-$name" 2>/dev/null || echo "$AAC")")/python
+    echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in $root/$name.log)"
+    if "$py" benchmarks/paper_results.py "$name" --runs "$root" --out "$results" "${pkg[@]}" >> "$root/$name.log" 2>&1; then
+        if declare -F after_packaging > /dev/null; then after_packaging "$name" "$py"; fi
+        echo "$(date -u +%FT%TZ) $name: packaged in $results/$name/ (commit it)"
+    else
+        echo "$(date -u +%FT%TZ) $name: packaging failed (see $root/$name.log)"; bad=1
+    fi
+}

@@ -225,7 +225,7 @@ def test_an_anchored_trajectory_holds_the_raw_states_the_env_gave(runs, tmp_path
 
 def test_final_pt_keeps_the_scale_it_trained_with_and_a_warm_start_must_match(runs, tmp_path):
     final = ckpt.load_state(runs["anchored"] / ckpt.FINAL, "final population")
-    assert final["interface"]["scale"] == [50.0]  # resolved from the plugin when it trained
+    assert final["interface"]["scale"] == [10.0]  # resolved from the plugin when it trained
     assert "seconds" not in (ckpt.read_config(runs["anchored"]).get("anchor_source") or {})
     from aactool.errors import RunDirError
     from aactool.rundir import init_source

@@ -77,7 +77,7 @@ newsvendor = Domain(
     defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
     heuristics={"base-stock": Heuristic(newsvendor_base_stock, {"z": (-4.0, 4.0)},
                                         "order mu + z·sqrt(mu) each period (stock expires each period)",
-                                        torch_policy=newsvendor_base_stock_torch, residual_scale=50.0)},
+                                        torch_policy=newsvendor_base_stock_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
@@ -90,7 +90,7 @@ inventory = Domain(
     defaults=OR_DEFAULTS,
     heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
                                         "per-echelon order-up-to S_i on the stage's inventory position",
-                                        torch_policy=inventory_base_stock_torch, residual_scale=20.0)},
+                                        torch_policy=inventory_base_stock_torch, residual_scale=5.0)},
     oracle=inventory_oracle,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
