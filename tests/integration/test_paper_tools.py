@@ -558,3 +558,40 @@ def test_search_edges_counts_members_at_each_end_of_the_runs_own_ranges(tmp_path
                           str(tmp_path / "gone"), "--results", str(tmp_path / "results")],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "--epoch 9: x-aac-1k has epochs 1-2" in bad.stderr
+
+
+FAKE_PY = """#!/usr/bin/env bash
+# stands in for the pinned python running paper_results.py: records its arguments, writes eval.json
+echo "py $*" >> "$FAKE_CALLS"
+[ -n "${FAKE_PKG_FAIL:-}" ] && exit 4
+name=$2; out=""; prev=""
+for a in "$@"; do [ "$prev" = --out ] && out=$a; prev=$a; done
+mkdir -p "$out/$name"; echo '{}' > "$out/$name/eval.json"
+"""
+
+
+def _packaged(tmp_path, name, pkg_fail=False):
+    _one(tmp_path, "warm-up-the-fake", "--domain", "x", root="other")  # writes the fake aac
+    py = tmp_path / "python"
+    py.write_text(FAKE_PY)
+    py.chmod(0o755)
+    env = {**os.environ, "AAC": str(tmp_path / "aac"), "FAKE_CALLS": str(tmp_path / "calls.txt"),
+           "FAKE_PKG_FAIL": "1" if pkg_fail else "", "R": str(tmp_path / "root"), "OUT": str(tmp_path / "res")}
+    script = (f'. "{BENCH}/resumable.sh"; hold "$R"; bad=0; after_packaging() {{ echo "after_packaging $1"; }}; '
+              f'packaged "$R" "$OUT" {name} --episodes 10 -- --domain x --steps 9; echo "after bad=$bad"')
+    return subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=60)
+
+
+def test_packaged_trains_packages_once_and_a_failed_packaging_goes_on(tmp_path):
+    r = _packaged(tmp_path, "a")
+    assert r.returncode == 0, r.stderr
+    calls = (tmp_path / "calls.txt").read_text().splitlines()
+    assert calls[-2] == f"train --domain x --steps 9 --set checkpoint_seconds=300 --run-dir {tmp_path}/root/a -q"
+    assert calls[-1] == f"py benchmarks/paper_results.py a --runs {tmp_path}/root --out {tmp_path}/res --episodes 10"
+    assert "after_packaging a" in r.stdout and "a: packaged in" in r.stdout and "after bad=0" in r.stdout
+    n = len(calls)
+    r = _packaged(tmp_path, "a")
+    assert "a: packaged already" in r.stdout and len((tmp_path / "calls.txt").read_text().splitlines()) == n
+    r = _packaged(tmp_path, "b", pkg_fail=True)
+    assert "b: packaging failed" in r.stdout and "after_packaging b" not in r.stdout
+    assert r.stdout.rstrip().endswith("after bad=1")  # the script goes on to its next run, remembering the failure
