@@ -237,3 +237,21 @@ def test_final_pt_keeps_the_scale_it_trained_with_and_a_warm_start_must_match(ru
     src = init_source(runs["anchored"], 12, 1, 3, {"anchor": "base-stock", "params": {"z": Z}, "scale": None,
                                                     "obs_scaling": "bounds"})
     assert src["run"] == str(runs["anchored"])
+
+
+def test_the_epoch_table_shows_the_heuristic_column_within_80_columns(monkeypatch):
+    import io
+    from rich.console import Console
+    from aactool.cli import train as cli_train
+    buf = io.StringIO()
+    monkeypatch.setattr(cli_train, "console", Console(file=buf, width=80, color_system=None))
+    rec = {"epoch": 12, "steps": 1_000_000, "raw_steps": 2_345_678, "fitness/best": 187_889.4,
+           "fitness/median": 186_301.0, "fitness/anchor": 183_209.2, "best_member": 0,
+           "hparams": [{"a": 12, "c": 38, "k": 5, "h": 0.34}], "gamma": [0.947], "epoch_seconds": 1176.2, "diverged": []}
+    display = cli_train._Display(quiet=True)
+    display.on_epoch(rec)
+    display.on_epoch({k: v for k, v in rec.items() if k != "fitness/anchor"} | {"epoch": 13})
+    lines = buf.getvalue().splitlines()
+    assert lines[1].startswith("heuristic: the anchor alone")
+    assert lines[2].split()[5] == "heuristic" and lines[3].split()[3:6] == ["1.88e+05", "1.86e+05", "1.83e+05"]
+    assert all(len(line) <= 80 for line in lines), lines

@@ -311,15 +311,20 @@ class _Display:
 
     _COLUMNS = ("epoch", "steps", "raw", "best", "median", "a", "c", "k", "gamma", "h", "sec")
     _WIDTHS = (5, 8, 9, 9, 9, 3, 3, 3, 6, 4, 5)  # fits 80 columns
+    # an anchored run adds the heuristic alone on the same episodes; narrower columns keep 80
+    _ANCHORED = ("epoch", "steps", "raw", "best", "median", "heuristic", "a", "c", "k", "gamma", "h", "sec")
+    _ANCHORED_WIDTHS = (5, 7, 8, 9, 9, 9, 2, 2, 2, 5, 4, 5)
 
     def on_epoch(self, rec: dict) -> None:
         """One row of a compact table per epoch: fitness and the best member's hparams."""
         out = self.progress.console if self.progress is not None else console
+        anchored = rec.get("fitness/anchor") is not None
+        names, widths = (self._ANCHORED, self._ANCHORED_WIDTHS) if anchored else (self._COLUMNS, self._WIDTHS)
         if not self._header_done:
-            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)"
-                      + ("; heuristic: the anchor alone on the same episodes" if "fitness/anchor" in rec else "")
-                      + "[/]")
-            out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(self._COLUMNS, self._WIDTHS)) + "[/]")
+            out.print("[dim]per epoch: fitness (env units), best member's a, c, k, gamma, h (H = h x -|A|)[/]")
+            if anchored:
+                out.print("[dim]heuristic: the anchor alone, on the episodes the members were scored on[/]")
+            out.print("[bold]" + " ".join(c.rjust(w) for c, w in zip(names, widths)) + "[/]")
             self._header_done = True
         b = rec["best_member"]
         hp = rec["hparams"][b]
@@ -327,11 +332,11 @@ class _Display:
             if v is None:
                 return "-"
             return f"{v:.2e}" if abs(v) >= 1e5 or 0 < abs(v) < 1e-3 else f"{v:.6g}"[:9]
-        cells = (rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
-                 hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}")
-        line = " ".join(str(c).rjust(w) for c, w in zip(cells, self._WIDTHS))
-        if rec.get("fitness/anchor") is not None:
-            line += f"  [dim]heuristic {fmt(rec['fitness/anchor'])}[/]"
+        cells = [rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
+                 hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}"]
+        if anchored:
+            cells.insert(5, fmt(rec["fitness/anchor"]))
+        line = " ".join(str(c).rjust(w) for c, w in zip(cells, widths))
         if rec["diverged"]:
             line += f"  [yellow]diverged: {rec['diverged']}[/]"
         out.print(line)
