@@ -73,4 +73,46 @@ def _check(domain: Domain, env_kwargs, steps: int, opened: list) -> list[tuple[b
                                   + (f", {n_done} episode end(s)" if n_done else "")))
     except Exception as exc:
         results.append((False, f"rollout raised {type(exc).__name__}: {exc}"))
+    for name, heuristic in domain.heuristics.items():
+        results.append(_check_heuristic(domain, env_kwargs, name, heuristic, opened))
     return results
+
+
+def _check_heuristic(domain: Domain, env_kwargs, name: str, h, opened: list) -> tuple[bool, str]:
+    """The heuristic at its bounds' midpoint on the states of two seeded episodes it plays: an
+    action of the env's shape, and its tensor form (what ``--anchor`` and the ONNX export run)
+    giving the same actions as the numpy one."""
+    import torch
+    try:
+        params = {k: (float(lo) + float(hi)) / 2 for k, (lo, hi) in h.bounds.items()}
+        env = domain.make(**(env_kwargs or {}))
+        opened.append(env)
+        shape = env.action_space.shape
+        states, actions = [], []
+        for seed in (0, 1):
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done and len(states) < 400:
+                a = np.asarray(h.policy(dict(params), obs), dtype=np.float64)
+                if a.size != int(np.prod(shape)):
+                    return False, f"heuristic {name}: policy returned {a.size} values for an action of shape {shape}"
+                states.append(np.asarray(obs, np.float64).reshape(-1))
+                actions.append(a.reshape(-1))
+                obs, _, term, trunc, _ = env.step(np.clip(a.reshape(shape), env.action_space.low,
+                                                          env.action_space.high).astype(env.action_space.dtype))
+                done = term or trunc
+        if h.torch_policy is None:
+            return True, (f"heuristic {name}: {len(states)} states played; no torch_policy, so it cannot anchor "
+                          "training (--anchor)")
+        with torch.no_grad():
+            got = h.torch_policy(dict(params), torch.as_tensor(np.stack(states), dtype=torch.float64))
+        got = np.asarray(got, dtype=np.float64).reshape(len(states), -1)
+        want = np.stack(actions)
+        if got.shape != want.shape:
+            return False, f"heuristic {name}: torch_policy gave shape {got.shape}, the numpy policy {want.shape}"
+        err = np.abs(got - want).max(initial=0.0)
+        ok = bool(np.allclose(got, want, rtol=1e-6, atol=1e-6))
+        return ok, (f"heuristic {name}: torch_policy " + ("equals" if ok else "differs from")
+                    + f" the numpy policy on {len(states)} states (largest difference {err:.3g})")
+    except Exception as exc:
+        return False, f"heuristic {name} raised {type(exc).__name__}: {exc}"
