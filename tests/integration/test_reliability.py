@@ -105,13 +105,22 @@ def test_buffer_memory_guard(tmp_path):
         make(tmp_path, "faulty_envs:ok", buffer_size=10**12)
 
 
+def _checkpoint_epoch(run_dir) -> int:
+    """The epoch of the run's checkpoint, -1 while there is none (written atomically: never torn)."""
+    try:
+        return int(ckpt.load_state(run_dir / ckpt.CHECKPOINT, "checkpoint")["epoch"])
+    except Exception:
+        return -1
+
+
 def test_sigint_checkpoints_and_resume_finishes(tmp_path):
     env = faulty_env()
     run_dir = tmp_path / "run"
     cmd = tiny_train("faulty_envs:ok", str(run_dir), steps=3 * 2000)
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not (run_dir / ckpt.CHECKPOINT).exists() and time.monotonic() < deadline:
+    # the first checkpoint is the warm-up's (epoch 0); wait for an epoch's, however loaded the machine
+    while _checkpoint_epoch(run_dir) < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
