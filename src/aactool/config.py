@@ -114,6 +114,11 @@ class LearnerConfig:
     alpha_grad: AlphaGrad = "log-alpha"
     """Temperature loss: log-alpha (-log(alpha) (log pi + H), whose gradient in log alpha is
     -(log pi + H)), or alpha (-alpha (log pi + H), the published code: alpha times that)."""
+    correction_penalty: float = 0.0
+    """Weight of a penalty on the actor's mean action, lambda * mean ||tanh(mu)||^2, added to the
+    actor loss (in the critic's reward-scaled units). With ``--anchor`` the mean action is the
+    correction, so this holds each member at the heuristic unless its critic's gain outweighs the
+    penalty; 0 (the paper) leaves the actor loss unchanged."""
     target_tau: float | None = None
     """Polyak rate for target critics; null = no target networks (AAC)."""
     target_delay: int = 2
@@ -385,6 +390,9 @@ def validate_mapping(raw: Mapping[str, Any]) -> dict[str, Any]:
             raise ConfigError(f"config field {key!r} must be in (0, 1), got {value}", "GRAC uses 0.7 -> 0.9")
         if key == "time_budget" and value is not None:
             parse_duration(value)
+        if key == "correction_penalty" and not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"config field 'correction_penalty' must be >= 0, got {value}",
+                              "use 0 (off) or e.g. 0.1")
         if key == "target_tau" and value is not None and not 0 < value <= 1:
             raise ConfigError(f"config field 'target_tau' must be in (0, 1], got {value}", "the literature uses 0.005")
         out[key] = value

@@ -66,6 +66,13 @@ def actor_loss(alpha: torch.Tensor, logp: torch.Tensor, q: torch.Tensor) -> torc
     return (alpha * logp - q.min(dim=1).values).mean(-1)
 
 
+def mean_action_penalty(out: torch.Tensor) -> torch.Tensor:
+    """``||tanh(mu)||^2`` of the actor's output ``[A, B, 2*act]``, batch mean: ``[A]``. With an
+    anchor, tanh(mu) is the deterministic correction to the heuristic."""
+    mu = out.float().chunk(2, dim=-1)[0]
+    return torch.tanh(mu).pow(2).sum(-1).mean(-1)
+
+
 def temperature_grad(logp_mean: torch.Tensor, target_entropy: torch.Tensor,
                      alpha: torch.Tensor | None = None) -> torch.Tensor:
     """Gradient w.r.t. log alpha of the temperature loss, batch mean: ``[A, 1]``. Without

@@ -179,10 +179,13 @@ class SACUpdates(Population):
 
     def _actor_update_block(self, rows, obs: torch.Tensor, eps: torch.Tensor):
         w = as_leaves(self._work(self.actor, self._actor_lp, rows))  # layer leaves
-        a_new, logp = self.actor_sample(w, obs, eps)  # [A, B, act], [A, B]
+        out = self._mlp(obs, w)  # [A, B, 2*act]
+        a_new, logp = losses.squashed_gaussian(out, eps, self.cfg.log_std_bound)  # [A, B, act], [A, B]
         q = self.critic_q(self._work(self.critic, self._critic_lp, rows), obs, a_new)  # [A, 2, B]
         alpha = self.log_alpha[rows].exp().detach()  # [A, 1]
         loss = losses.actor_loss(alpha, logp, q)  # [A]
+        if self.cfg.correction_penalty:
+            loss = loss + self.cfg.correction_penalty * losses.mean_action_penalty(out)
         self.actor_opt.step(rows, self.actor_layout.flat_grad(w, loss.sum(), out=self._actor_grad))
         self._refresh(self.actor, self._actor_lp, rows)
         logp_mean = logp.detach().mean(-1)  # [A]

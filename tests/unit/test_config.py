@@ -54,6 +54,7 @@ def test_search_space_override_merges():
     ({"total_steps": 5}, "fewer than one step per member"),
     ({"env_kwargs": [1, 2]}, "'env_kwargs' must be a mapping"),
     ({"target_tau": 2.0}, "target_tau"),
+    ({"correction_penalty": -0.1}, "'correction_penalty' must be >= 0, got -0.1"),
 ])
 def test_bad_fields_are_named(layer, match):
     with pytest.raises(ConfigError, match=match):

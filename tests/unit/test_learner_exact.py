@@ -49,8 +49,9 @@ def load_linear_stack(seq: nn.Sequential, layers):
 
 
 class RefMember:
-    def __init__(self, engine: PopulationLearner, i: int, sr: bool, published: bool = False):
+    def __init__(self, engine: PopulationLearner, i: int, sr: bool, published: bool = False, penalty: float = 0.0):
         self.actor = RefActor(published)
+        self.penalty = penalty
         self.published = published
         load_linear_stack(self.actor.net, [(w[i], b[i]) for w, b in engine.actor_layout.layers(engine.actor)])
         self.q = [ref_critic(), ref_critic()]
@@ -96,6 +97,8 @@ class RefMember:
         a, logp = self.actor.sample(obs, eps)
         q = self.Q(self.q, obs, a)
         loss = (self.log_alpha.exp().detach() * logp - torch.min(q[0], q[1])).mean()
+        if self.penalty:  # correction_penalty: lambda * ||tanh(mu)||^2, batch mean
+            loss = loss + self.penalty * torch.tanh(self.actor.net(obs).chunk(2, -1)[0]).pow(2).sum(-1).mean()
         self.aopt.zero_grad()
         loss.backward()
         self.aopt.step()
@@ -124,13 +127,14 @@ def make_sampler(P, record, gen):
 PUBLISHED = {"log_std_bound": "tanh", "alpha_grad": "alpha"}  # the published code's maths
 
 
-def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None, published=False):
+def run_engine_and_reference(sr_anchor: str, c, a, steps=2, member_chunk=None, published=False, penalty=0.0):
     P = len(c)
-    cfg = LearnerConfig(hidden=H, sr_anchor=sr_anchor, member_chunk=member_chunk, **(PUBLISHED if published else {}))
+    cfg = LearnerConfig(hidden=H, sr_anchor=sr_anchor, member_chunk=member_chunk, correction_penalty=penalty,
+                        **(PUBLISHED if published else {}))
     eng = PopulationLearner(P, OBS, ACT, cfg, seed=3)
     gammas = [1 - math.exp(g) for g in (-2.0, -4.5, -1.0, -6.0)][:P]
     eng.set_hparams(gammas, [-ACT * h for h in (0.5, 1.0, 1.75, 0.25)][:P])
-    refs = [RefMember(eng, i, sr=sr_anchor == "step", published=published) for i in range(P)]
+    refs = [RefMember(eng, i, sr=sr_anchor == "step", published=published, penalty=penalty) for i in range(P)]
     record, noise = [], []
     orig_noise = eng._noise
 
@@ -391,3 +395,17 @@ def test_an_exception_mid_step_leaves_members_in_their_own_slots():
     assert eng._order == (0, 1, 2, 3) and eng.anchor is None
     assert torch.equal(eng.actor, before_actor)  # no actor round ran; rows are the members' own
     assert eng.critic_opt.steps.tolist() == [1.0, 1.0, 1.0, 1.0]  # the one finished round, per member
+
+
+def test_correction_penalty_matches_its_reference_and_pulls_the_mean_action_to_zero():
+    """correction_penalty adds lambda * ||tanh(mu)||^2 to the actor loss: the engine equals a
+    per-member reference with that term, and the penalized actors' mean actions end nearer 0."""
+    c, a = [1, 1, 1, 1], [3, 3, 3, 3]
+    eng, refs = run_engine_and_reference("step", c, a, steps=3, penalty=5.0)
+    assert_match(eng, refs)
+    plain, _ = run_engine_and_reference("step", c, a, steps=3)
+    obs = torch.randn(4, 64, OBS, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        pulled = eng.actor_mean(eng.actor, obs).pow(2).mean()
+        free = plain.actor_mean(plain.actor, obs).pow(2).mean()
+    assert pulled < free
