@@ -27,6 +27,7 @@ import torch
 from torch import nn
 
 from .domains import Domain, Heuristic
+from .envs import rollouts
 from .errors import ConfigError
 
 DEFAULT_SCALE_FRACTION = 0.1
@@ -245,19 +246,13 @@ def measure_obs(domain: Domain, env_kwargs: Mapping[str, Any], anchor: str = "no
         iface = build(domain, env, anchor, params, None, "bounds")
         low, high = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
         rng, rows = np.random.default_rng(MEASURE_SEED), []
-        for i in range(episodes):
-            raw, _ = env.reset(seed=MEASURE_SEED + i)
-            done = False
-            while not done:
-                x = np.asarray(raw, np.float64).reshape(-1)
-                if iface.anchored:
-                    action = iface.proposal(x)
-                    x = np.concatenate([x, action])
-                else:
-                    action = rng.uniform(low, high)
-                rows.append(x)
-                raw, _, terminated, truncated, _ = env.step(action.reshape(env.action_space.shape).astype(env.action_space.dtype))
-                done = terminated or truncated
+
+        def policy(raw):
+            x = np.asarray(raw, np.float64).reshape(-1)
+            return iface.proposal(x) if iface.anchored else rng.uniform(low, high)
+        for _, raw, action, _ in rollouts(env, policy, MEASURE_SEED + np.arange(episodes)):
+            x = np.asarray(raw, np.float64).reshape(-1)
+            rows.append(np.concatenate([x, action.reshape(-1)]) if iface.anchored else x)
     finally:
         env.close()
     X = np.stack(rows)

@@ -18,6 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .domains import Domain, Heuristic
+from .envs import rollouts
 from .errors import UsageError
 from .evaluation import summarize
 
@@ -40,21 +41,14 @@ def episode_returns(domain: Domain, heuristic: Heuristic, params: Mapping[str, f
                     env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
     """The family at ``params``: one episode per seed on the raw env (env units)."""
     env = domain.make(**dict(env_kwargs))
-    low, high = env.action_space.low, env.action_space.high
-    out = []
+    seeds = list(seeds)
+    out = np.zeros(len(seeds))
     try:
-        for seed in seeds:
-            obs, _ = env.reset(seed=int(seed))
-            total, done = 0.0, False
-            while not done:
-                action = np.clip(np.asarray(heuristic.policy(dict(params), obs), dtype=np.float64), low, high)
-                obs, reward, terminated, truncated, _ = env.step(action.astype(env.action_space.dtype))
-                total += float(reward)
-                done = terminated or truncated
-            out.append(total)
+        for episode, _, _, reward in rollouts(env, lambda obs: heuristic.policy(dict(params), obs), seeds):
+            out[episode] += reward
     finally:
         env.close()
-    return np.asarray(out)
+    return out
 
 
 def tune(domain: Domain, name: str, env_kwargs: Mapping[str, Any] | None = None, trials: int = 200,

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .domains import Domain
-from .envs import PersistenceWrapper, check_spaces
+from .envs import PersistenceWrapper, check_spaces, rollouts
 from .errors import AacError
 
 
@@ -78,6 +78,10 @@ def _check(domain: Domain, env_kwargs, steps: int, opened: list) -> list[tuple[b
     return results
 
 
+class _Malformed(Exception):
+    """A heuristic's action of the wrong size (reported as it is, not as an exception it raised)."""
+
+
 def _check_heuristic(domain: Domain, env_kwargs, name: str, h, opened: list) -> tuple[bool, str]:
     """The heuristic at its bounds' midpoint on the states of two seeded episodes it plays: an
     action of the env's shape, and its tensor form (what ``--anchor`` and the ONNX export run)
@@ -89,18 +93,17 @@ def _check_heuristic(domain: Domain, env_kwargs, name: str, h, opened: list) -> 
         opened.append(env)
         shape = env.action_space.shape
         states, actions = [], []
-        for seed in (0, 1):
-            obs, _ = env.reset(seed=seed)
-            done = False
-            while not done and len(states) < 400:
-                a = np.asarray(h.policy(dict(params), obs), dtype=np.float64)
-                if a.size != int(np.prod(shape)):
-                    return False, f"heuristic {name}: policy returned {a.size} values for an action of shape {shape}"
-                states.append(np.asarray(obs, np.float64).reshape(-1))
-                actions.append(a.reshape(-1))
-                obs, _, term, trunc, _ = env.step(np.clip(a.reshape(shape), env.action_space.low,
-                                                          env.action_space.high).astype(env.action_space.dtype))
-                done = term or trunc
+
+        def policy(obs):
+            a = np.asarray(h.policy(dict(params), obs), dtype=np.float64)
+            if a.size != int(np.prod(shape)):
+                raise _Malformed(f"heuristic {name}: policy returned {a.size} values for an action of shape {shape}")
+            return a
+        for _, obs, a, _ in rollouts(env, policy, (0, 1)):
+            states.append(np.asarray(obs, np.float64).reshape(-1))
+            actions.append(a.reshape(-1))
+            if len(states) >= 400:
+                break
         if h.torch_policy is None:
             return True, (f"heuristic {name}: {len(states)} states played; no torch_policy, so it cannot anchor "
                           "training (--anchor)")
@@ -114,5 +117,7 @@ def _check_heuristic(domain: Domain, env_kwargs, name: str, h, opened: list) -> 
         ok = bool(np.allclose(got, want, rtol=1e-6, atol=1e-6))
         return ok, (f"heuristic {name}: torch_policy " + ("equals" if ok else "differs from")
                     + f" the numpy policy on {len(states)} states (largest difference {err:.3g})")
+    except _Malformed as exc:
+        return False, str(exc)
     except Exception as exc:
         return False, f"heuristic {name} raised {type(exc).__name__}: {exc}"

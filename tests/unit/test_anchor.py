@@ -242,8 +242,10 @@ def test_domains_check_compares_each_heuristics_torch_form_with_its_numpy_policy
     from aactool.checks import check_domain
     wrong = Domain("shelf-wrong", "", Shelf, heuristics={
         "off-by-one": Heuristic(order_up_to, {"S": (0.0, 60.0)},
-                                torch_policy=lambda p, obs: (p["S"] + 1.0 - obs[:, 0:1]).clamp(min=0.0))})
+                                torch_policy=lambda p, obs: (p["S"] + 1.0 - obs[:, 0:1]).clamp(min=0.0)),
+        "two-values": Heuristic(lambda p, obs: [1.0, 2.0], {"S": (0.0, 60.0)})})
     got = {msg.split(":")[0]: (ok, msg) for ok, msg in check_domain(SHELF) + check_domain(wrong) if msg.startswith("heuristic")}
+    assert not got["heuristic two-values"][0] and "policy returned 2 values for an action of shape (1,)" in got["heuristic two-values"][1]
     assert got["heuristic order-up-to"][0] and "equals the numpy policy" in got["heuristic order-up-to"][1]
     assert got["heuristic numpy-only"][0] and "cannot anchor" in got["heuristic numpy-only"][1]
     assert not got["heuristic off-by-one"][0] and "differs from the numpy policy" in got["heuristic off-by-one"][1]
