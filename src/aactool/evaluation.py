@@ -170,12 +170,13 @@ def member_fitness(members, own_k: Sequence[int], k_max: int, episodes: int, rng
     """Every member's fitness (a :class:`~aactool.members.Members`): the mean return (env
     units) over ``episodes`` at its own k, or with ``all_k`` (k-SAC's ``eval_all_k``) at every
     k in 1..k_max, the best k's mean counting. Returns (fitness, each member's best k, the
-    returns' statistics per k); the last two None without ``all_k``."""
+    returns' statistics per k, the last two None without ``all_k``; and the episode seeds ``[groups,
+    episodes]``, which with ``common`` are one row repeated)."""
     M, ks_all = len(own_k), list(range(1, k_max + 1))
     ks = ks_all * M if all_k else [int(k) for k in own_k]
     seeds = episode_seeds(rng, len(ks), episodes, common=common)
     returns = members.episode_returns(ks, seeds, np.repeat(np.arange(M), len(ks_all)) if all_k else None)
-    return best_k_fitness(returns, M, ks_all) if all_k else (returns.mean(axis=1), None, None)
+    return (*(best_k_fitness(returns, M, ks_all) if all_k else (returns.mean(axis=1), None, None)), seeds)
 
 
 def _refuse_learned_k(pop: TrainedPopulation, what: str) -> None:

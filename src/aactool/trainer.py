@@ -8,7 +8,6 @@ run continues bit for bit on CPU, wherever the cut fell.
 """
 from __future__ import annotations
 
-import copy
 import math
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ from .rundir.state import TrainerState
 from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .errors import DivergenceError, Interrupted
-from .evaluation import episode_seeds, member_fitness
+from .evaluation import member_fitness
 from .evolution import inherit, sample_hparams, selection_pairs
 from .members import LocalMembers, Members, warm_up
 from .schedules import Horizon, loss_ratio_beta, scheduled_k, warmup_phases
@@ -219,9 +218,7 @@ class Trainer:
         """Fitness: mean return (env units) over ``eval_episodes`` at each member's own k; with
         ``eval_all_k`` (k-SAC) at every k, the best k's mean counting. Diverged members: -inf."""
         cfg, s = self.cfg, self.state
-        anchor_seeds = (episode_seeds(copy.deepcopy(self.rng), 1, cfg.eval_episodes)[0]
-                        if cfg.anchor != "none" and cfg.common_eval_seeds else None)
-        fitness, eval_k, k_stats = member_fitness(self.members, [h["k"] for h in s.hparams], cfg.k_max,
+        fitness, eval_k, k_stats, seeds = member_fitness(self.members, [h["k"] for h in s.hparams], cfg.k_max,
                                                   cfg.eval_episodes, self.rng, cfg.common_eval_seeds,
                                                   all_k=cfg.eval_all_k and not self.learned_k)
         if eval_k is not None:
@@ -234,7 +231,8 @@ class Trainer:
             raise DivergenceError(f"every member diverged (NaN/inf) in epoch {self.state.epoch + 1}; the last good "
                                   "checkpoint is kept", "lower learning rates or reward_scale, then resume")
         self._hparams_evaluated = [dict(h) for h in self.state.hparams]
-        self._anchor_fitness = None if anchor_seeds is None else self.anchor_fitness(anchor_seeds)
+        common = cfg.anchor != "none" and cfg.common_eval_seeds  # the heuristic alone on the members' episodes
+        self._anchor_fitness = self.anchor_fitness(seeds[0]) if common else None
         self.state.fitness = [float(f) for f in fitness]
         return fitness
 

@@ -312,7 +312,7 @@ class _Display:
     _COLUMNS = ("epoch", "steps", "raw", "best", "median", "a", "c", "k", "gamma", "h", "sec")
     _WIDTHS = (5, 8, 9, 9, 9, 3, 3, 3, 6, 4, 5)  # fits 80 columns
     # an anchored run adds the heuristic alone on the same episodes; narrower columns keep 80
-    _ANCHORED = ("epoch", "steps", "raw", "best", "median", "heuristic", "a", "c", "k", "gamma", "h", "sec")
+    _ANCHORED = (*_COLUMNS[:5], "heuristic", *_COLUMNS[5:])
     _ANCHORED_WIDTHS = (5, 7, 8, 9, 9, 9, 2, 2, 2, 5, 4, 5)
 
     def on_epoch(self, rec: dict) -> None:
@@ -335,7 +335,7 @@ class _Display:
         cells = [rec["epoch"], rec["steps"], rec["raw_steps"], fmt(rec["fitness/best"]), fmt(rec["fitness/median"]),
                  hp["a"], hp["c"], hp["k"], f"{rec['gamma'][b]:.3f}", f"{hp['h']:.2f}", f"{rec['epoch_seconds']:.0f}"]
         if anchored:
-            cells.insert(5, fmt(rec["fitness/anchor"]))
+            cells.insert(self._ANCHORED.index("heuristic"), fmt(rec["fitness/anchor"]))
         line = " ".join(str(c).rjust(w) for c, w in zip(cells, widths))
         if rec["diverged"]:
             line += f"  [yellow]diverged: {rec['diverged']}[/]"
