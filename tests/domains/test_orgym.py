@@ -383,3 +383,25 @@ def test_persistence_wrapper_runs_whole_episodes():
             steps += info["n_steps"]
             done = truncated
         assert steps == T
+
+
+def test_the_fractile_rule_is_the_textbook_newsvendor_without_a_purchase_cost_and_orders_less_as_stock_arrives():
+    """newsvendor's ``fractile`` heuristic: with cost 0 it orders mu + sqrt(mu)·Phi^-1((p+k)/(p+k+h))
+    (the one-period newsvendor under Normal(mu, mu) demand); or-gym's purchase term (leftover of the
+    arriving batch × cost × order) makes it order less the more stock is arriving; z_shift moves the
+    order by that many standard deviations; its torch form gives the same orders."""
+    import torch
+    from scipy.stats import norm
+    from aac_orgym import newsvendor_fractile, newsvendor_fractile_torch
+    p, h, k, mu = 40.0, 3.0, 6.0, 120.0
+    free = np.array([p, 0.0, h, k, mu, 90.0, 0, 0, 0, 0])
+    want = mu + np.sqrt(mu) * norm.ppf((p + k) / (p + k + h))
+    assert newsvendor_fractile({"z_shift": 0.0}, free)[0] == pytest.approx(want, abs=1e-6)
+    assert newsvendor_fractile({"z_shift": 0.5}, free)[0] == pytest.approx(want + 0.5 * np.sqrt(mu), abs=1e-6)
+    orders = [newsvendor_fractile({"z_shift": 0.0}, np.array([p, 0.5, h, k, mu, a, 0, 0, 0, 0]))[0]
+              for a in (0.0, 100.0, 130.0, 160.0)]
+    assert orders[0] > orders[1] > orders[2] > orders[3] >= 0.0
+    assert orders[0] < want  # the next order pays for this one's leftover
+    batch = np.array([[p, c, h, k, mu, a, 1, 2, 3, 4] for c in (0.0, 5.0, 30.0) for a in (0.0, 120.0, 400.0)])
+    got = newsvendor_fractile_torch({"z_shift": 0.2}, torch.as_tensor(batch)).numpy()
+    np.testing.assert_allclose(got, np.stack([newsvendor_fractile({"z_shift": 0.2}, x) for x in batch]), atol=1e-8)

@@ -45,6 +45,86 @@ def newsvendor_base_stock_torch(params, obs):
     return (mu + params["z"] * mu.sqrt()).clamp(min=0.0)
 
 
+# Acklam's rational approximation of the standard normal quantile (relative error < 1.2e-9),
+# written with where/log/sqrt only so that numpy and traceable torch run the same formula
+_A = (-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02, 1.383577518672690e+02,
+      -3.066479806614716e+01, 2.506628277459239e+00)
+_B = (-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02, 6.680131188771972e+01,
+      -1.328068155288572e+01)
+_C = (-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00, -2.549732539343734e+00,
+      4.374664141464968e+00, 2.938163982698783e+00)
+_D = (7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00)
+
+
+def _poly(coef, x):
+    out = coef[0] * x ** 0
+    for c in coef[1:]:
+        out = out * x + c
+    return out
+
+
+def _ndtri(r, xp):
+    """Standard normal quantile of ``r`` in (0, 1), ``xp`` numpy or torch."""
+    lo = xp.sqrt(-2 * xp.log(xp.where(r < 0.5, r, 1 - r)))  # the tails' variable
+    tail = _poly(_C, lo) / (_poly(_D, lo) * lo + 1)
+    tail = xp.where(r < 0.5, tail, -tail)
+    q = r - 0.5
+    central = q * _poly(_A, q * q) / (_poly(_B, q * q) * q * q + 1)
+    return xp.where((r > 0.02425) & (r < 1 - 0.02425), central, tail)
+
+
+def _fractile(params, obs, xp, erf, q_hat=None):
+    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` with array module ``xp``; returns
+    (orders ``[B, 1]``, the steady orders ``q_hat``, which depend on the episode's draws only)."""
+    p, c, h, k, mu = (obs[:, i:i + 1] for i in range(5))
+    sigma = xp.sqrt(xp.where(mu > 1e-9, mu, 1e-9))  # Poisson demand as Normal(mu, mu)
+
+    def excess(a):  # E[(a - d)+]
+        t = (a - mu) / sigma
+        return (a - mu) * 0.5 * (1 + erf(t / 2 ** 0.5)) + sigma * xp.exp(-0.5 * t * t) / (2 * 3.141592653589793) ** 0.5
+
+    def order(a, q_next):
+        r = (p + k - c * excess(a)) / (p + k + h + c * q_next)
+        z = _ndtri(xp.where(r < 1e-9, 1e-9, xp.where(r > 1 - 1e-9, 1 - 1e-9, r)), xp)
+        q = mu + (z + params["z_shift"]) * sigma
+        return xp.where((r > 1e-9) & (q > 0), q, 0 * q)
+
+    if q_hat is None:
+        q_hat = mu
+        for _ in range(30):  # the steady order (it arrives against the one placed five periods on)
+            q_hat = 0.5 * (q_hat + order(q_hat, q_hat))
+    return order(obs[:, 5:6], q_hat), q_hat
+
+
+def newsvendor_fractile(params, obs):
+    """The one-period newsvendor, written for or-gym's costs: each order is sold in exactly the
+    period it arrives in (what is left expires), so order the demand quantile at the critical
+    ratio ``(p + k − c·E[(a − d)+]) / (p + k + h + c·q̂)``. ``a`` is the batch arriving now
+    (or-gym charges the purchase as leftover × cost × order, so a large arriving batch makes
+    ordering now dear), ``q̂`` the order placed when this one arrives (its leftover is charged on
+    that order; the rule's own steady order). Demand Poisson(mu) as Normal(mu, mu); ``z_shift``
+    moves the order by that many standard deviations (0: the rule as derived)."""
+    x = np.asarray(obs, dtype=np.float64).reshape(1, -1)
+    key = (*x[0, :5].tolist(), float(params["z_shift"]))  # an episode's draws: its steady order is fixed
+    cached = _STEADY.get(key)
+    order, q_hat = _fractile(params, x, np, _np_erf, cached)
+    if cached is None:
+        if len(_STEADY) > 4096:
+            _STEADY.clear()
+        _STEADY[key] = q_hat
+    return order[0]
+
+
+_STEADY: dict[tuple, np.ndarray] = {}
+_np_erf = np.vectorize(__import__("math").erf)
+
+
+def newsvendor_fractile_torch(params, obs):
+    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` (float64), in traceable torch."""
+    import torch
+    return _fractile(params, obs, torch, torch.erf)[0]
+
+
 INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
 
 
@@ -77,7 +157,10 @@ newsvendor = Domain(
     defaults=dataclasses.replace(OR_DEFAULTS, reward_scale=1e-4),
     heuristics={"base-stock": Heuristic(newsvendor_base_stock, {"z": (-4.0, 4.0)},
                                         "order mu + z·sqrt(mu) each period (stock expires each period)",
-                                        torch_policy=newsvendor_base_stock_torch, residual_scale=10.0)},
+                                        torch_policy=newsvendor_base_stock_torch, residual_scale=10.0),
+                "fractile": Heuristic(newsvendor_fractile, {"z_shift": (-1.0, 1.0)},
+                                      "the one-period newsvendor quantile, with or-gym's purchase term in its "
+                                      "critical ratio", torch_policy=newsvendor_fractile_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
