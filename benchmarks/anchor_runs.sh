@@ -17,6 +17,14 @@
 # mean/std, ±5 per stage on the inventory chain with features scaled by their bounds. The first
 # configuration ("anchored": ±50 / ±20, bounds) lost 4.3 ×1e-4 to base-stock on Newsvendor after
 # 30k steps and is not run further (runs/anchor/newsvendor-anchored-100k-s0 keeps its 3 epochs).
+#
+# Session 21's screen (levers.md) found what the long runs now start with, on code pinned at b44fd56
+# (correction_penalty, newsvendor's fractile heuristic): on Newsvendor, the anchor is the fractile
+# rule (the one-period newsvendor quantile with or-gym's purchase term; untuned it beats the tuned
+# base-stock by +0.345 ± 0.032 ×1e-4 on the 1,000 fresh episodes), the correction penalized
+# (correction_penalty=1) and persistence fixed at k = 1 (a held order costs the rule); on inventory,
+# the base-stock anchor with the same penalty. They go first, three seeds each; anchored2's seed 0
+# (stopped at step 15,160) resumes after them as the unpenalized row.
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-5dc3b3d/.venv/bin/aac}  # obs_scaling: measured, fitness/anchor in the metrics
@@ -32,16 +40,25 @@ anchored() {  # DOMAIN: the anchored2 flags
         inventory) echo "--anchor base-stock --anchor-params $(base "$1") --set anchor_scale=5 --set obs_scaling=bounds" ;;
     esac
 }
+penalized() {  # DOMAIN: the flags of session 21's configurations
+    case $1 in
+        newsvendor) echo "--anchor fractile --anchor-params benchmarks/results/anchor/newsvendor-fractile.json --set anchor_scale=10 --set obs_scaling=measured --set correction_penalty=1 --set fixed_hparams.k=1" ;;
+        inventory) echo "--anchor base-stock --anchor-params $(base "$1") --set anchor_scale=5 --set obs_scaling=bounds --set correction_penalty=1" ;;
+    esac
+}
 bad=0
 run() { packaged "$RUNS" "$RESULTS" "$1" -- "${@:2}"; }  # NAME ARGS...
+run_b44() { local AAC=${AAC_B44:-runs/anchor-code-b44fd56/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
 
-# seed 0 of both configurations on both domains first: one session banks about one of them
+for seed in 0 1 2; do run_b44 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor); done
+for seed in 0 1 2; do run_b44 "inventory-penalized-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $(penalized inventory); done
+run "newsvendor-anchored2-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(anchored newsvendor)
 for seed in 0 1 2; do
     for d in newsvendor inventory; do
-        run "$d-anchored2-100k-s$seed" --domain "$d" --steps $STEPS --seed $seed $P $(anchored $d)
         run "$d-none-100k-s$seed" --domain "$d" --steps $STEPS --seed $seed $P
     done
 done
+run "inventory-anchored2-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(anchored inventory)
 # which part carries it (seed 0): the residual action alone (raw observations), the scaling alone
 for d in newsvendor inventory; do
     run "$d-residual-only-100k-s0" --domain "$d" --steps $STEPS --seed 0 $P $(anchored $d | sed 's/--set obs_scaling=[a-z]*//')

@@ -24,12 +24,13 @@ ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
 EPISODES = {"newsvendor": 1000, "inventory": 100}
 SCALE = {"newsvendor": 1e-4, "inventory": 1.0}
-CONFIGS = ("anchored2", "none", "residual-only", "scaling-only", "anchored")
+CONFIGS = ("fractile", "penalized", "anchored2", "none", "residual-only", "scaling-only", "anchored")
 
 
 def names() -> list[tuple[str, str, int]]:
     """(domain, configuration, seed) in the queue's order of importance."""
-    out = [(d, c, s) for c in ("anchored2", "none") for d in EPISODES for s in (0, 1, 2)]
+    out = [(d, c, s) for d, c in (("newsvendor", "fractile"), ("inventory", "penalized")) for s in (0, 1, 2)]
+    out += [(d, c, s) for c in ("anchored2", "none") for d in EPISODES for s in (0, 1, 2)]
     # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
     return out + [(d, c, 0) for c in ("residual-only", "scaling-only") for d in EPISODES] + [("newsvendor", "anchored", 0)]
 
