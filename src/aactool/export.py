@@ -234,7 +234,27 @@ def _onnx_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
         quiet.setLevel(level)
     onnx.helper.set_model_props(model, {"model_card": json.dumps(card), "producer": "aactool"})
     onnx.checker.check_model(model)
-    return model.SerializeToString()
+    data = model.SerializeToString()
+    _check_runs_in_onnxruntime(data, policy)
+    return data
+
+
+def _check_runs_in_onnxruntime(data: bytes, policy: EnsemblePolicy) -> None:
+    """Where onnxruntime is installed, the exported bytes must load and run in it: an anchor's
+    heuristic can use an op that exports but that onnxruntime lacks a kernel for (Erf in float64)."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return
+    obs, k = _example(policy)
+    try:
+        sess = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+        sess.run(None, {"obs": obs.numpy(), "k": k.numpy()})
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UsageError(f"the exported ONNX does not run in onnxruntime: {first}",
+                         "write the anchor heuristic's torch_policy with ops onnxruntime has float64 kernels "
+                         "for, or export with --format pt2") from None
 
 
 def save(policy: EnsemblePolicy, card: dict[str, Any], format: str = "torchscript") -> bytes:

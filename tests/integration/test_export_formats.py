@@ -139,3 +139,36 @@ def test_onnx_runs_in_a_venv_with_only_onnxruntime_and_numpy(runs, tmp_path):
         np.testing.assert_allclose(got["arr_0"], action, atol=1e-5)
         if k_next is not None:
             np.testing.assert_array_equal(got["arr_1"], k_next)
+
+
+def test_an_onnx_that_onnxruntime_cannot_run_is_refused_at_export(tmp_path):
+    """A heuristic's torch form can export to ONNX with an op that onnxruntime has no kernel for
+    (Erf in float64: the first fractile rule did). The export runs the bytes in onnxruntime and
+    refuses them in one line; the same graph in float32 passes."""
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnxscript")
+    import types
+    import warnings
+
+    from aactool.export import _check_runs_in_onnxruntime
+
+    class Erf(torch.nn.Module):
+        def __init__(self, dtype):
+            super().__init__()
+            self.dtype = dtype
+
+        def forward(self, obs, k):
+            return torch.erf(obs.to(self.dtype))
+
+    policy = types.SimpleNamespace(obs_dim=3, k_tuned=1)
+    example = (torch.zeros(2, 3), torch.ones(2))
+    data = {}
+    for dtype in (torch.float32, torch.float64):
+        path = tmp_path / f"{dtype}.onnx"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(Erf(dtype), example, dynamo=True, input_names=["obs", "k"]).save(str(path))
+        data[dtype] = path.read_bytes()
+    _check_runs_in_onnxruntime(data[torch.float32], policy)
+    with pytest.raises(UsageError, match="does not run in onnxruntime.*Erf"):
+        _check_runs_in_onnxruntime(data[torch.float64], policy)

@@ -73,7 +73,19 @@ def _ndtri(r, xp):
     return xp.where((r > 0.02425) & (r < 1 - 0.02425), central, tail)
 
 
-def _fractile(params, obs, xp, erf, q_hat=None):
+_ERFC = (-1.26551223, 1.00002368, 0.37409196, 0.09678418, -0.18628806, 0.27886807, -1.13520398, 1.48851587,
+         -0.82215223, 0.17087277)
+
+
+def _erf(x, xp):
+    """erf from exp alone (Numerical Recipes' erfc, fractional error < 1.2e-7): onnxruntime has no
+    float64 Erf kernel, and the rule runs in float64 inside an exported policy."""
+    t = 1 / (1 + 0.5 * xp.abs(x))
+    erfc = t * xp.exp(-x * x + _poly(_ERFC[::-1], t))
+    return xp.where(x >= 0, 1 - erfc, erfc - 1)
+
+
+def _fractile(params, obs, xp, q_hat=None):
     """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` with array module ``xp``; returns
     (orders ``[B, 1]``, the steady orders ``q_hat``, which depend on the episode's draws only)."""
     p, c, h, k, mu = (obs[:, i:i + 1] for i in range(5))
@@ -81,7 +93,7 @@ def _fractile(params, obs, xp, erf, q_hat=None):
 
     def excess(a):  # E[(a - d)+]
         t = (a - mu) / sigma
-        return (a - mu) * 0.5 * (1 + erf(t / 2 ** 0.5)) + sigma * xp.exp(-0.5 * t * t) / (2 * 3.141592653589793) ** 0.5
+        return (a - mu) * 0.5 * (1 + _erf(t / 2 ** 0.5, xp)) + sigma * xp.exp(-0.5 * t * t) / (2 * 3.141592653589793) ** 0.5
 
     def order(a, q_next):
         r = (p + k - c * excess(a)) / (p + k + h + c * q_next)
@@ -107,7 +119,7 @@ def newsvendor_fractile(params, obs):
     x = np.asarray(obs, dtype=np.float64).reshape(1, -1)
     key = (*x[0, :5].tolist(), float(params["z_shift"]))  # an episode's draws: its steady order is fixed
     cached = _STEADY.get(key)
-    order, q_hat = _fractile(params, x, np, _np_erf, cached)
+    order, q_hat = _fractile(params, x, np, cached)
     if cached is None:
         if len(_STEADY) > 4096:
             _STEADY.clear()
@@ -116,13 +128,12 @@ def newsvendor_fractile(params, obs):
 
 
 _STEADY: dict[tuple, np.ndarray] = {}
-_np_erf = np.vectorize(__import__("math").erf)
 
 
 def newsvendor_fractile_torch(params, obs):
     """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` (float64), in traceable torch."""
     import torch
-    return _fractile(params, obs, torch, torch.erf)[0]
+    return _fractile(params, obs, torch)[0]
 
 
 INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
