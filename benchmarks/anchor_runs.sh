@@ -18,8 +18,8 @@
 # configuration ("anchored": ±50 / ±20, bounds) lost 4.3 ×1e-4 to base-stock on Newsvendor after
 # 30k steps and is not run further (runs/anchor/newsvendor-anchored-100k-s0 keeps its 3 epochs).
 #
-# Session 21's screen (levers.md) found what the long runs now start with, on code pinned at b44fd56
-# (correction_penalty, newsvendor's fractile heuristic): on Newsvendor, the anchor is the fractile
+# Session 21's screen (levers.md) found what the long runs now start with, on code pinned at ee87aae
+# (correction_penalty, newsvendor's fractile heuristic in a form onnxruntime runs): on Newsvendor, the anchor is the fractile
 # rule (the one-period newsvendor quantile with or-gym's purchase term; untuned it beats the tuned
 # base-stock by +0.345 ± 0.032 ×1e-4 on the 1,000 fresh episodes), the correction penalized
 # (correction_penalty=1) and persistence fixed at k = 1 (a held order costs the rule); on inventory,
@@ -48,10 +48,10 @@ penalized() {  # DOMAIN: the flags of session 21's configurations
 }
 bad=0
 run() { packaged "$RUNS" "$RESULTS" "$1" -- "${@:2}"; }  # NAME ARGS...
-run_b44() { local AAC=${AAC_B44:-runs/anchor-code-b44fd56/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
+run_pinned21() { local AAC=${AAC_SESSION21:-runs/anchor-code-ee87aae/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
 
-for seed in 0 1 2; do run_b44 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor); done
-for seed in 0 1 2; do run_b44 "inventory-penalized-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $(penalized inventory); done
+for seed in 0 1 2; do run_pinned21 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor); done
+for seed in 0 1 2; do run_pinned21 "inventory-penalized-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $(penalized inventory); done
 run "newsvendor-anchored2-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(anchored newsvendor)
 for seed in 0 1 2; do
     for d in newsvendor inventory; do
