@@ -47,6 +47,15 @@ penalized() {  # DOMAIN: the flags of session 21's configurations
     esac
 }
 bad=0
+# once packaged, the exported ONNX is played in upstream or-gym 0.5.0 (issue 42's check) by the
+# main venv's python (make install puts or-gym there; the pinned venvs do not have it)
+after_packaging() {  # NAME PYTHON
+    local d=${1%%-*} py=${CHECK_PY:-.venv/bin/python}
+    case $d in newsvendor | inventory) ;; *) return 0 ;; esac
+    "$py" benchmarks/orgym_onnx_check.py "$RESULTS/$1/policy.onnx" --domain "$d" --episodes 100 \
+        --eval "$RESULTS/$1/eval.json" --json > "$RESULTS/$1/orgym-check.json" 2>> "$RUNS/$1.log" \
+        || { echo "$(date -u +%FT%TZ) $1: upstream or-gym check failed (see $RUNS/$1.log)"; rm -f "$RESULTS/$1/orgym-check.json"; }
+}
 run() { packaged "$RUNS" "$RESULTS" "$1" -- "${@:2}"; }  # NAME ARGS...
 run_pinned21() { local AAC=${AAC_SESSION21:-runs/anchor-code-ee87aae/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
 
