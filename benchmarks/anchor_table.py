@@ -7,7 +7,9 @@ against the tuned base-stock of the paper table (``benchmarks/results/paper/DOMA
 baseline-base-stock.json``, the parameters every anchored run starts from) and against the
 perfect-information bound on the same seeds (computed once by ``aac baseline --oracle``'s code and
 kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``); "gap closed" is (policy − base-stock) /
-(bound − base-stock). A run not packaged yet shows where it stands in ``runs/anchor/``.
+(bound − base-stock). "best − its anchor" pairs the best member against its anchor alone on the
+same episodes (the fractile rule: ``newsvendor-fractile.json``), which is what the learning adds;
+the last column is ``orgym-check.json``, the ensemble's ONNX played in upstream or-gym. A run not packaged yet shows where it stands in ``runs/anchor/``.
 
     python benchmarks/anchor_table.py [--runs runs/anchor] [--results benchmarks/results/anchor] [--markdown]
 """
@@ -69,7 +71,7 @@ def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) ->
         where = (f"{verb}: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
                  + ("" if heur is None else f" (heuristic {heur * sc:.2f} on the same episodes)")
                  if recs else "started, in its first epoch" if (runs / name / "run.json").exists() else "queued")
-        return [name, where] + [""] * 6
+        return [name, where] + [""] * 8
     ev = json.loads(ev_path.read_text())
     base, bound = refs
     if ev.get("eval_seeds") != FRESH_SEED:
@@ -80,7 +82,29 @@ def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) ->
         m, se = paired(r, base["returns"])
         gap = (sum(bound["returns"]) - sum(base["returns"])) / len(r)
         cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}", f"{m / gap:+.1%}"]
+    anchor = anchor_returns(domain, config, results, base)
+    if anchor is None:
+        cells.append("–")
+    else:
+        m, se = paired(ev["best"]["returns"], anchor)
+        cells.append(f"{m * sc:+.2f} ± {se * sc:.2f}")
+    check = results / name / "orgym-check.json"
+    if check.exists():
+        c = json.loads(check.read_text())
+        cells.append(f"{c['mean'] * sc:.2f} ({'within' if c['within_2se_of_eval_mean'] else 'NOT within'} 2 s.e.)")
+    else:
+        cells.append("–")
     return cells
+
+
+def anchor_returns(domain: str, config: str, results: Path, base: dict) -> list[float] | None:
+    """The run's anchor alone on the same fresh episodes: what the learning adds to it."""
+    if config == "fractile":
+        data = json.loads((results / f"{domain}-fractile.json").read_text())
+        if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
+            raise SystemExit(f"{domain}-fractile.json: not the {EPISODES[domain]} fresh seeds from 2**31")
+        return data["returns"]
+    return None if config == "none" else base["returns"]
 
 
 def main():
@@ -90,8 +114,9 @@ def main():
     args = ap.parse_args()
     runs, results = Path(args.runs), Path(args.results)
     refs = {d: reference(d, results) for d in EPISODES}
-    print("| run | status | best | best − base-stock | gap closed | ensemble | ensemble − base-stock | gap closed |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| run | status | best | best − base-stock | gap closed | ensemble | ensemble − base-stock | gap closed "
+          "| best − its anchor | ensemble ONNX in upstream or-gym |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for d, c, s in names():
         print("| " + " | ".join(row(d, c, s, runs, results, refs[d])) + " |")
     for d, (base, bound) in refs.items():
