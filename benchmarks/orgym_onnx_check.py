@@ -35,6 +35,8 @@ def play(onnx_path: str, domain: str, episodes: int, seed: int) -> tuple[list[fl
     sess = ort.InferenceSession(onnx_path, providers=["CPUExecutionProvider"])
     card = json.loads(sess.get_modelmeta().custom_metadata_map["model_card"])
     k = int(card["k_tuned"])
+    # our port's observe_periods_left (not in or-gym): the periods left, appended as the last feature
+    periods_left = domain == "inventory" and bool((card.get("env_kwargs") or {}).get("observe_periods_left"))
     returns = []
     state = np.random.get_state()
     try:
@@ -43,7 +45,8 @@ def play(onnx_path: str, domain: str, episodes: int, seed: int) -> tuple[list[fl
             np.random.seed(seed + e)
             obs, total, done = env.reset(), 0.0, False
             while not done:
-                a = sess.run(None, {"obs": np.asarray(obs, np.float32)[None], "k": np.array([k], np.float32)})[0][0]
+                x = np.append(obs, env.num_periods - env.period) if periods_left else obs
+                a = sess.run(None, {"obs": np.asarray(x, np.float32)[None], "k": np.array([k], np.float32)})[0][0]
                 for _ in range(k):
                     obs, r, done, _ = env.step(float(a[0]) if domain == "newsvendor" else a.copy())
                     total += float(r)

@@ -86,7 +86,8 @@ def check_config(cfg, domain: Domain) -> None:
             raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
                               "add --anchor NAME (e.g. --anchor base-stock), or drop them")
         return
-    _heuristic(domain, cfg.anchor)
+    from .baseline import check_env_kwargs
+    check_env_kwargs(domain, cfg.anchor, _heuristic(domain, cfg.anchor), cfg.env_kwargs, error=ConfigError)
     if cfg.anchor_params:
         check_params(domain, cfg.anchor, cfg.anchor_params)
     if cfg.anchor_scale is not None and not cfg.anchor_scale > 0:

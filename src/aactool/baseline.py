@@ -37,6 +37,16 @@ def heuristic_of(domain: Domain, name: str) -> Heuristic:
     return domain.heuristics[name]
 
 
+def check_env_kwargs(domain: Domain, name: str, heuristic: Heuristic, env_kwargs: Mapping[str, Any] | None,
+                     error=UsageError) -> None:
+    """A heuristic that needs env kwargs (:attr:`Heuristic.env_kwargs`) on an env without them: one line."""
+    missing = heuristic.missing_env_kwargs({**domain.env_kwargs, **dict(env_kwargs or {})})
+    if missing:
+        flags = " ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in missing.items())
+        raise error(f"heuristic {name!r} of domain {domain.name!r} needs the env kwargs {flags}",
+                    f"pass --env-kwargs {flags}")
+
+
 def episode_returns(domain: Domain, heuristic: Heuristic, params: Mapping[str, float],
                     env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
     """The family at ``params``: one episode per seed on the raw env (env units)."""
@@ -64,6 +74,7 @@ def tune(domain: Domain, name: str, env_kwargs: Mapping[str, Any] | None = None,
     if tune_episodes < 1:
         raise UsageError(f"--tune-episodes must be >= 1, got {tune_episodes}", "e.g. --tune-episodes 30")
     h = heuristic_of(domain, name)
+    check_env_kwargs(domain, name, h, env_kwargs)
     names = list(h.bounds)
     lo = np.array([h.bounds[n][0] for n in names], dtype=np.float64)
     hi = np.array([h.bounds[n][1] for n in names], dtype=np.float64)
@@ -99,6 +110,7 @@ def evaluate_heuristic(domain: Domain, name: str, params: Mapping[str, float], e
                        episodes: int = 100, seed: int = 12345) -> dict[str, Any]:
     """The tuned policy on fresh seeds ``seed .. seed+episodes-1``, as ``aac eval --json`` reports."""
     h = heuristic_of(domain, name)
+    check_env_kwargs(domain, name, h, env_kwargs)
     returns = episode_returns(domain, h, params, dict(env_kwargs or {}), np.arange(episodes) + int(seed))
     return {"domain": domain.name, "policy": f"heuristic {name}", "heuristic": name, "params": dict(params),
             "env_kwargs": dict(env_kwargs or {}), "episodes": int(episodes),

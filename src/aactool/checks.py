@@ -89,7 +89,7 @@ def _check_heuristic(domain: Domain, env_kwargs, name: str, h, opened: list) -> 
     import torch
     try:
         params = {k: (float(lo) + float(hi)) / 2 for k, (lo, hi) in h.bounds.items()}
-        env = domain.make(**(env_kwargs or {}))
+        env = domain.make(**{**(env_kwargs or {}), **h.env_kwargs})  # with the env kwargs it needs
         opened.append(env)
         shape = env.action_space.shape
         states, actions = [], []

@@ -20,7 +20,7 @@ import importlib
 import os
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Mapping
 
 import gymnasium as gym
 
@@ -66,6 +66,13 @@ class Heuristic:
     residual_scale: float | tuple[float, ...] | None = None
     """Env units the learned correction may move this policy's action (per action dimension or
     one for all); None: a tenth of each dimension's range."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Env kwargs this policy needs (e.g. a feature it reads that is off by default): tuning,
+    anchoring and ``aac domains check`` refuse, or use, an env without them."""
+
+    def missing_env_kwargs(self, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+        """Those of :attr:`env_kwargs` that ``env_kwargs`` (the env's, defaults included) lacks."""
+        return {k: v for k, v in self.env_kwargs.items() if env_kwargs.get(k) != v}
 
 
 @dataclass(frozen=True)

@@ -405,3 +405,33 @@ def test_the_fractile_rule_is_the_textbook_newsvendor_without_a_purchase_cost_an
     batch = np.array([[p, c, h, k, mu, a, 1, 2, 3, 4] for c in (0.0, 5.0, 30.0) for a in (0.0, 120.0, 400.0)])
     got = newsvendor_fractile_torch({"z_shift": 0.2}, torch.as_tensor(batch)).numpy()
     np.testing.assert_allclose(got, np.stack([newsvendor_fractile({"z_shift": 0.2}, x) for x in batch]), atol=1e-8)
+
+
+def test_observe_periods_left_appends_the_periods_left_and_the_horizon_rule_stops_ordering_at_the_end():
+    """InvManagement's observe_periods_left (off by default: upstream's observation) appends
+    periods - t; base-stock-horizon orders as base-stock until H_i or fewer periods are left, then
+    nothing, and its torch form agrees; base-stock itself ignores the extra feature."""
+    import torch
+    from aac_orgym import (InvManagementEnv, inventory_base_stock, inventory_base_stock_horizon,
+                           inventory_base_stock_horizon_torch)
+    plain, timed = InvManagementEnv(), InvManagementEnv(observe_periods_left=True)
+    assert timed.observation_space.shape[0] == plain.observation_space.shape[0] + 1
+    params = {"S1": 120.0, "S2": 200.0, "S3": 150.0, "H1": 3.0, "H2": 8.0, "H3": 18.0}
+    (a, _), (b, _) = plain.reset(seed=7), timed.reset(seed=7)
+    states, lefts = [], []
+    for t in range(plain.periods):
+        assert b[-1] == plain.periods - t and np.array_equal(a, b[:-1])
+        np.testing.assert_array_equal(inventory_base_stock(params, a), inventory_base_stock(params, b))
+        order = inventory_base_stock_horizon(params, b)
+        base = inventory_base_stock(params, a)
+        left = plain.periods - t
+        np.testing.assert_array_equal(order, np.where(left > np.array([3.0, 8.0, 18.0]), base, 0.0))
+        states.append(np.asarray(b, np.float64)), lefts.append(left)
+        a, *_ = plain.step(order.astype(np.float32))
+        b, *_ = timed.step(order.astype(np.float32))
+    got = inventory_base_stock_horizon_torch(params, torch.as_tensor(np.stack(states))).numpy()
+    np.testing.assert_allclose(got, np.stack([inventory_base_stock_horizon(params, x) for x in states]), atol=1e-9)
+    with pytest.raises(ValueError, match="observe_periods_left=true"):
+        inventory_base_stock_horizon(params, a)
+    with pytest.raises(ValueError, match="observe_periods_left must be true or false"):
+        InvManagementEnv(observe_periods_left="yes")

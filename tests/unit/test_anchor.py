@@ -131,7 +131,7 @@ def test_zero_action_mean_starts_every_member_at_a_zero_correction():
 class _Cfg:
     def __init__(self, **kw):
         self.anchor, self.anchor_params, self.anchor_scale = "none", {}, None
-        self.obs_scaling, self.obs_stats = "none", {}
+        self.obs_scaling, self.obs_stats, self.env_kwargs = "none", {}, {}
         self.__dict__.update(kw)
 
 
@@ -249,3 +249,51 @@ def test_domains_check_compares_each_heuristics_torch_form_with_its_numpy_policy
     assert got["heuristic order-up-to"][0] and "equals the numpy policy" in got["heuristic order-up-to"][1]
     assert got["heuristic numpy-only"][0] and "cannot anchor" in got["heuristic numpy-only"][1]
     assert not got["heuristic off-by-one"][0] and "differs from the numpy policy" in got["heuristic off-by-one"][1]
+
+
+def test_a_heuristic_that_needs_env_kwargs_is_refused_without_them_and_checked_with_them():
+    """Heuristic.env_kwargs: tuning, evaluating and anchoring on an env without them is one line
+    naming the kwargs; with them (or where the domain's defaults give them) it goes ahead, and
+    ``aac domains check`` plays the heuristic on an env that has them."""
+    import dataclasses
+
+    from aactool.baseline import check_env_kwargs, evaluate_heuristic
+    from aactool.checks import check_domain
+    from aactool.errors import UsageError
+
+    def needs_flag(p, obs):
+        if len(obs) != 3:
+            raise ValueError("no flag feature")
+        return np.array([max(0.0, p["S"] - obs[0])])
+
+    class FlagShelf(Shelf):
+        def __init__(self, flag: bool = False):
+            super().__init__()
+            self.flag = flag
+            if flag:
+                self.observation_space = gym.spaces.Box(np.zeros(3, np.float32), np.array([50, 10, 1], np.float32))
+
+        def _with(self, obs):
+            return np.append(obs, np.float32(1.0)).astype(np.float32) if self.flag else obs
+
+        def reset(self, *, seed=None, options=None):
+            obs, info = super().reset(seed=seed)
+            return self._with(obs), info
+
+        def step(self, action):
+            obs, *rest = super().step(action)
+            return (self._with(obs), *rest)
+
+    h = Heuristic(needs_flag, {"S": (0.0, 60.0)}, env_kwargs={"flag": True},
+                  torch_policy=lambda p, obs: (p["S"] - obs[:, 0:1]).clamp(min=0.0))
+    dom = Domain("flag-shelf", "", FlagShelf, heuristics={"h": h})
+    with pytest.raises(UsageError, match="heuristic 'h' of domain 'flag-shelf' needs the env kwargs flag=true.*"
+                                         "--env-kwargs flag=true"):
+        evaluate_heuristic(dom, "h", {"S": 30.0}, episodes=2)
+    with pytest.raises(ConfigError, match="needs the env kwargs flag=true"):
+        anchor.check_config(_Cfg(anchor="h"), dom)
+    anchor.check_config(_Cfg(anchor="h", env_kwargs={"flag": True}), dom)
+    check_env_kwargs(dataclasses.replace(dom, env_kwargs={"flag": True}), "h", h, {})
+    assert len(evaluate_heuristic(dom, "h", {"S": 30.0}, {"flag": True}, episodes=2)["returns"]) == 2
+    got = [(ok, msg) for ok, msg in check_domain(dom) if msg.startswith("heuristic h")]
+    assert got and got[0][0], got

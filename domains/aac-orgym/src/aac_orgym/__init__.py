@@ -144,7 +144,7 @@ def inventory_base_stock(params, obs):
     its orders still in transit over its lead time L_i, InvManagement-v1's 3, 5, 10)."""
     S = len(INVENTORY_LEAD_TIMES)
     obs = np.asarray(obs, dtype=np.float64)
-    on_hand, rows = obs[:S], obs[S:].reshape(-1, S)
+    on_hand, rows = obs[:S], obs[S:S + S * max(INVENTORY_LEAD_TIMES)].reshape(-1, S)
     position = [on_hand[i] + rows[len(rows) - L:, i].sum() for i, L in enumerate(INVENTORY_LEAD_TIMES)]
     return np.array([max(0.0, params[f"S{i + 1}"] - position[i]) for i in range(S)])
 
@@ -153,11 +153,38 @@ def inventory_base_stock_torch(params, obs):
     """:func:`inventory_base_stock` on a batch ``obs [B, S + lt_max·S]`` (float64), in traceable torch."""
     import torch
     S = len(INVENTORY_LEAD_TIMES)
-    rows = obs[:, S:].reshape(obs.shape[0], -1, S)
+    rows = obs[:, S:S + S * max(INVENTORY_LEAD_TIMES)].reshape(obs.shape[0], -1, S)
     n = rows.shape[1]
     position = torch.stack([obs[:, i] + rows[:, n - L:, i].sum(dim=1) for i, L in enumerate(INVENTORY_LEAD_TIMES)], 1)
     target = obs.new_tensor([params[f"S{i + 1}"] for i in range(S)])  # on obs's device and dtype
     return (target - position).clamp(min=0.0)
+
+
+INVENTORY_OBS = 3 + 3 * max(INVENTORY_LEAD_TIMES)  # on hand, then the order log
+
+
+def _periods_left(obs_len: int) -> None:
+    if obs_len != INVENTORY_OBS + 1:
+        raise ValueError(f"base-stock-horizon reads the periods left, the last of {INVENTORY_OBS + 1} features, but "
+                         f"the observation has {obs_len}: pass --env-kwargs observe_periods_left=true")
+
+
+def inventory_base_stock_horizon(params, obs):
+    """:func:`inventory_base_stock` that stops ordering at the end: stage i orders nothing once
+    ``H_i`` or fewer periods are left (an order then arrives, and passes on downstream, too late
+    to be sold). Needs the env's ``observe_periods_left=true``."""
+    obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+    _periods_left(len(obs))
+    order = inventory_base_stock(params, obs)
+    return np.where(obs[-1] > np.array([params[f"H{i + 1}"] for i in range(len(order))]), order, 0.0)
+
+
+def inventory_base_stock_horizon_torch(params, obs):
+    """:func:`inventory_base_stock_horizon` on a batch ``obs [B, F]`` (float64), in traceable torch."""
+    _periods_left(obs.shape[1])
+    order = inventory_base_stock_torch(params, obs)
+    cut = obs.new_tensor([params[f"H{i + 1}"] for i in range(order.shape[1])])
+    return order * (obs[:, -1:] > cut).to(obs.dtype)
 
 
 newsvendor = Domain(
@@ -184,7 +211,14 @@ inventory = Domain(
     defaults=OR_DEFAULTS,
     heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
                                         "per-echelon order-up-to S_i on the stage's inventory position",
-                                        torch_policy=inventory_base_stock_torch, residual_scale=5.0)},
+                                        torch_policy=inventory_base_stock_torch, residual_scale=5.0),
+                "base-stock-horizon": Heuristic(
+                    inventory_base_stock_horizon,
+                    {**{f"S{i}": (0.0, 500.0) for i in (1, 2, 3)}, **{f"H{i}": (0.0, 30.0) for i in (1, 2, 3)}},
+                    "base-stock that stops stage i's orders once H_i or fewer periods are left "
+                    "(needs --env-kwargs observe_periods_left=true)",
+                    torch_policy=inventory_base_stock_horizon_torch, residual_scale=5.0,
+                    env_kwargs={"observe_periods_left": True})},
     oracle=inventory_oracle,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )

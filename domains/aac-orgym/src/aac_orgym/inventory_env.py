@@ -56,13 +56,19 @@ class InvManagementEnv(gym.Env):
                  h: Any = (0.15, 0.10, 0.05), c: Any = (100, 90, 80), L: Any = (3, 5, 10),
                  dist: int = 1, dist_param: dict | None = None, alpha: float = 0.97,
                  seed_int: int | None = None, user_D: Any = None, backlog: bool = False,
-                 env_config: dict | None = None, **unknown: Any):
+                 observe_periods_left: bool = False, env_config: dict | None = None, **unknown: Any):
         owner = type(self).__name__
         params = merge_kwargs(owner, dict(
             periods=periods, I0=I0, p=p, r=r, k=k, h=h, c=c, L=L, dist=dist,
             dist_param=dist_param, alpha=alpha, seed_int=seed_int, user_D=user_D,
-            backlog=backlog,
+            backlog=backlog, observe_periods_left=observe_periods_left,
         ), unknown, env_config)
+        if params["observe_periods_left"] not in (True, False, 0, 1):
+            raise ValueError(f"{owner}: observe_periods_left must be true or false, got "
+                             f"{params['observe_periods_left']!r}")
+        # not in or-gym: the periods left to the episode's end as one more (last) feature, which
+        # the calendar tells any planner; off by default, so the observation is upstream's
+        self.observe_periods_left = bool(params["observe_periods_left"])
         if params["backlog"] not in (False, 0):
             raise ValueError(f"{owner}: backlog={params['backlog']!r} is or-gym's InvManagement-v0 "
                              "(backlogged sales), which this plugin does not implement; this env "
@@ -108,7 +114,7 @@ class InvManagementEnv(gym.Env):
         # On-hand stock of stage i never exceeds I0[i] plus every shipment it could receive;
         # logged requests are clipped to c.
         inv_hi = self.I0 + self.c * self.periods
-        high = np.concatenate([inv_hi, np.tile(self.c, self.lt_max)])
+        high = np.concatenate([inv_hi, np.tile(self.c, self.lt_max)] + ([[self.periods]] if self.observe_periods_left else []))
         self.observation_space = gym.spaces.Box(np.zeros(len(high), np.float32),
                                                 high.astype(np.float32), dtype=np.float32)
         self.action_space = gym.spaces.Box(np.zeros(n_stock, np.float32),
@@ -193,6 +199,8 @@ class InvManagementEnv(gym.Env):
         if t > 0 and lt > 0:
             rows = self._requested[max(0, t - lt):t].reshape(-1)
             obs[len(obs) - len(rows):] = rows
+        if self.observe_periods_left:
+            obs = np.append(obs, self.periods - t)
         return obs.astype(np.float32)
 
     # ------------------------------------------------------------------------------------
