@@ -23,8 +23,8 @@
 # rule (the one-period newsvendor quantile with or-gym's purchase term; untuned it beats the tuned
 # base-stock by +0.345 ± 0.032 ×1e-4 on the 1,000 fresh episodes), the correction penalized
 # (correction_penalty=1) and persistence fixed at k = 1 (a held order costs the rule); on inventory,
-# the base-stock anchor with the same penalty. They go first, three seeds each; anchored2's seed 0
-# (stopped at step 15,160) resumes after them as the unpenalized row.
+# the base-stock anchor with the same penalty (seed 0 only, since the horizon rule below replaced it).
+# anchored2's seed 0 (stopped at step 15,160) resumes after them as the unpenalized row.
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-5dc3b3d/.venv/bin/aac}  # obs_scaling: measured, fitness/anchor in the metrics
@@ -58,9 +58,16 @@ after_packaging() {  # NAME PYTHON
 }
 run() { packaged "$RUNS" "$RESULTS" "$1" -- "${@:2}"; }  # NAME ARGS...
 run_pinned21() { local AAC=${AAC_SESSION21:-runs/anchor-code-ee87aae/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
+# inventory's end-of-horizon rule (base-stock-horizon, with the periods left observed) came later
+# in session 21, on 77ec716: tuned, +39.8 ± 0.7 over base-stock alone; the short anchored run +41.0
+horizon="--anchor base-stock-horizon --anchor-params benchmarks/results/anchor/inventory-base-stock-horizon.json --env-kwargs observe_periods_left=true --set anchor_scale=5 --set obs_scaling=bounds --set correction_penalty=1"
+run_horizon() { local AAC=${AAC_HORIZON:-runs/anchor-code-77ec716/.venv/bin/aac}; pin "$AAC" || exit 2; run "$@"; }
 
-for seed in 0 1 2; do run_pinned21 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor); done
-for seed in 0 1 2; do run_pinned21 "inventory-penalized-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $(penalized inventory); done
+for seed in 0 1 2; do  # seed by seed, so each domain banks a seed early
+    run_pinned21 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor)
+    run_horizon "inventory-horizon-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $horizon
+done
+run_pinned21 "inventory-penalized-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(penalized inventory)
 run "newsvendor-anchored2-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(anchored newsvendor)
 for seed in 0 1 2; do
     for d in newsvendor inventory; do

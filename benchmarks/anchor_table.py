@@ -8,7 +8,8 @@ baseline-base-stock.json``, the parameters every anchored run starts from) and a
 perfect-information bound on the same seeds (computed once by ``aac baseline --oracle``'s code and
 kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``); "gap closed" is (policy − base-stock) /
 (bound − base-stock). "best − its anchor" pairs the best member against its anchor alone on the
-same episodes (the fractile rule: ``newsvendor-fractile.json``), which is what the learning adds;
+same episodes (the fractile rule: ``newsvendor-fractile.json``; the horizon rule:
+``inventory-base-stock-horizon.json``), which is what the learning adds;
 the last column is ``orgym-check.json``, the ensemble's ONNX played in upstream or-gym. A run not packaged yet shows where it stands in ``runs/anchor/``.
 
     python benchmarks/anchor_table.py [--runs runs/anchor] [--results benchmarks/results/anchor] [--markdown]
@@ -26,12 +27,13 @@ ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
 EPISODES = {"newsvendor": 1000, "inventory": 100}
 SCALE = {"newsvendor": 1e-4, "inventory": 1.0}
-CONFIGS = ("fractile", "penalized", "anchored2", "none", "residual-only", "scaling-only", "anchored")
+CONFIGS = ("fractile", "horizon", "penalized", "anchored2", "none", "residual-only", "scaling-only", "anchored")
 
 
 def names() -> list[tuple[str, str, int]]:
     """(domain, configuration, seed) in the queue's order of importance."""
-    out = [(d, c, s) for d, c in (("newsvendor", "fractile"), ("inventory", "penalized")) for s in (0, 1, 2)]
+    out = [(d, c, s) for s in (0, 1, 2) for d, c in (("newsvendor", "fractile"), ("inventory", "horizon"))]
+    out += [("inventory", "penalized", 0)]
     out += [(d, c, s) for c in ("anchored2", "none") for d in EPISODES for s in (0, 1, 2)]
     # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
     return out + [(d, c, 0) for c in ("residual-only", "scaling-only") for d in EPISODES] + [("newsvendor", "anchored", 0)]
@@ -103,6 +105,11 @@ def anchor_returns(domain: str, config: str, results: Path, base: dict) -> list[
         data = json.loads((results / f"{domain}-fractile.json").read_text())
         if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
             raise SystemExit(f"{domain}-fractile.json: not the {EPISODES[domain]} fresh seeds from 2**31")
+        return data["returns"]
+    if config == "horizon":
+        data = json.loads((results / f"{domain}-base-stock-horizon.json").read_text())
+        if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
+            raise SystemExit(f"{domain}-base-stock-horizon.json: not the {EPISODES[domain]} fresh seeds from 2**31")
         return data["returns"]
     return None if config == "none" else base["returns"]
 
