@@ -137,6 +137,7 @@ def newsvendor_fractile_torch(params, obs):
 
 
 INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
+INVENTORY_OBS = 3 + 3 * max(INVENTORY_LEAD_TIMES)  # on hand, then the order log (then, optionally, periods left)
 
 
 def inventory_base_stock(params, obs):
@@ -144,7 +145,7 @@ def inventory_base_stock(params, obs):
     its orders still in transit over its lead time L_i, InvManagement-v1's 3, 5, 10)."""
     S = len(INVENTORY_LEAD_TIMES)
     obs = np.asarray(obs, dtype=np.float64)
-    on_hand, rows = obs[:S], obs[S:S + S * max(INVENTORY_LEAD_TIMES)].reshape(-1, S)
+    on_hand, rows = obs[:S], obs[S:INVENTORY_OBS].reshape(-1, S)
     position = [on_hand[i] + rows[len(rows) - L:, i].sum() for i, L in enumerate(INVENTORY_LEAD_TIMES)]
     return np.array([max(0.0, params[f"S{i + 1}"] - position[i]) for i in range(S)])
 
@@ -153,14 +154,12 @@ def inventory_base_stock_torch(params, obs):
     """:func:`inventory_base_stock` on a batch ``obs [B, S + lt_max·S]`` (float64), in traceable torch."""
     import torch
     S = len(INVENTORY_LEAD_TIMES)
-    rows = obs[:, S:S + S * max(INVENTORY_LEAD_TIMES)].reshape(obs.shape[0], -1, S)
+    rows = obs[:, S:INVENTORY_OBS].reshape(obs.shape[0], -1, S)
     n = rows.shape[1]
     position = torch.stack([obs[:, i] + rows[:, n - L:, i].sum(dim=1) for i, L in enumerate(INVENTORY_LEAD_TIMES)], 1)
     target = obs.new_tensor([params[f"S{i + 1}"] for i in range(S)])  # on obs's device and dtype
     return (target - position).clamp(min=0.0)
 
-
-INVENTORY_OBS = 3 + 3 * max(INVENTORY_LEAD_TIMES)  # on hand, then the order log
 
 
 def _periods_left(obs_len: int) -> None:
