@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .domains import Domain, Heuristic
+from .domains import Domain, Heuristic, check_env_kwargs
 from .envs import rollouts
 from .errors import ConfigError
 
@@ -86,7 +86,6 @@ def check_config(cfg, domain: Domain) -> None:
             raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
                               "add --anchor NAME (e.g. --anchor base-stock), or drop them")
         return
-    from .baseline import check_env_kwargs
     check_env_kwargs(domain, cfg.anchor, _heuristic(domain, cfg.anchor), cfg.env_kwargs, error=ConfigError)
     if cfg.anchor_params:
         check_params(domain, cfg.anchor, cfg.anchor_params)

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .domains import Domain, Heuristic
+from .domains import Domain, Heuristic, check_env_kwargs
 from .envs import rollouts
 from .errors import UsageError
 from .evaluation import summarize
@@ -35,16 +35,6 @@ def heuristic_of(domain: Domain, name: str) -> Heuristic:
         raise UsageError(f"domain {domain.name!r} has no heuristic {name!r}",
                          f"choose one of: {', '.join(sorted(domain.heuristics))}")
     return domain.heuristics[name]
-
-
-def check_env_kwargs(domain: Domain, name: str, heuristic: Heuristic, env_kwargs: Mapping[str, Any] | None,
-                     error=UsageError) -> None:
-    """A heuristic that needs env kwargs (:attr:`Heuristic.env_kwargs`) on an env without them: one line."""
-    missing = heuristic.missing_env_kwargs({**domain.env_kwargs, **dict(env_kwargs or {})})
-    if missing:
-        flags = " ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in missing.items())
-        raise error(f"heuristic {name!r} of domain {domain.name!r} needs the env kwargs {flags}",
-                    f"pass --env-kwargs {flags}")
 
 
 def episode_returns(domain: Domain, heuristic: Heuristic, params: Mapping[str, float],

@@ -24,7 +24,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import gymnasium as gym
 
-from .errors import DomainError
+from .errors import DomainError, UsageError
 
 ENTRY_POINT_GROUP = "aactool.domains"
 
@@ -73,6 +73,16 @@ class Heuristic:
     def missing_env_kwargs(self, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
         """Those of :attr:`env_kwargs` that ``env_kwargs`` (the env's, defaults included) lacks."""
         return {k: v for k, v in self.env_kwargs.items() if env_kwargs.get(k) != v}
+
+
+def check_env_kwargs(domain: "Domain", name: str, heuristic: Heuristic, env_kwargs: Mapping[str, Any] | None,
+                     error: type[UsageError] = UsageError) -> None:
+    """A heuristic that needs env kwargs (:attr:`Heuristic.env_kwargs`) on an env without them: one line."""
+    missing = heuristic.missing_env_kwargs({**domain.env_kwargs, **dict(env_kwargs or {})})
+    if missing:
+        flags = " ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in missing.items())
+        raise error(f"heuristic {name!r} of domain {domain.name!r} needs the env kwargs {flags}",
+                    f"pass --env-kwargs {flags}")
 
 
 @dataclass(frozen=True)

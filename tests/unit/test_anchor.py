@@ -257,7 +257,8 @@ def test_a_heuristic_that_needs_env_kwargs_is_refused_without_them_and_checked_w
     ``aac domains check`` plays the heuristic on an env that has them."""
     import dataclasses
 
-    from aactool.baseline import check_env_kwargs, evaluate_heuristic
+    from aactool.baseline import evaluate_heuristic
+    from aactool.domains import check_env_kwargs
     from aactool.checks import check_domain
     from aactool.errors import UsageError
 
