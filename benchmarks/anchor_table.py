@@ -99,19 +99,21 @@ def row(domain: str, config: str, seed: int, runs: Path, results: Path, refs) ->
     return cells
 
 
+ANCHOR_FILES = {"fractile": "{domain}-fractile.json", "horizon": "{domain}-base-stock-horizon.json"}
+"""The rule alone on the fresh seeds, for the configurations anchored at a rule other than base-stock."""
+
+
 def anchor_returns(domain: str, config: str, results: Path, base: dict) -> list[float] | None:
     """The run's anchor alone on the same fresh episodes: what the learning adds to it."""
-    if config == "fractile":
-        data = json.loads((results / f"{domain}-fractile.json").read_text())
-        if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
-            raise SystemExit(f"{domain}-fractile.json: not the {EPISODES[domain]} fresh seeds from 2**31")
-        return data["returns"]
-    if config == "horizon":
-        data = json.loads((results / f"{domain}-base-stock-horizon.json").read_text())
-        if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
-            raise SystemExit(f"{domain}-base-stock-horizon.json: not the {EPISODES[domain]} fresh seeds from 2**31")
-        return data["returns"]
-    return None if config == "none" else base["returns"]
+    if config == "none":
+        return None
+    if config not in ANCHOR_FILES:
+        return base["returns"]
+    name = ANCHOR_FILES[config].format(domain=domain)
+    data = json.loads((results / name).read_text())
+    if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
+        raise SystemExit(f"{name}: not the {EPISODES[domain]} fresh seeds from 2**31")
+    return data["returns"]
 
 
 def main():
