@@ -71,6 +71,10 @@ done
 # copied and trained on to 500k by `aac train --resume DIR --steps 500000`, which goes on exactly as
 # a run started for 500k would have (the selection its last epoch skipped is made first; session
 # 22's benchmarks/extension_check.sh found both pinned codes' runs continued bit for bit by 5923696)
+# A new machine has the seed-0 runs' packages (committed) but not the runs: REMAKE trains them again
+# first (same code, seed and flags) and says whether each is the package's run, epoch by epoch.
+REMAKE=1 run_pinned21 newsvendor-fractile-100k-s0 --domain newsvendor --steps $STEPS --seed 0 $P $(penalized newsvendor)
+REMAKE=1 run_horizon inventory-horizon-100k-s0 --domain inventory --steps $STEPS --seed 0 $P $horizon
 extend_pinned() { extended "$RUNS" "$RESULTS" "$1" "$2" "$3" "${AAC_EXTEND:-runs/anchor-code-5923696/.venv/bin/aac}"; }
 extend_pinned newsvendor-fractile-500k-s0 newsvendor-fractile-100k-s0 500000
 extend_pinned inventory-horizon-500k-s0 inventory-horizon-100k-s0 500000

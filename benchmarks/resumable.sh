@@ -65,15 +65,26 @@ one() {
 
 # `packaged ROOT RESULTS NAME [PACKAGE_ARGS...] -- TRAIN_ARGS...` finishes ROOT/NAME (`one`), then
 # packages it by paper_results.py (PACKAGE_ARGS passed on) into RESULTS/NAME/ for the session to
-# commit; a run packaged there already is left alone. A failed packaging says so and sets bad=1 (the
-# script goes on to its next run). Where the script defines `after_packaging NAME PYTHON`, it is
+# commit; a run packaged there already is left alone, unless REMAKE is set and the run itself is
+# not here (a new machine): then it is trained again, not packaged again, and `same_training` says
+# whether it is the package's run (a row that goes on from it needs the run). A failed packaging
+# says so and sets bad=1 (the script goes on to its next run). Where the script defines `after_packaging NAME PYTHON`, it is
 # called once a run is packaged (dmc_runs.sh: the video).
 packaged() {
     local root=$1 results=$2 name=$3 py; shift 3
     local pkg=()
     while [ $# -gt 0 ] && [ "$1" != "--" ]; do pkg+=("$1"); shift; done
     shift  # the --
-    if [ -f "$results/$name/eval.json" ]; then echo "$name: packaged already in $results/$name/"; return 0; fi
+    if [ -f "$results/$name/eval.json" ]; then
+        if [ -n "${REMAKE:-}" ] && ! grep -qs '"status": "finished"' "$root/$name/run.json"; then
+            echo "$(date -u +%FT%TZ) $name: packaged, but its run is not here (a new machine): trained again for the runs that go on from it"
+            one "$root" "$name" "$@"
+            same_training "$root/$name" "$results/$name"
+        else
+            echo "$name: packaged already in $results/$name/"
+        fi
+        return 0
+    fi
     one "$root" "$name" "$@"  # a failed training ends the script (exit 1)
     py=$(dirname "$(cat "$root/.code-$name" 2>/dev/null || echo "$AAC")")/python
     echo "$(date -u +%FT%TZ) $name: packaging (paper_results.py, output in $root/$name.log)"
@@ -83,6 +94,29 @@ packaged() {
     else
         echo "$(date -u +%FT%TZ) $name: packaging failed (see $root/$name.log)"; bad=1
     fi
+}
+
+# `same_training RUN PACKAGE`: says whether a run trained again (REMAKE=1 packaged ..., where a new
+# machine lost the run a later row goes on from) has its package's fitness at every epoch
+same_training() {
+    python3 - "$1/metrics.jsonl" "$2/metrics.jsonl" <<'PY'
+import json, sys
+def epochs(path):
+    try:
+        return [(d.get("epoch"), d.get("steps"), d.get("fitness")) for d in map(json.loads, open(path))]
+    except (OSError, ValueError) as e:
+        return str(e)
+new, old = (epochs(p) for p in sys.argv[1:])
+name = sys.argv[1].split("/")[-2]
+if isinstance(new, str) or isinstance(old, str):
+    print(f"{name}: cannot compare with its package ({new if isinstance(new, str) else old})")
+elif new == old:
+    print(f"{name}: trained again, the same fitness at all {len(new)} epochs as its package")
+else:
+    at = next((n[0] for n, o in zip(new, old) if n != o), min(len(new), len(old)) + 1)
+    print(f"{name}: trained again, NOT the package's run: fitness differs from epoch {at} on "
+          "(what goes on from it extends the new run; its eval.json says so by its own numbers)")
+PY
 }
 
 # `extended ROOT RESULTS NAME FROM STEPS AAC [PACKAGE_ARGS...]`: ROOT/NAME is the finished run

@@ -29,6 +29,7 @@ steps=""; prev=""
 for a in "$@"; do [ "$prev" = --steps ] && steps=$a; prev=$a; done
 case " $* " in *" --resume "*) [ -n "$steps" ] && echo "total_steps: $steps" > "$dir/config.yaml" ;; esac
 touch "$dir/checkpoint.pt"
+[ -n "${FAKE_METRICS:-}" ] && printf '%s\n' "$FAKE_METRICS" > "$dir/metrics.jsonl"
 echo '{"status": "finished"}' > "$dir/run.json"
 """
 
@@ -573,13 +574,14 @@ mkdir -p "$out/$name"; echo '{}' > "$out/$name/eval.json"
 """
 
 
-def _packaged(tmp_path, name, pkg_fail=False):
+def _packaged(tmp_path, name, pkg_fail=False, extra_env=None):
     _one(tmp_path, "warm-up-the-fake", "--domain", "x", root="other")  # writes the fake aac
     py = tmp_path / "python"
     py.write_text(FAKE_PY)
     py.chmod(0o755)
     env = {**os.environ, "AAC": str(tmp_path / "aac"), "FAKE_CALLS": str(tmp_path / "calls.txt"),
-           "FAKE_PKG_FAIL": "1" if pkg_fail else "", "R": str(tmp_path / "root"), "OUT": str(tmp_path / "res")}
+           "FAKE_PKG_FAIL": "1" if pkg_fail else "", "R": str(tmp_path / "root"), "OUT": str(tmp_path / "res"),
+           **(extra_env or {})}
     script = (f'. "{BENCH}/resumable.sh"; hold "$R"; bad=0; after_packaging() {{ echo "after_packaging $1"; }}; '
               f'packaged "$R" "$OUT" {name} --episodes 10 -- --domain x --steps 9; echo "after bad=$bad"')
     return subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=60)
@@ -598,6 +600,30 @@ def test_packaged_trains_packages_once_and_a_failed_packaging_goes_on(tmp_path):
     r = _packaged(tmp_path, "b", pkg_fail=True)
     assert "b: packaging failed" in r.stdout and "after_packaging b" not in r.stdout
     assert r.stdout.rstrip().endswith("after bad=1")  # the script goes on to its next run, remembering the failure
+
+
+def test_packaged_with_remake_trains_a_lost_run_again_and_says_whether_it_is_the_packages(tmp_path):
+    """A new machine has the committed package but not the run a 500k row goes on from: with REMAKE
+    set the run is trained again (not packaged again) and compared with the package, epoch by epoch."""
+    calls = tmp_path / "calls.txt"
+    line = lambda fit: json.dumps({"epoch": 1, "steps": 9, "fitness": fit, "wall_time": 3.0})
+    assert _packaged(tmp_path, "a").returncode == 0  # trained and packaged
+    (tmp_path / "res" / "a" / "metrics.jsonl").write_text(line([1.0, 2.0]) + "\n")
+    shutil.rmtree(tmp_path / "root" / "a")  # the new machine
+    n = len(calls.read_text().splitlines())
+    r = _packaged(tmp_path, "a")  # without REMAKE: left alone
+    assert "a: packaged already" in r.stdout and len(calls.read_text().splitlines()) == n
+    r = _packaged(tmp_path, "a", extra_env={"REMAKE": "1", "FAKE_METRICS": line([1.0, 2.0])})
+    assert r.returncode == 0, r.stderr
+    lines = calls.read_text().splitlines()
+    assert len(lines) == n + 1 and lines[-1].startswith("train --domain x --steps 9")  # trained, not packaged
+    assert "a: trained again, the same fitness at all 1 epochs as its package" in r.stdout
+    assert "after bad=0" in r.stdout
+    r = _packaged(tmp_path, "a", extra_env={"REMAKE": "1"})  # its run is here now: nothing to do
+    assert "a: packaged already" in r.stdout and len(calls.read_text().splitlines()) == n + 1
+    shutil.rmtree(tmp_path / "root" / "a")
+    r = _packaged(tmp_path, "a", extra_env={"REMAKE": "1", "FAKE_METRICS": line([1.0, 2.5])})
+    assert "a: trained again, NOT the package's run: fitness differs from epoch 1 on" in r.stdout
 
 
 def _extended(tmp_path, fail=False):
