@@ -10,7 +10,10 @@ kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``); "gap closed" is (poli
 (bound − base-stock). "best − its anchor" pairs the best member against its anchor alone on the
 same episodes (the fractile rule: ``newsvendor-fractile.json``; the horizon rule:
 ``inventory-base-stock-horizon.json``), which is what the learning adds;
-the last column is ``orgym-check.json``, the ensemble's ONNX played in upstream or-gym. A run not packaged yet shows where it stands in ``runs/anchor/``.
+the last column is ``orgym-check.json``, the ensemble's ONNX played in upstream or-gym. A run not
+packaged yet shows where it stands in ``runs/anchor/``. The lot-sizing template's rows (a domain none
+of us tuned) pair against its (s,S) rule tuned as its anchored run tunes it, on 100 fresh seeds
+(``lot-sizing-s-S.json``, made once a lot-sizing row is packaged); it has no bound, so no "gap closed".
 
     python benchmarks/anchor_table.py [--runs runs/anchor] [--results benchmarks/results/anchor] [--markdown]
 """
@@ -25,8 +28,9 @@ from aactool.rundir import metric, read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 FRESH_SEED = 2**31
-EPISODES = {"newsvendor": 1000, "inventory": 100}
-SCALE = {"newsvendor": 1e-4, "inventory": 1.0}
+EPISODES = {"newsvendor": 1000, "inventory": 100, "lot-sizing": 100}
+SCALE = {"newsvendor": 1e-4, "inventory": 1.0, "lot-sizing": 1.0}
+STOPPED = {"newsvendor-anchored-100k-s0"}  # the first configuration, deliberately not resumed
 CONFIGS = ("fractile", "horizon", "penalized", "anchored2", "none", "residual-only", "scaling-only", "anchored")
 
 
@@ -36,7 +40,9 @@ def names() -> list[tuple[str, str, int, str]]:
     out += [("newsvendor", "fractile", 0, "500k"), ("inventory", "horizon", 0, "500k")]  # the 100k seed 0, on
     out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k")]
     out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in EPISODES] + [("inventory", "anchored2", 0, "100k")]
-    out += [(d, c, 0, "100k") for d in EPISODES for c in ("residual-only", "scaling-only")]
+    out += [(d, c, 0, "100k") for d in ("newsvendor", "inventory") for c in ("residual-only", "scaling-only")]
+    # the domain none of us tuned: the lot-sizing template, anchored at its (s,S) rule or not
+    out += [("lot-sizing", "anchored", 0, "100k"), ("lot-sizing", "none", 0, "100k")]
     # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
     return out + [("newsvendor", "anchored", 0, "100k")]
 
@@ -47,8 +53,35 @@ def paired(a: list[float], b: list[float]) -> tuple[float, float]:
     return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
 
 
-def reference(domain: str, results: Path) -> tuple[dict, dict]:
-    """The tuned base-stock's and the bound's returns on the fresh seeds (the bound computed once)."""
+def lot_sizing_reference(results: Path) -> dict:
+    """The lot-sizing template's tuned (s,S) on its 100 fresh seeds, computed once and kept in
+    ``lot-sizing-s-S.json``: tuned as the seed-0 anchored run tunes its anchor (``aac baseline``'s
+    defaults, seed 0), so it is the rule that run starts from. The template has no oracle."""
+    path = results / "lot-sizing-s-S.json"
+    if not path.exists():
+        from aactool.baseline import evaluate_heuristic, tune
+        from aactool.domains import DomainError, resolve
+        try:
+            dom = resolve("lot-sizing")
+        except DomainError:  # the template is not installed here: its source in examples/ will do
+            import sys
+            sys.path.insert(0, str(ROOT / "examples" / "lot-sizing-plugin"))
+            from aac_lotsizing import domain as dom
+        tuned = tune(dom, "(s,S)", seed=0)
+        rec = evaluate_heuristic(dom, "(s,S)", tuned["params"], episodes=EPISODES["lot-sizing"], seed=FRESH_SEED)
+        results.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({**rec, "tuning": tuned}, indent=1) + "\n")
+    return json.loads(path.read_text())
+
+
+def reference(domain: str, results: Path) -> tuple[dict, dict | None]:
+    """The tuned heuristic's and the bound's returns on the fresh seeds (each computed once); the
+    lot-sizing template has no bound (None)."""
+    if domain == "lot-sizing":
+        base, bound = lot_sizing_reference(results), None
+        if base["seeds"][0] != FRESH_SEED or len(base["returns"]) != EPISODES[domain]:
+            raise SystemExit(f"{domain}: the (s,S) returns are not on the {EPISODES[domain]} fresh seeds from 2**31")
+        return base, bound
     base = json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
                        "baseline-base-stock.json").read_text())
     path = results / f"oracle-{domain}.json"
@@ -70,7 +103,7 @@ def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Pa
     ev_path = results / name / "eval.json"
     if not ev_path.exists():
         recs = read_metrics(runs / name) if (runs / name / "metrics.jsonl").exists() else []
-        verb = "stopped (not resumed)" if config == "anchored" else "training"
+        verb = "stopped (not resumed)" if name in STOPPED else "training"
         heur = metric(recs[-1], "fitness/anchor") if recs else None
         where = (f"{verb}: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
                  + ("" if heur is None else f" (heuristic {heur * sc:.2f} on the same episodes)")
@@ -84,9 +117,10 @@ def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Pa
     for key in ("best", "ensemble"):
         r = ev[key]["returns"]
         m, se = paired(r, base["returns"])
-        gap = (sum(bound["returns"]) - sum(base["returns"])) / len(r)
-        cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}", f"{m / gap:+.1%}"]
-    anchor = anchor_returns(domain, config, results, base)
+        gap = None if bound is None else (sum(bound["returns"]) - sum(base["returns"])) / len(r)
+        cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}",
+                  "– (no bound)" if gap is None else f"{m / gap:+.1%}"]
+    anchor = anchor_returns(domain, config, results, base, results / name)
     if anchor is None:
         cells.append("–")
     else:
@@ -105,10 +139,17 @@ ANCHOR_FILES = {"fractile": "{domain}-fractile.json", "horizon": "{domain}-base-
 """The rule alone on the fresh seeds, for the configurations anchored at a rule other than base-stock."""
 
 
-def anchor_returns(domain: str, config: str, results: Path, base: dict) -> list[float] | None:
+def anchor_returns(domain: str, config: str, results: Path, base: dict, package: Path) -> list[float] | None:
     """The run's anchor alone on the same fresh episodes: what the learning adds to it."""
     if config == "none":
         return None
+    if domain == "lot-sizing":  # its anchored run tuned its own (s,S): the reference, if the same
+        import yaml
+        got = (yaml.safe_load((package / "config.yaml").read_text()) or {}).get("anchor_params")
+        if got != base["params"]:
+            raise SystemExit(f"{package}: anchored at (s,S) {got}, not the reference's {base['params']} "
+                             f"(delete {results / 'lot-sizing-s-S.json'} if the tuning code changed)")
+        return base["returns"]
     if config not in ANCHOR_FILES:
         return base["returns"]
     name = ANCHOR_FILES[config].format(domain=domain)
@@ -124,15 +165,20 @@ def main():
     ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "anchor"))
     args = ap.parse_args()
     runs, results = Path(args.runs), Path(args.results)
-    refs = {d: reference(d, results) for d in EPISODES}
-    print("| run | status | best | best − base-stock | gap closed | ensemble | ensemble − base-stock | gap closed "
+    rows = names()
+    # the lot-sizing reference costs a tuning (about a minute): made once a lot-sizing row is packaged
+    refs = {d: reference(d, results) for d in EPISODES
+            if d != "lot-sizing" or any((results / f"{d}-{c}-{n}-s{s}" / "eval.json").exists()
+                                        for dd, c, s, n in rows if dd == d)}
+    print("| run | status | best | best − tuned heuristic | gap closed | ensemble | ensemble − tuned heuristic | gap closed "
           "| best − its anchor | ensemble ONNX in upstream or-gym |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for d, c, s, n in names():
-        print("| " + " | ".join(row(d, c, s, n, runs, results, refs[d])) + " |")
+    for d, c, s, n in rows:
+        print("| " + " | ".join(row(d, c, s, n, runs, results, refs.get(d))) + " |")
     for d, (base, bound) in refs.items():
-        print(f"\n{d} (×{SCALE[d]:g}): tuned base-stock {base['mean'] * SCALE[d]:.2f}, bound {bound['mean'] * SCALE[d]:.2f} "
-              f"over the same {EPISODES[d]} fresh episodes")
+        print(f"\n{d} (×{SCALE[d]:g}): tuned {base['heuristic']} {base['mean'] * SCALE[d]:.2f}"
+              + ("" if bound is None else f", bound {bound['mean'] * SCALE[d]:.2f}")
+              + f" over the same {EPISODES[d]} fresh episodes")
 
 
 if __name__ == "__main__":

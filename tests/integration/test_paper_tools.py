@@ -663,3 +663,43 @@ def test_extended_trains_a_copy_of_a_finished_run_on_then_packages_it_once(tmp_p
     n = len(calls.read_text().splitlines())
     r = _extended(tmp_path)
     assert "long: packaged already" in r.stdout and len(calls.read_text().splitlines()) == n
+
+
+def test_anchor_table_pairs_lot_sizing_rows_against_the_tuned_s_S_and_has_no_gap_without_a_bound(tmp_path):
+    """The lot-sizing rows (issue 42's domain none of us tuned): paired against the (s,S) its anchored
+    run starts from, on the same 100 fresh seeds; no oracle, so no "gap closed"; an anchored run whose
+    (s,S) is not the reference's is refused, not paired against the wrong rule."""
+    results = tmp_path / "res"
+    results.mkdir()
+    for d in ("newsvendor", "inventory"):  # the bounds, as committed (not computed again here)
+        shutil.copy(BENCH / "results" / "anchor" / f"oracle-{d}.json", results)
+    seed0 = 2**31
+    ref = [float(i % 7) for i in range(100)]
+    params = {"s": 40.5, "S": 150.25}
+    (results / "lot-sizing-s-S.json").write_text(json.dumps(
+        {"heuristic": "(s,S)", "params": params, "seeds": [seed0, seed0 + 99], "mean": sum(ref) / 100,
+         "returns": ref}))
+    for name, shift, anchored in (("lot-sizing-anchored-100k-s0", 2.0, True), ("lot-sizing-none-100k-s0", -1.0, False)):
+        pkg = results / name
+        pkg.mkdir()
+        rets = [r + shift + (0.5 if i % 2 else -0.5) for i, r in enumerate(ref)]
+        pkg.joinpath("eval.json").write_text(json.dumps(
+            {"eval_seeds": seed0, "best": {"mean": sum(rets) / 100, "returns": rets},
+             "ensemble": {"mean": sum(rets) / 100, "returns": rets}}))
+        pkg.joinpath("config.yaml").write_text(yaml.safe_dump({"anchor_params": params} if anchored else {}))
+    table = [sys.executable, str(BENCH / "anchor_table.py"), "--runs", str(tmp_path / "runs"), "--results", str(results)]
+    r = subprocess.run(table, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in r.stdout.splitlines() if "lot-sizing-" in line}
+    se = 0.5 / math.sqrt(100) * math.sqrt(100 / 99)  # differences ±0.5 around the shift: sample s.e.
+    anchored = rows["lot-sizing-anchored-100k-s0"]
+    assert anchored[3] == f"+2.00 ± {se:.2f}" and anchored[4] == "– (no bound)"
+    assert anchored[8] == f"+2.00 ± {se:.2f}"  # best − its anchor: the same (s,S)
+    none = rows["lot-sizing-none-100k-s0"]
+    assert none[3] == f"-1.00 ± {se:.2f}" and none[8] == "–"
+    assert f"lot-sizing (×1): tuned (s,S) {sum(ref) / 100:.2f} over the same 100 fresh episodes\n" in r.stdout
+    assert "best − tuned heuristic" in r.stdout.splitlines()[0]
+    (results / "lot-sizing-anchored-100k-s0" / "config.yaml").write_text(yaml.safe_dump({"anchor_params": {"s": 1, "S": 2}}))
+    r = subprocess.run(table, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "lot-sizing-anchored-100k-s0: anchored at (s,S) {" in r.stderr
+    assert "not the reference's {'s': 40.5, 'S': 150.25}" in r.stderr
