@@ -107,7 +107,8 @@ def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Pa
         heur = metric(recs[-1], "fitness/anchor") if recs else None
         where = (f"{verb}: epoch {recs[-1]['epoch']}, best fitness {metric(recs[-1], 'fitness/best') * sc:.2f}"
                  + ("" if heur is None else f" (heuristic {heur * sc:.2f} on the same episodes)")
-                 if recs else "started, in its first epoch" if (runs / name / "run.json").exists() else "queued")
+                 if recs else "started, in its first epoch" if (runs / name / "run.json").exists()
+                 else "stopped after 3 epochs on an earlier machine (run log)" if name in STOPPED else "queued")
         return [name, where] + [""] * 8
     ev = json.loads(ev_path.read_text())
     base, bound = refs
