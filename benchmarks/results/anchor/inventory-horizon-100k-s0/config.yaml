@@ -1,0 +1,67 @@
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0001
+init_alpha: 0.1
+sr_anchor: step
+log_std_bound: clamp
+weight_init: linear
+alpha_grad: log-alpha
+correction_penalty: 1.0
+target_tau: null
+target_delay: 2
+member_chunk: null
+chunk_bytes: 4194304
+device: auto
+precision: fp32
+cuda_graphs: true
+domain: inventory
+env_kwargs:
+  observe_periods_left: true
+algo: aac
+total_steps: 100000
+population: 20
+epoch_steps: 500
+batch_size: 128
+eval_episodes: 10
+common_eval_seeds: true
+warmup_steps: 10000
+reward_scale: 1.0
+k_max: 5
+anchor: base-stock-horizon
+anchor_params:
+  S1: 98.31849578030766
+  S2: 222.23073896171573
+  S3: 125.48027186437302
+  H1: 2.599722047803685
+  H2: 2.8107238833025603
+  H3: 21.517523577057755
+anchor_scale: 5.0
+anchor_source:
+  how: file
+  file: /work/main/benchmarks/results/anchor/inventory-base-stock-horizon.json
+  mean: 465.09622014317813
+  std: 27.712605615009252
+  episodes: 100
+obs_scaling: bounds
+obs_stats: {}
+buffer_size: 2000000
+elite_fraction: 0.2
+search_space: {}
+fixed_hparams: {}
+evolve: true
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+threads: 2
+seed: 0
+checkpoint_every: 1
+init_from: null
+time_budget: null
+checkpoint_seconds: 300.0
+runs_root: runs
+run_dir: runs/anchor/inventory-horizon-100k-s0
+ray: {}
