@@ -74,31 +74,39 @@ def lot_sizing_reference(results: Path) -> dict:
     return json.loads(path.read_text())
 
 
+def on_fresh_seeds(ref: dict, domain: str) -> bool:
+    """Whether a reference's returns are the table's: EPISODES[domain] episodes from seed 2**31."""
+    return ref["seeds"][0] == FRESH_SEED and len(ref["returns"]) == EPISODES[domain]
+
+
 def reference(domain: str, results: Path) -> tuple[dict, dict | None]:
     """The tuned heuristic's and the bound's returns on the fresh seeds (each computed once); the
     lot-sizing template has no bound (None)."""
     if domain == "lot-sizing":
         base, bound = lot_sizing_reference(results), None
-        if base["seeds"][0] != FRESH_SEED or len(base["returns"]) != EPISODES[domain]:
-            raise SystemExit(f"{domain}: the (s,S) returns are not on the {EPISODES[domain]} fresh seeds from 2**31")
-        return base, bound
-    base = json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
-                       "baseline-base-stock.json").read_text())
-    path = results / f"oracle-{domain}.json"
-    if not path.exists():
-        from aactool.baseline import oracle
-        from aactool.domains import resolve
-        results.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(oracle(resolve(domain), episodes=EPISODES[domain], seed=FRESH_SEED), indent=1) + "\n")
-    bound = json.loads(path.read_text())
-    for what, ref in (("base-stock", base), ("bound", bound)):
-        if ref["seeds"][0] != FRESH_SEED or len(ref["returns"]) != EPISODES[domain]:
+    else:
+        base = json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
+                           "baseline-base-stock.json").read_text())
+        path = results / f"oracle-{domain}.json"
+        if not path.exists():
+            from aactool.baseline import oracle
+            from aactool.domains import resolve
+            results.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(oracle(resolve(domain), episodes=EPISODES[domain], seed=FRESH_SEED),
+                                       indent=1) + "\n")
+        bound = json.loads(path.read_text())
+    for what, ref in ((base["heuristic"], base), ("bound", bound)):
+        if ref is not None and not on_fresh_seeds(ref, domain):
             raise SystemExit(f"{domain}: the {what} returns are not on the {EPISODES[domain]} fresh seeds from 2**31")
     return base, bound
 
 
+def run_name(domain: str, config: str, seed: int, steps: str) -> str:
+    return f"{domain}-{config}-{steps}-s{seed}"
+
+
 def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Path, refs) -> list[str]:
-    name = f"{domain}-{config}-{steps}-s{seed}"
+    name = run_name(domain, config, seed, steps)
     sc = SCALE[domain]
     ev_path = results / name / "eval.json"
     if not ev_path.exists():
@@ -155,7 +163,7 @@ def anchor_returns(domain: str, config: str, results: Path, base: dict, package:
         return base["returns"]
     name = ANCHOR_FILES[config].format(domain=domain)
     data = json.loads((results / name).read_text())
-    if data["seeds"][0] != FRESH_SEED or len(data["returns"]) != EPISODES[domain]:
+    if not on_fresh_seeds(data, domain):
         raise SystemExit(f"{name}: not the {EPISODES[domain]} fresh seeds from 2**31")
     return data["returns"]
 
@@ -169,8 +177,7 @@ def main():
     rows = names()
     # the lot-sizing reference costs a tuning (about a minute): made once a lot-sizing row is packaged
     refs = {d: reference(d, results) for d in EPISODES
-            if d != "lot-sizing" or any((results / f"{d}-{c}-{n}-s{s}" / "eval.json").exists()
-                                        for dd, c, s, n in rows if dd == d)}
+            if d != "lot-sizing" or any((results / run_name(*r) / "eval.json").exists() for r in rows if r[0] == d)}
     print("| run | status | best | best − tuned heuristic | gap closed | ensemble | ensemble − tuned heuristic | gap closed "
           "| best − its anchor | ensemble ONNX in upstream or-gym |")
     print("|---|---|---|---|---|---|---|---|---|---|")

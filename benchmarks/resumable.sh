@@ -68,8 +68,8 @@ one() {
 # commit; a run packaged there already is left alone, unless REMAKE is set and the run itself is
 # not here (a new machine): then it is trained again, not packaged again, and `same_training` says
 # whether it is the package's run (a row that goes on from it needs the run). A failed packaging
-# says so and sets bad=1 (the script goes on to its next run). Where the script defines `after_packaging NAME PYTHON`, it is
-# called once a run is packaged (dmc_runs.sh: the video).
+# says so and sets bad=1 (the script goes on to its next run). Where the script defines
+# `after_packaging NAME PYTHON`, it is called once a run is packaged (dmc_runs.sh: the video).
 packaged() {
     local root=$1 results=$2 name=$3 py; shift 3
     local pkg=()
@@ -97,19 +97,16 @@ packaged() {
 }
 
 # `same_training RUN PACKAGE`: says whether a run trained again (REMAKE=1 packaged ..., where a new
-# machine lost the run a later row goes on from) has its package's fitness at every epoch
+# machine lost the run a later row goes on from) has its package's fitness at every epoch. Read by
+# aactool's own read_metrics, in the main venv's python (CHECK_PY, as anchor_runs.sh's check).
 same_training() {
-    python3 - "$1/metrics.jsonl" "$2/metrics.jsonl" <<'PY'
-import json, sys
-def epochs(path):
-    try:
-        return [(d.get("epoch"), d.get("steps"), d.get("fitness")) for d in map(json.loads, open(path))]
-    except (OSError, ValueError) as e:
-        return str(e)
-new, old = (epochs(p) for p in sys.argv[1:])
-name = sys.argv[1].split("/")[-2]
-if isinstance(new, str) or isinstance(old, str):
-    print(f"{name}: cannot compare with its package ({new if isinstance(new, str) else old})")
+    "${CHECK_PY:-.venv/bin/python}" - "$(basename "$1")" "$1" "$2" <<'PY'
+import sys
+from aactool.rundir import read_metrics
+name, run, package = sys.argv[1:]
+new, old = ([(r.get("epoch"), r.get("steps"), r.get("fitness")) for r in read_metrics(d)] for d in (run, package))
+if not new or not old:
+    print(f"{name}: cannot compare with its package (no metrics.jsonl in {run if not new else package})")
 elif new == old:
     print(f"{name}: trained again, the same fitness at all {len(new)} epochs as its package")
 else:

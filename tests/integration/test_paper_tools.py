@@ -581,7 +581,7 @@ def _packaged(tmp_path, name, pkg_fail=False, extra_env=None):
     py.chmod(0o755)
     env = {**os.environ, "AAC": str(tmp_path / "aac"), "FAKE_CALLS": str(tmp_path / "calls.txt"),
            "FAKE_PKG_FAIL": "1" if pkg_fail else "", "R": str(tmp_path / "root"), "OUT": str(tmp_path / "res"),
-           **(extra_env or {})}
+           "CHECK_PY": sys.executable, **(extra_env or {})}
     script = (f'. "{BENCH}/resumable.sh"; hold "$R"; bad=0; after_packaging() {{ echo "after_packaging $1"; }}; '
               f'packaged "$R" "$OUT" {name} --episodes 10 -- --domain x --steps 9; echo "after bad=$bad"')
     return subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=60)
