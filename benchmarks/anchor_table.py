@@ -39,7 +39,8 @@ def names() -> list[tuple[str, str, int, str]]:
     out = [(d, c, s, "100k") for s in (0, 1, 2) for d, c in (("newsvendor", "fractile"), ("inventory", "horizon"))]
     out += [("newsvendor", "fractile", 0, "500k"), ("inventory", "horizon", 0, "500k")]  # the 100k seed 0, on
     out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k")]
-    out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in EPISODES] + [("inventory", "anchored2", 0, "100k")]
+    out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in ("newsvendor", "inventory")]
+    out += [("inventory", "anchored2", 0, "100k")]
     out += [(d, c, 0, "100k") for d in ("newsvendor", "inventory") for c in ("residual-only", "scaling-only")]
     # the domain none of us tuned: the lot-sizing template, anchored at its (s,S) rule or not
     out += [("lot-sizing", "anchored", 0, "100k"), ("lot-sizing", "none", 0, "100k")]

@@ -703,3 +703,35 @@ def test_anchor_table_pairs_lot_sizing_rows_against_the_tuned_s_S_and_has_no_gap
     r = subprocess.run(table, capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and "lot-sizing-anchored-100k-s0: anchored at (s,S) {" in r.stderr
     assert "not the reference's {'s': 40.5, 'S': 150.25}" in r.stderr
+
+
+def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp_path):
+    """anchor_table.py's rows are benchmarks/anchor_runs.sh's runs: the script run with its run
+    functions replaced by ones that print the run's name (nothing trained, pinned or installed)."""
+    script = (BENCH / "anchor_runs.sh").read_text()
+    source = ". benchmarks/resumable.sh\n"
+    assert source in script
+    stubs = ('pin() { return 0; }; hold() { :; }\n'
+             'packaged() { echo "$3"; }; extended() { echo "$3"; }\n')
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "anchor_runs.sh").write_text(script.replace(source, stubs))
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    for tool in ("aac", "python"):  # the pinned venv's python: "import aac_lotsizing" succeeds
+        (fake / tool).write_text("#!/bin/sh\nexit 0\n")
+        (fake / tool).chmod(0o755)
+    env = {**os.environ, "AAC": str(fake / "aac"), "AAC_SESSION21": str(fake / "aac"),
+           "AAC_HORIZON": str(fake / "aac"), "AAC_EXTEND": str(fake / "aac")}
+    r = subprocess.run(["bash", str(tmp_path / "benchmarks" / "anchor_runs.sh")], capture_output=True,
+                       text=True, env=env, timeout=60)
+    assert r.returncode == 0, r.stderr
+    queued = list(dict.fromkeys(r.stdout.split()))  # REMAKE names a seed-0 run a second time
+    sys.path.insert(0, str(BENCH))
+    try:
+        import anchor_table
+    finally:
+        sys.path.remove(str(BENCH))
+    rows = [anchor_table.run_name(*n) for n in anchor_table.names()]
+    assert len(rows) == len(set(rows))
+    stopped = "newsvendor-anchored-100k-s0"  # the first configuration: in the table, not the queue
+    assert [n for n in rows if n != stopped] == queued
