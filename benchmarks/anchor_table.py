@@ -14,6 +14,8 @@ the last column is ``orgym-check.json``, the ensemble's ONNX played in upstream 
 packaged yet shows where it stands in ``runs/anchor/``. The lot-sizing template's rows (a domain none
 of us tuned) pair against its (s,S) rule tuned as its anchored run tunes it, on 100 fresh seeds
 (``lot-sizing-s-S.json``, made once a lot-sizing row is packaged); it has no bound, so no "gap closed".
+Below the table, issue 42's bar: per OR domain and budget, how many of its configuration's seeds
+are packaged and have the best member (and the ensemble) ahead of the tuned base-stock by 2 s.e.
 
     python benchmarks/anchor_table.py [--runs runs/anchor] [--results benchmarks/results/anchor] [--markdown]
 """
@@ -169,6 +171,36 @@ def anchor_returns(domain: str, config: str, results: Path, base: dict, package:
     return data["returns"]
 
 
+BAR = {"newsvendor": "fractile", "inventory": "horizon"}
+"""The configuration issue 42's bar is checked on, per OR domain: the one its seeds are queued for."""
+
+
+def bar(rows, results: Path, refs) -> list[str]:
+    """Issue 42's "done when", one line per OR domain and budget: of the configuration's packaged
+    seeds, how many have the best member (and the ensemble) ahead of the tuned base-stock by at
+    least 2 s.e. (paired), out of the seeds it needs (3 at 100k, seed 0 at 500k)."""
+    out, met = [], True
+    for domain, config in BAR.items():
+        for steps in ("100k", "500k"):
+            seeds = [s for d, c, s, n in rows if (d, c, n) == (domain, config, steps)]
+            ahead = {"best": 0, "ensemble": 0}
+            done = 0
+            for s in seeds:
+                path = results / run_name(domain, config, s, steps) / "eval.json"
+                if not path.exists():
+                    continue
+                done += 1
+                ev = json.loads(path.read_text())
+                for key in ahead:
+                    m, se = paired(ev[key]["returns"], refs[domain][0]["returns"])
+                    ahead[key] += m >= 2 * se
+            met &= done == len(seeds) and ahead["best"] == len(seeds)
+            out.append(f"{domain} {config} {steps}: {done} of {len(seeds)} seeds packaged; ahead of the tuned "
+                       f"base-stock by >= 2 s.e.: best member {ahead['best']}, ensemble {ahead['ensemble']}")
+    return out + ["issue 42's bar (every seed's best member ahead, both domains, 100k and 500k): "
+                  + ("met" if met else "not yet")]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default=str(ROOT / "runs" / "anchor"))
@@ -188,6 +220,7 @@ def main():
         print(f"\n{d} (×{SCALE[d]:g}): tuned {base['heuristic']} {base['mean'] * SCALE[d]:.2f}"
               + ("" if bound is None else f", bound {bound['mean'] * SCALE[d]:.2f}")
               + f" over the same {EPISODES[d]} fresh episodes")
+    print("\n" + "\n".join(bar(rows, results, refs)))
 
 
 if __name__ == "__main__":

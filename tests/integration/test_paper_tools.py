@@ -735,3 +735,43 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
     assert len(rows) == len(set(rows))
     stopped = "newsvendor-anchored-100k-s0"  # the first configuration: in the table, not the queue
     assert [n for n in rows if n != stopped] == queued
+
+
+def test_anchor_table_says_whether_issue_42s_bar_is_met_seed_by_seed(tmp_path):
+    """The bar under the table: a seed counts only when packaged and ahead of the tuned base-stock by
+    2 s.e. (paired); the bar is met only when every seed of both domains, 100k and 500k, is."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import anchor_table
+    finally:
+        sys.path.remove(str(BENCH))
+    results = tmp_path / "res"
+    results.mkdir()
+    for d in ("newsvendor", "inventory"):
+        shutil.copy(BENCH / "results" / "anchor" / f"oracle-{d}.json", results)
+    refs = {d: anchor_table.reference(d, results) for d in ("newsvendor", "inventory")}
+
+    def package(name, domain, shift):
+        base = refs[domain][0]["returns"]
+        rets = [b + shift + (1.0 if i % 2 else -1.0) for i, b in enumerate(base)]  # s.e. about 1/sqrt(n)
+        (results / name).mkdir(exist_ok=True)
+        (results / name / "eval.json").write_text(json.dumps(
+            {"eval_seeds": 2**31, "best": {"mean": sum(rets) / len(rets), "returns": rets},
+             "ensemble": {"mean": sum(rets) / len(rets), "returns": [r - shift for r in rets]}}))
+
+    rows = anchor_table.names()
+    for d, c in anchor_table.BAR.items():
+        for s in (0, 1, 2):
+            package(f"{d}-{c}-100k-s{s}", d, 1.0)
+    lines = anchor_table.bar(rows, results, refs)
+    assert "newsvendor fractile 100k: 3 of 3 seeds packaged; ahead of the tuned base-stock by >= 2 s.e.: " \
+           "best member 3, ensemble 0" in lines
+    assert lines[1].startswith("newsvendor fractile 500k: 0 of 1 seeds packaged")
+    assert lines[-1].endswith("not yet")  # the 500k rows are missing
+    for d, c in anchor_table.BAR.items():
+        package(f"{d}-{c}-500k-s0", d, 1.0)
+    assert anchor_table.bar(rows, results, refs)[-1].endswith(": met")
+    package("inventory-horizon-100k-s1", "inventory", 0.1)  # 0.1 over, s.e. 0.1: not 2 s.e. ahead
+    lines = anchor_table.bar(rows, results, refs)
+    assert "inventory horizon 100k: 3 of 3 seeds packaged; ahead of the tuned base-stock by >= 2 s.e.: " \
+           "best member 2, ensemble 0" in lines and lines[-1].endswith("not yet")
