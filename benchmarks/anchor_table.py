@@ -36,10 +36,14 @@ STOPPED = {"newsvendor-anchored-100k-s0"}  # the first configuration, deliberate
 CONFIGS = ("fractile", "horizon", "penalized", "anchored2", "none", "residual-only", "scaling-only", "anchored")
 
 
+BAR = {"newsvendor": "fractile", "inventory": "horizon"}
+"""Per OR domain, the configuration its three seeds and 500k row are queued for: issue 42's bar."""
+
+
 def names() -> list[tuple[str, str, int, str]]:
     """(domain, configuration, seed, steps) in the queue's order (benchmarks/anchor_runs.sh)."""
-    out = [(d, c, s, "100k") for s in (0, 1, 2) for d, c in (("newsvendor", "fractile"), ("inventory", "horizon"))]
-    out += [("newsvendor", "fractile", 0, "500k"), ("inventory", "horizon", 0, "500k")]  # the 100k seed 0, on
+    out = [(d, c, s, "100k") for s in (0, 1, 2) for d, c in BAR.items()]
+    out += [(d, c, 0, "500k") for d, c in BAR.items()]  # the 100k seed 0, trained on
     out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k")]
     out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in ("newsvendor", "inventory")]
     out += [("inventory", "anchored2", 0, "100k")]
@@ -108,6 +112,19 @@ def run_name(domain: str, config: str, seed: int, steps: str) -> str:
     return f"{domain}-{config}-{steps}-s{seed}"
 
 
+def read_eval(path: Path) -> dict:
+    """A package's eval.json, refused unless it is on the table's fresh seeds."""
+    ev = json.loads(path.read_text())
+    if ev.get("eval_seeds") != FRESH_SEED:
+        raise SystemExit(f"{path}: evaluated from seed {ev.get('eval_seeds')}, not 2**31")
+    return ev
+
+
+def against_heuristic(ev: dict, base: dict) -> dict[str, tuple[float, float]]:
+    """The best member's and the ensemble's paired difference to the tuned heuristic (mean, s.e.)."""
+    return {key: paired(ev[key]["returns"], base["returns"]) for key in ("best", "ensemble")}
+
+
 def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Path, refs) -> list[str]:
     name = run_name(domain, config, seed, steps)
     sc = SCALE[domain]
@@ -121,15 +138,11 @@ def row(domain: str, config: str, seed: int, steps: str, runs: Path, results: Pa
                  if recs else "started, in its first epoch" if (runs / name / "run.json").exists()
                  else "stopped after 3 epochs on an earlier machine (run log)" if name in STOPPED else "queued")
         return [name, where] + [""] * 8
-    ev = json.loads(ev_path.read_text())
+    ev = read_eval(ev_path)
     base, bound = refs
-    if ev.get("eval_seeds") != FRESH_SEED:
-        raise SystemExit(f"{ev_path}: evaluated from seed {ev.get('eval_seeds')}, not 2**31")
     cells = [name, "packaged"]
-    for key in ("best", "ensemble"):
-        r = ev[key]["returns"]
-        m, se = paired(r, base["returns"])
-        gap = None if bound is None else (sum(bound["returns"]) - sum(base["returns"])) / len(r)
+    gap = None if bound is None else (sum(bound["returns"]) - sum(base["returns"])) / len(base["returns"])
+    for key, (m, se) in against_heuristic(ev, base).items():
         cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}",
                   "– (no bound)" if gap is None else f"{m / gap:+.1%}"]
     anchor = anchor_returns(domain, config, results, base, results / name)
@@ -171,10 +184,6 @@ def anchor_returns(domain: str, config: str, results: Path, base: dict, package:
     return data["returns"]
 
 
-BAR = {"newsvendor": "fractile", "inventory": "horizon"}
-"""The configuration issue 42's bar is checked on, per OR domain: the one its seeds are queued for."""
-
-
 def bar(rows, results: Path, refs) -> list[str]:
     """Issue 42's "done when", one line per OR domain and budget: of the configuration's packaged
     seeds, how many have the best member (and the ensemble) ahead of the tuned base-stock by at
@@ -190,9 +199,7 @@ def bar(rows, results: Path, refs) -> list[str]:
                 if not path.exists():
                     continue
                 done += 1
-                ev = json.loads(path.read_text())
-                for key in ahead:
-                    m, se = paired(ev[key]["returns"], refs[domain][0]["returns"])
+                for key, (m, se) in against_heuristic(read_eval(path), refs[domain][0]).items():
                     ahead[key] += m >= 2 * se
             met &= done == len(seeds) and ahead["best"] == len(seeds)
             out.append(f"{domain} {config} {steps}: {done} of {len(seeds)} seeds packaged; ahead of the tuned "
