@@ -3,6 +3,7 @@ runs it: ``benchmarks/resumable.sh`` (start, resume, skip, lock, one log per run
 ``paper_results.py`` -> ``paper_table.py`` / ``paper_log.py`` on a finished (tiny) run."""
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -17,6 +18,15 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 BENCH = ROOT / "benchmarks"
+
+
+def bench(name: str):
+    """A benchmarks/ script imported as a module (benchmarks/ is not a package)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(BENCH))
 
 FAKE_AAC = """#!/usr/bin/env bash
 # records its arguments; "trains" by writing run.json (and a checkpoint), fails when FAKE_FAIL is set
@@ -290,12 +300,7 @@ def test_paper_results_packages_a_finished_run(finished_run):
 
 def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
     runs, out, name = finished_run
-    sys.path.insert(0, str(BENCH))
-    try:
-        import paper_log
-        import paper_table
-    finally:
-        sys.path.remove(str(BENCH))
+    paper_log, paper_table = bench("paper_log"), bench("paper_table")
     readme = (ROOT / "docs" / "results" / "paper.md").read_text()
     new, changed = paper_table.fill(readme, out, runs)
     ev = json.loads((out / name / "eval.json").read_text())
@@ -329,11 +334,7 @@ def test_paper_log_on_a_new_machine_reads_packaged_runs_from_their_results(finis
     """runs/paper is gone: a packaged run's row is rebuilt from its committed metrics (its end
     time as written), and a run that was training is queued again rather than "running"."""
     runs, out, name = finished_run
-    sys.path.insert(0, str(BENCH))
-    try:
-        import paper_log
-    finally:
-        sys.path.remove(str(BENCH))
+    paper_log = bench("paper_log")
     log = (ROOT / "benchmarks" / "results" / "paper" / "README.md").read_text()
     there, _ = paper_log.fill(log, runs, out, most=60)
     row = [ln for ln in there.split("\n") if ln.startswith(f"| {name} |")][0]
@@ -448,11 +449,7 @@ def test_ablation_table_keeps_returns_adds_them_to_old_packages_and_pairs_runs_o
     assert r.returncode == 1 and "not the same evaluation" in r.stderr
     assert "returns" not in json.loads((abl / name / "eval.json").read_text())["best"]
 
-    sys.path.insert(0, str(BENCH))
-    try:
-        import ablation_table
-    finally:
-        sys.path.remove(str(BENCH))
+    ablation_table = bench("ablation_table")
     ref = {"eval_seeds": 2**31, "best": {"returns": [10.0, 20.0, 30.0]}, "ensemble": {"returns": [1.0, 2.0, 3.0]}}
     other = {"eval_seeds": 2**31, "best": {"returns": [11.0, 22.0, 30.0]}, "ensemble": {"returns": [1.0, 2.0, 3.0]}}
     m, se = ablation_table.paired(other, ref, "best")  # differences 1, 2, 0
@@ -465,11 +462,7 @@ def test_ablation_table_keeps_returns_adds_them_to_old_packages_and_pairs_runs_o
 
 
 def test_paper_table_pairs_each_aac_run_with_its_sac_run_on_the_shared_seeds(tmp_path):
-    sys.path.insert(0, str(BENCH))
-    try:
-        import paper_table
-    finally:
-        sys.path.remove(str(BENCH))
+    paper_table = bench("paper_table")
     def put(name, best, ens, seeds=2**31):
         (tmp_path / name).mkdir()
         (tmp_path / name / "eval.json").write_text(json.dumps(
@@ -496,16 +489,14 @@ def test_paper_table_pairs_each_aac_run_with_its_sac_run_on_the_shared_seeds(tmp
 
 
 def test_ablation_table_shortens_a_long_runs_fitness_to_its_mean_and_last_epochs():
-    sys.path.insert(0, str(BENCH))
-    from ablation_table import _fitness_cell
+    _fitness_cell = bench("ablation_table")._fitness_cell
     assert _fitness_cell([-1.5, None, -2.0]) == "-1.5, –, -2"  # a short run: every epoch
     cell = _fitness_cell([float(i) for i in range(100)] + [None])  # a SAC run's 100 epochs, one all-diverged
     assert cell == "mean of 101 epochs 49.5; last 5: 96, 97, 98, 99, –"
 
 
 def test_training_spread_ranks_the_final_epoch_among_the_last_ones(tmp_path):
-    sys.path.insert(0, str(BENCH))
-    from training_spread import spread
+    spread = bench("training_spread").spread
     s = spread([-9.0, -5.0, None, -1.0, -3.0], last=4)  # window: -5, -1, -3 (the all-diverged epoch left out)
     assert (s["window"], s["min"], s["max"], s["final"], s["final_rank"]) == (3, -5.0, -1.0, -3.0, 2)
     assert s["mean"] == pytest.approx(-3.0) and s["median"] == -3.0
@@ -726,11 +717,7 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
                        text=True, env=env, timeout=60)
     assert r.returncode == 0, r.stderr
     queued = list(dict.fromkeys(r.stdout.split()))  # REMAKE names a seed-0 run a second time
-    sys.path.insert(0, str(BENCH))
-    try:
-        import anchor_table
-    finally:
-        sys.path.remove(str(BENCH))
+    anchor_table = bench("anchor_table")
     rows = [anchor_table.run_name(*n) for n in anchor_table.names()]
     assert len(rows) == len(set(rows))
     stopped = "newsvendor-anchored-100k-s0"  # the first configuration: in the table, not the queue
@@ -740,11 +727,7 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
 def test_anchor_table_says_whether_issue_42s_bar_is_met_seed_by_seed(tmp_path):
     """The bar under the table: a seed counts only when packaged and ahead of the tuned base-stock by
     2 s.e. (paired); the bar is met only when every seed of both domains, 100k and 500k, is."""
-    sys.path.insert(0, str(BENCH))
-    try:
-        import anchor_table
-    finally:
-        sys.path.remove(str(BENCH))
+    anchor_table = bench("anchor_table")
     results = tmp_path / "res"
     results.mkdir()
     for d in ("newsvendor", "inventory"):
