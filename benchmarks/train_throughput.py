@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learner_throughput import HIDDEN, BatchPool, LoopMember, critic_update_flops, gemm_gflops  # noqa: E402
 
 from aactool.api import build_config  # noqa: E402
-from aactool.hardware import cpu_flags  # noqa: E402,F401  (gpu_check reads it from here too)
+from aactool.hardware import cpu_flags, flush_denormals  # noqa: E402,F401  (gpu_check reads it from here too)
 from aactool.learner import Batch  # noqa: E402
 from aactool.trainer import Callbacks, Trainer, write_config  # noqa: E402
 
@@ -139,6 +139,7 @@ def main():
                     help="training steps of the per-member loop (0: no loop, e.g. on a GPU)")
     ap.add_argument("--device", default="cpu", help="cpu or cuda")
     args = ap.parse_args()
+    flush_denormals()  # as `aac train` does, before torch's first parallel op (the loop gets it too)
     print(json.dumps({"gemm_gflops": {p: round(gemm_gflops(d), 1) for p, d in
                                       (("fp32", torch.float32), ("bf16", torch.bfloat16))},
                       "threads": torch.get_num_threads(), "torch": torch.__version__, "device": args.device,
