@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learner_throughput import HIDDEN, BatchPool, LoopMember, critic_update_flops, gemm_gflops  # noqa: E402
 
 from aactool.api import build_config  # noqa: E402
-from aactool.hardware import cpu_flags, flush_denormals  # noqa: E402,F401  (gpu_check reads it from here too)
+from aactool.hardware import cpu_flags  # noqa: E402,F401  (gpu_check reads it from here too)
+from aactool.hardware import flush_denormals  # noqa: E402
 from aactool.learner import Batch  # noqa: E402
 from aactool.trainer import Callbacks, Trainer, write_config  # noqa: E402
 
