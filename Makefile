@@ -19,8 +19,8 @@ install:
 		{ [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && apt-get update -qq && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium libegl1 libegl-mesa0 >/dev/null; }
 
-test:  # one worker per core (tests/conftest.py groups them)
-	$(PYTHON) -m pytest -q -n auto --dist loadgroup
+test:  # one worker per core (tests/conftest.py groups them); the 25 slowest tests are listed at the end
+	$(PYTHON) -m pytest -q -n auto --dist loadgroup --durations=25
 
 test-fast:
 	$(PYTHON) -m pytest -q -n auto --dist loadgroup -m "not slow"
