@@ -67,17 +67,32 @@ for seed in 0 1 2; do  # seed by seed, so each domain banks a seed early
     run_pinned21 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor)
     run_horizon "inventory-horizon-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $horizon
 done
-# the 500k rows (the winning configuration at 500k on seed 0 of each domain): each 100k seed-0 run
+# the 500k rows (the winning configuration at 500k on one seed of each domain): a finished 100k run
 # copied and trained on to 500k by `aac train --resume DIR --steps 500000`, which goes on exactly as
 # a run started for 500k would have (the selection its last epoch skipped is made first; session
 # 22's benchmarks/extension_check.sh found both pinned codes' runs continued bit for bit by 5923696)
-# A new machine has the seed-0 runs' packages (committed) but not the runs: REMAKE trains them again
-# first (same code, seed and flags) and says whether each is the package's run, epoch by epoch.
-REMAKE=1 run_pinned21 newsvendor-fractile-100k-s0 --domain newsvendor --steps $STEPS --seed 0 $P $(penalized newsvendor)
-REMAKE=1 run_horizon inventory-horizon-100k-s0 --domain inventory --steps $STEPS --seed 0 $P $horizon
+# The row goes on from whichever seed's finished 100k run is on this machine (the lowest), not
+# from seed 0 always: machines are replaced between sessions, so the seed-0 runs are usually gone,
+# and training one again costs 100k steps (2.6-5.3 h) that a seed already here does not. Once a
+# 500k row is begun or packaged, its seed stays. Where no finished 100k run is here (a new
+# machine), REMAKE trains seed 0 again first (same code, seed and flags) and says whether it is the
+# package's run, epoch by epoch. anchor_table.py's seed_500k chooses the same seed.
+seed_500k() {  # DOMAIN CONFIG: the 500k row's seed, or nothing where seed 0 must be trained again
+    local s
+    for s in 0 1 2; do
+        if [ -f "$RESULTS/$1-$2-500k-s$s/eval.json" ] || [ -d "$RUNS/$1-$2-500k-s$s" ]; then echo $s; return; fi
+    done
+    for s in 0 1 2; do
+        if grep -qs '"status": "finished"' "$RUNS/$1-$2-100k-s$s/run.json"; then echo $s; return; fi
+    done
+}
 extend_pinned() { extended "$RUNS" "$RESULTS" "$1" "$2" "$3" "${AAC_EXTEND:-runs/anchor-code-5923696/.venv/bin/aac}"; }
-extend_pinned newsvendor-fractile-500k-s0 newsvendor-fractile-100k-s0 500000
-extend_pinned inventory-horizon-500k-s0 inventory-horizon-100k-s0 500000
+s=$(seed_500k newsvendor fractile)
+[ -n "$s" ] || { s=0; REMAKE=1 run_pinned21 newsvendor-fractile-100k-s0 --domain newsvendor --steps $STEPS --seed 0 $P $(penalized newsvendor); }
+extend_pinned "newsvendor-fractile-500k-s$s" "newsvendor-fractile-100k-s$s" 500000
+s=$(seed_500k inventory horizon)
+[ -n "$s" ] || { s=0; REMAKE=1 run_horizon inventory-horizon-100k-s0 --domain inventory --steps $STEPS --seed 0 $P $horizon; }
+extend_pinned "inventory-horizon-500k-s$s" "inventory-horizon-100k-s$s" 500000
 run_pinned21 "inventory-penalized-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(penalized inventory)
 run "newsvendor-anchored2-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(anchored newsvendor)
 for seed in 0 1 2; do

@@ -40,10 +40,12 @@ BAR = {"newsvendor": "fractile", "inventory": "horizon"}
 """Per OR domain, the configuration its three seeds and 500k row are queued for: issue 42's bar."""
 
 
-def names() -> list[tuple[str, str, int, str]]:
-    """(domain, configuration, seed, steps) in the queue's order (benchmarks/anchor_runs.sh)."""
+def names(seeds_500k: dict[str, int] | None = None) -> list[tuple[str, str, int, str]]:
+    """(domain, configuration, seed, steps) in the queue's order (benchmarks/anchor_runs.sh); each
+    domain's 500k row has the seed in ``seeds_500k`` (``seed_500k``'s choice; 0 where not given)."""
+    seeds_500k = seeds_500k or {}
     out = [(d, c, s, "100k") for s in (0, 1, 2) for d, c in BAR.items()]
-    out += [(d, c, 0, "500k") for d, c in BAR.items()]  # the 100k seed 0, trained on
+    out += [(d, c, seeds_500k.get(d, 0), "500k") for d, c in BAR.items()]  # a finished 100k run, trained on
     out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k")]
     out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in ("newsvendor", "inventory")]
     out += [("inventory", "anchored2", 0, "100k")]
@@ -52,6 +54,21 @@ def names() -> list[tuple[str, str, int, str]]:
     out += [("lot-sizing", "anchored", 0, "100k"), ("lot-sizing", "none", 0, "100k")]
     # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
     return out + [("newsvendor", "anchored", 0, "100k")]
+
+
+def seed_500k(domain: str, config: str, runs: Path, results: Path) -> int:
+    """The seed of a domain's 500k row, chosen as anchor_runs.sh chooses it: the seed of a 500k row
+    packaged or begun, else the lowest seed whose 100k run has finished in ``runs`` (it goes on
+    from that run), else 0 (the queue trains seed 0's 100k run again first)."""
+    for s in (0, 1, 2):
+        name = run_name(domain, config, s, "500k")
+        if (results / name / "eval.json").exists() or (runs / name).is_dir():
+            return s
+    for s in (0, 1, 2):
+        status = runs / run_name(domain, config, s, "100k") / "run.json"
+        if status.exists() and json.loads(status.read_text()).get("status") == "finished":
+            return s
+    return 0
 
 
 def paired(a: list[float], b: list[float]) -> tuple[float, float]:
@@ -187,7 +204,7 @@ def anchor_returns(domain: str, config: str, results: Path, base: dict, package:
 def bar(rows, results: Path, refs) -> list[str]:
     """Issue 42's "done when", one line per OR domain and budget: of the configuration's packaged
     seeds, how many have the best member (and the ensemble) ahead of the tuned base-stock by at
-    least 2 s.e. (paired), out of the seeds it needs (3 at 100k, seed 0 at 500k)."""
+    least 2 s.e. (paired), out of the seeds it needs (3 at 100k, one at 500k)."""
     out, met = [], True
     for domain, config in BAR.items():
         for steps in ("100k", "500k"):
@@ -214,7 +231,7 @@ def main():
     ap.add_argument("--results", default=str(ROOT / "benchmarks" / "results" / "anchor"))
     args = ap.parse_args()
     runs, results = Path(args.runs), Path(args.results)
-    rows = names()
+    rows = names({d: seed_500k(d, c, runs, results) for d, c in BAR.items()})
     # the lot-sizing reference costs a tuning (about a minute): made once a lot-sizing row is packaged
     refs = {d: reference(d, results) for d in EPISODES
             if d != "lot-sizing" or any((results / run_name(*r) / "eval.json").exists() for r in rows if r[0] == d)}

@@ -713,15 +713,35 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
         (fake / tool).chmod(0o755)
     env = {**os.environ, "AAC": str(fake / "aac"), "AAC_SESSION21": str(fake / "aac"),
            "AAC_HORIZON": str(fake / "aac"), "AAC_EXTEND": str(fake / "aac")}
-    r = subprocess.run(["bash", str(tmp_path / "benchmarks" / "anchor_runs.sh")], capture_output=True,
-                       text=True, env=env, timeout=60)
-    assert r.returncode == 0, r.stderr
-    queued = list(dict.fromkeys(r.stdout.split()))  # REMAKE names a seed-0 run a second time
     anchor_table = bench("anchor_table")
-    rows = [anchor_table.run_name(*n) for n in anchor_table.names()]
-    assert len(rows) == len(set(rows))
     stopped = "newsvendor-anchored-100k-s0"  # the first configuration: in the table, not the queue
-    assert [n for n in rows if n != stopped] == queued
+
+    def queued_and_rows():
+        r = subprocess.run(["bash", str(tmp_path / "benchmarks" / "anchor_runs.sh")], capture_output=True,
+                           text=True, env=env, timeout=60)
+        assert r.returncode == 0, r.stderr
+        seeds = {d: anchor_table.seed_500k(d, c, tmp_path / "runs" / "anchor", tmp_path / "res")
+                 for d, c in anchor_table.BAR.items()}
+        rows = [anchor_table.run_name(*n) for n in anchor_table.names(seeds)]
+        assert len(rows) == len(set(rows))
+        return r.stdout.split(), [n for n in rows if n != stopped]
+
+    # a new machine: no run here, so seed 0's 100k runs are trained again (REMAKE names them twice)
+    printed, rows = queued_and_rows()
+    assert list(dict.fromkeys(printed)) == rows
+    assert printed.count("newsvendor-fractile-100k-s0") == 2 and "inventory-horizon-500k-s0" in rows
+    # a kept machine: the 500k rows go on from a finished 100k run here (the lowest seed), or stay
+    # with the seed of a 500k row begun; nothing is trained again
+    runs = tmp_path / "runs" / "anchor"
+    for name, status in (("newsvendor-fractile-100k-s0", "finished"), ("newsvendor-fractile-100k-s2", "finished"),
+                         ("inventory-horizon-100k-s0", "running"), ("inventory-horizon-100k-s1", "finished"),
+                         ("inventory-horizon-100k-s2", "finished")):
+        (runs / name).mkdir(parents=True)
+        (runs / name / "run.json").write_text(json.dumps({"status": status}))
+    (runs / "newsvendor-fractile-500k-s2").mkdir()
+    printed, rows = queued_and_rows()
+    assert printed == rows
+    assert "newsvendor-fractile-500k-s2" in rows and "inventory-horizon-500k-s1" in rows
 
 
 def test_anchor_table_says_whether_issue_42s_bar_is_met_seed_by_seed(tmp_path):
