@@ -67,7 +67,26 @@ for seed in 0 1 2; do  # seed by seed, so each domain banks a seed early
     run_pinned21 "newsvendor-fractile-100k-s$seed" --domain newsvendor --steps $STEPS --seed $seed $P $(penalized newsvendor)
     run_horizon "inventory-horizon-100k-s$seed" --domain inventory --steps $STEPS --seed $seed $P $horizon
 done
-# the 500k rows (the winning configuration at 500k on one seed of each domain): a finished 100k run
+# the paper's AAC (--anchor none) beside them, three seeds per domain, as the issue asks first
+for seed in 0 1 2; do
+    for d in newsvendor inventory; do
+        run "$d-none-100k-s$seed" --domain "$d" --steps $STEPS --seed $seed $P
+    done
+done
+# which part carries the chosen configurations' gain (seed 0): the residual action alone (the same
+# anchor and penalty, raw observations; on the same pinned code), the scaling alone (no anchor)
+run_pinned21 "newsvendor-residual-only-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(penalized newsvendor | sed 's/--set obs_scaling=[a-z]*//')
+run_horizon "inventory-residual-only-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(echo "$horizon" | sed 's/--set obs_scaling=[a-z]*//')
+run "newsvendor-scaling-only-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P --set obs_scaling=measured
+run "inventory-scaling-only-100k-s0" --domain inventory --steps $STEPS --seed 0 $P --set obs_scaling=bounds
+# a domain none of us tuned: the lot-sizing template's (s,S) rule (its plugin into the pinned venv
+# first; the anchored run tunes (s,S) by CMA-ES when it starts)
+"$(dirname "$AAC")/python" -c "import aac_lotsizing" 2>/dev/null || "$(dirname "$AAC")/python" -m pip install -q ./examples/lot-sizing-plugin
+run "lot-sizing-anchored-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P --anchor "(s,S)" --set obs_scaling=measured
+run "lot-sizing-none-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P
+# the 500k rows, after the 100k comparisons as the issue orders them (a 500k row is 10-21 h on one
+# machine, and a new machine loses it): the chosen configuration at 500k on one seed of each domain,
+# a finished 100k run
 # copied and trained on to 500k by `aac train --resume DIR --steps 500000`, which goes on exactly as
 # a run started for 500k would have (the selection its last epoch skipped is made first; session
 # 22's benchmarks/extension_check.sh found both pinned codes' runs continued bit for bit by 5923696)
@@ -93,22 +112,9 @@ extend_pinned "newsvendor-fractile-500k-s$s" "newsvendor-fractile-100k-s$s" 5000
 s=$(seed_500k inventory horizon)
 [ -n "$s" ] || { s=0; REMAKE=1 run_horizon inventory-horizon-100k-s0 --domain inventory --steps $STEPS --seed 0 $P $horizon; }
 extend_pinned "inventory-horizon-500k-s$s" "inventory-horizon-100k-s$s" 500000
+# the earlier configurations, for the record: inventory's plain base-stock anchor with the penalty
+# (or-gym's observation exactly), and anchored2 (no penalty) on both domains
 run_pinned21 "inventory-penalized-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(penalized inventory)
 run "newsvendor-anchored2-100k-s0" --domain newsvendor --steps $STEPS --seed 0 $P $(anchored newsvendor)
-for seed in 0 1 2; do
-    for d in newsvendor inventory; do
-        run "$d-none-100k-s$seed" --domain "$d" --steps $STEPS --seed $seed $P
-    done
-done
 run "inventory-anchored2-100k-s0" --domain inventory --steps $STEPS --seed 0 $P $(anchored inventory)
-# which part carries it (seed 0): the residual action alone (raw observations), the scaling alone
-for d in newsvendor inventory; do
-    run "$d-residual-only-100k-s0" --domain "$d" --steps $STEPS --seed 0 $P $(anchored $d | sed 's/--set obs_scaling=[a-z]*//')
-    run "$d-scaling-only-100k-s0" --domain "$d" --steps $STEPS --seed 0 $P $(anchored $d | grep -o -- '--set obs_scaling=[a-z]*')
-done
-# a domain none of us tuned: the lot-sizing template's (s,S) rule (its plugin into the pinned venv
-# first; the anchored run tunes (s,S) by CMA-ES when it starts)
-"$(dirname "$AAC")/python" -c "import aac_lotsizing" 2>/dev/null || "$(dirname "$AAC")/python" -m pip install -q ./examples/lot-sizing-plugin
-run "lot-sizing-anchored-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P --anchor "(s,S)" --set obs_scaling=measured
-run "lot-sizing-none-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P
 exit $bad

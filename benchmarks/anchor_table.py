@@ -45,13 +45,13 @@ def names(seeds_500k: dict[str, int] | None = None) -> list[tuple[str, str, int,
     domain's 500k row has the seed in ``seeds_500k`` (``seed_500k``'s choice; 0 where not given)."""
     seeds_500k = seeds_500k or {}
     out = [(d, c, s, "100k") for s in (0, 1, 2) for d, c in BAR.items()]
-    out += [(d, c, seeds_500k.get(d, 0), "500k") for d, c in BAR.items()]  # a finished 100k run, trained on
-    out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k")]
     out += [(d, "none", s, "100k") for s in (0, 1, 2) for d in ("newsvendor", "inventory")]
-    out += [("inventory", "anchored2", 0, "100k")]
-    out += [(d, c, 0, "100k") for d in ("newsvendor", "inventory") for c in ("residual-only", "scaling-only")]
+    # the ablations of BAR's configurations: the residual action alone, the scaling alone
+    out += [(d, c, 0, "100k") for c in ("residual-only", "scaling-only") for d in ("newsvendor", "inventory")]
     # the domain none of us tuned: the lot-sizing template, anchored at its (s,S) rule or not
     out += [("lot-sizing", "anchored", 0, "100k"), ("lot-sizing", "none", 0, "100k")]
+    out += [(d, c, seeds_500k.get(d, 0), "500k") for d, c in BAR.items()]  # a finished 100k run, trained on
+    out += [("inventory", "penalized", 0, "100k"), ("newsvendor", "anchored2", 0, "100k"), ("inventory", "anchored2", 0, "100k")]
     # and the first configuration (±50 / ±20, bounds), stopped after 3 epochs: see levers.md
     return out + [("newsvendor", "anchored", 0, "100k")]
 
@@ -183,8 +183,10 @@ ANCHOR_FILES = {"fractile": "{domain}-fractile.json", "horizon": "{domain}-base-
 
 def anchor_returns(domain: str, config: str, results: Path, base: dict, package: Path) -> list[float] | None:
     """The run's anchor alone on the same fresh episodes: what the learning adds to it."""
-    if config == "none":
+    if config in ("none", "scaling-only"):  # no anchor
         return None
+    if config == "residual-only":  # BAR's configuration less its scaling: the same rule
+        config = BAR[domain]
     if domain == "lot-sizing":  # its anchored run tuned its own (s,S): the reference, if the same
         import yaml
         got = (yaml.safe_load((package / "config.yaml").read_text()) or {}).get("anchor_params")

@@ -778,3 +778,16 @@ def test_anchor_table_says_whether_issue_42s_bar_is_met_seed_by_seed(tmp_path):
     lines = anchor_table.bar(rows, results, refs)
     assert "inventory horizon 100k: 3 of 3 seeds packaged; ahead of the tuned base-stock by >= 2 s.e.: " \
            "best member 2, ensemble 0" in lines and lines[-1].endswith("not yet")
+
+
+def test_anchor_table_pairs_each_ablation_against_its_own_anchor():
+    """The residual-only ablation keeps its configuration's rule (fractile, horizon), so "best − its
+    anchor" pairs it against that rule, not base-stock; the scaling-only one has no anchor."""
+    anchor_table = bench("anchor_table")
+    results = BENCH / "results" / "anchor"
+    base = {"returns": [0.0] * 1000}
+    for domain, rule in (("newsvendor", "newsvendor-fractile.json"), ("inventory", "inventory-base-stock-horizon.json")):
+        got = anchor_table.anchor_returns(domain, "residual-only", results, base, results)
+        assert got == json.loads((results / rule).read_text())["returns"]
+        assert anchor_table.anchor_returns(domain, "scaling-only", results, base, results) is None
+        assert anchor_table.anchor_returns(domain, "anchored2", results, base, results) is base["returns"]
