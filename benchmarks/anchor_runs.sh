@@ -85,11 +85,11 @@ run "inventory-scaling-only-100k-s0" --domain inventory --steps $STEPS --seed 0 
 run "lot-sizing-anchored-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P --anchor "(s,S)" --set obs_scaling=measured
 run "lot-sizing-none-100k-s0" --domain lot-sizing --steps $STEPS --seed 0 $P
 # the 500k rows, after the 100k comparisons as the issue orders them (a 500k row is 10-21 h on one
-# machine, and a new machine loses it): the chosen configuration at 500k on one seed of each domain,
-# a finished 100k run
-# copied and trained on to 500k by `aac train --resume DIR --steps 500000`, which goes on exactly as
-# a run started for 500k would have (the selection its last epoch skipped is made first; session
-# 22's benchmarks/extension_check.sh found both pinned codes' runs continued bit for bit by 5923696)
+# machine, and a new machine loses it): the chosen configuration at 500k on one seed of each
+# domain. A finished 100k run is copied and trained on to 500k by `aac train --resume DIR --steps
+# 500000`, which goes on exactly as a run started for 500k would have (the selection its last
+# epoch skipped is made first; session 22's benchmarks/extension_check.sh found both pinned codes'
+# runs continued bit for bit by 5923696).
 # The row goes on from whichever seed's finished 100k run is on this machine (the lowest), not
 # from seed 0 always: machines are replaced between sessions, so the seed-0 runs are usually gone,
 # and training one again costs 100k steps (2.6-5.3 h) that a seed already here does not. Once a
