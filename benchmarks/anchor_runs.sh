@@ -24,7 +24,8 @@
 # base-stock by +0.345 ± 0.032 ×1e-4 on the 1,000 fresh episodes), the correction penalized
 # (correction_penalty=1) and persistence fixed at k = 1 (a held order costs the rule); on inventory,
 # the base-stock anchor with the same penalty (seed 0 only, since the horizon rule below replaced it).
-# anchored2's seed 0 (stopped at step 15,160) resumes after them as the unpenalized row.
+# anchored2's seed 0 (stopped at step 15,160 on a machine since replaced) runs again from step 0,
+# last, as the unpenalized row.
 set -u
 cd "$(dirname "$0")/.."
 AAC=${AAC:-runs/paper-code-5dc3b3d/.venv/bin/aac}  # obs_scaling: measured, fitness/anchor in the metrics

@@ -120,10 +120,13 @@ PY
 # ROOT/FROM copied and trained on to STEPS steps in all by AAC (`aac train --resume DIR --steps N`,
 # which goes on exactly as a run started for STEPS would have), then finished and packaged as
 # `packaged` does. FROM itself is left as it is; until FROM has finished, NAME waits (it says so).
+# Once copied, NAME goes on without FROM (FROM may be gone, e.g. NAME alone brought to a new machine).
 extended() {
     local root=$1 results=$2 name=$3 from=$4 steps=$5 aac=$6; shift 6
     if [ -f "$results/$name/eval.json" ]; then echo "$name: packaged already in $results/$name/"; return 0; fi
-    grep -qs '"status": "finished"' "$root/$from/run.json" || { echo "$name: waits for $from to finish"; return 0; }
+    if [ ! -d "$root/$name" ] && ! grep -qs '"status": "finished"' "$root/$from/run.json"; then
+        echo "$name: waits for $from to finish"; return 0  # (a copy begun goes on without FROM)
+    fi
     pin "$aac" || { echo "$name: no pinned code at $aac"; exit 2; }
     if [ ! -d "$root/$name" ]; then  # the copy is "stopped" until its own training finishes it
         rm -rf "$root/$name.tmp" && cp -a "$root/$from" "$root/$name.tmp"

@@ -632,7 +632,7 @@ def _extended(tmp_path, fail=False):
 def test_extended_trains_a_copy_of_a_finished_run_on_then_packages_it_once(tmp_path):
     """`extended` (the 500k rows: a finished 100k run trained on): it waits for the run it extends,
     trains a copy on with --resume DIR --steps N (the original untouched), resumes it like any run
-    after a stop, packages it, and leaves it alone once packaged."""
+    after a stop (even with the original gone), packages it, and leaves it alone once packaged."""
     root, calls = tmp_path / "root", tmp_path / "calls.txt"
     r = _extended(tmp_path)
     assert r.returncode == 0 and "long: waits for short to finish" in r.stdout, r.stdout + r.stderr
@@ -641,8 +641,11 @@ def test_extended_trains_a_copy_of_a_finished_run_on_then_packages_it_once(tmp_p
     r = _extended(tmp_path, fail=True)  # cut in its first training: the copy says stopped, not finished
     assert r.returncode == 1 and "long: stopped" in r.stdout
     assert json.loads((root / "long" / "run.json").read_text())["status"] == "stopped"
+    shutil.move(root / "short", tmp_path / "short-away")  # a copy begun goes on without its source
     r = _extended(tmp_path)
+    shutil.move(tmp_path / "short-away", root / "short")
     assert r.returncode == 0, r.stderr
+    assert "waits" not in r.stdout
     lines = calls.read_text().splitlines()
     assert lines[-2] == f"train --resume {root}/long --steps 50 -q"
     assert lines[-1] == f"py benchmarks/paper_results.py long --runs {root} --out {tmp_path}/res --episodes 10"
@@ -703,7 +706,7 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
     source = ". benchmarks/resumable.sh\n"
     assert source in script
     stubs = ('pin() { return 0; }; hold() { :; }\n'
-             'packaged() { echo "$3"; }; extended() { echo "$3"; }\n')
+             'packaged() { echo "$3"; }; extended() { echo "$3"; echo "$3 <- $4" >> "$EXTENDED"; }\n')
     (tmp_path / "benchmarks").mkdir()
     (tmp_path / "benchmarks" / "anchor_runs.sh").write_text(script.replace(source, stubs))
     fake = tmp_path / "bin"
@@ -711,19 +714,24 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
     for tool in ("aac", "python"):  # the pinned venv's python: "import aac_lotsizing" succeeds
         (fake / tool).write_text("#!/bin/sh\nexit 0\n")
         (fake / tool).chmod(0o755)
+    runs, results, extended = tmp_path / "runs" / "anchor", tmp_path / "res", tmp_path / "extended.txt"
     env = {**os.environ, "AAC": str(fake / "aac"), "AAC_SESSION21": str(fake / "aac"),
-           "AAC_HORIZON": str(fake / "aac"), "AAC_EXTEND": str(fake / "aac")}
+           "AAC_HORIZON": str(fake / "aac"), "AAC_EXTEND": str(fake / "aac"),
+           "ANCHOR_RUNS": str(runs), "ANCHOR_RESULTS": str(results), "EXTENDED": str(extended)}
     anchor_table = bench("anchor_table")
     stopped = "newsvendor-anchored-100k-s0"  # the first configuration: in the table, not the queue
 
     def queued_and_rows():
+        extended.unlink(missing_ok=True)
         r = subprocess.run(["bash", str(tmp_path / "benchmarks" / "anchor_runs.sh")], capture_output=True,
                            text=True, env=env, timeout=60)
         assert r.returncode == 0, r.stderr
-        seeds = {d: anchor_table.seed_500k(d, c, tmp_path / "runs" / "anchor", tmp_path / "res")
-                 for d, c in anchor_table.BAR.items()}
+        seeds = {d: anchor_table.seed_500k(d, c, runs, results) for d, c in anchor_table.BAR.items()}
         rows = [anchor_table.run_name(*n) for n in anchor_table.names(seeds)]
         assert len(rows) == len(set(rows))
+        for line in extended.read_text().splitlines():  # each 500k row goes on from its own seed's run
+            row, source = line.split(" <- ")
+            assert source == row.replace("-500k-", "-100k-"), line
         return r.stdout.split(), [n for n in rows if n != stopped]
 
     # a new machine: no run here, so seed 0's 100k runs are trained again (REMAKE names them twice)
@@ -732,7 +740,6 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
     assert printed.count("newsvendor-fractile-100k-s0") == 2 and "inventory-horizon-500k-s0" in rows
     # a kept machine: the 500k rows go on from a finished 100k run here (the lowest seed), or stay
     # with the seed of a 500k row begun; nothing is trained again
-    runs = tmp_path / "runs" / "anchor"
     for name, status in (("newsvendor-fractile-100k-s0", "finished"), ("newsvendor-fractile-100k-s2", "finished"),
                          ("inventory-horizon-100k-s0", "running"), ("inventory-horizon-100k-s1", "finished"),
                          ("inventory-horizon-100k-s2", "finished")):
@@ -742,6 +749,11 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
     printed, rows = queued_and_rows()
     assert printed == rows
     assert "newsvendor-fractile-500k-s2" in rows and "inventory-horizon-500k-s1" in rows
+    # a packaged 500k row keeps its seed, though a lower seed's 100k run is here
+    (results / "inventory-horizon-500k-s2").mkdir(parents=True)
+    (results / "inventory-horizon-500k-s2" / "eval.json").write_text("{}")
+    printed, rows = queued_and_rows()
+    assert printed == rows and "inventory-horizon-500k-s2" in rows
 
 
 def test_anchor_table_says_whether_issue_42s_bar_is_met_seed_by_seed(tmp_path):
