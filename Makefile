@@ -2,7 +2,7 @@
 PYTHON ?= python
 PIP = $(PYTHON) -m pip
 
-.PHONY: install test test-fast docs
+.PHONY: install test test-fast docs bench-deps
 
 install:
 	$(PIP) install torch==2.13.0
@@ -27,3 +27,6 @@ test-fast:
 
 docs:  # the documentation site, served at http://127.0.0.1:8000 (built by a test of the suite too)
 	$(PYTHON) -m mkdocs serve
+
+bench-deps:  # what benchmarks/sb3_compare.py needs beyond `make install`: Stable-Baselines3 (not a test dependency)
+	$(PIP) install -e ".[sb3]"

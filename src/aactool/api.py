@@ -57,20 +57,31 @@ class Run:
         return Policy(module, card, k)
 
     def resume(self, callbacks=None, shards: int | None = None, ray_address: str | None = None,
-               total_steps: int | None = None) -> "Run":
+               total_steps: int | None = None, time_budget: str | None = None) -> "Run":
         """Continue from the last checkpoint; ``shards``: on that many Ray actors from now on
         (1: in this process; the checkpoint format is the same either way); ``total_steps``: train
         to that many steps in all instead (a finished run goes on, exactly as a run planned that
-        long from the start would have)."""
+        long from the start would have; a time-budgeted run becomes one of that many steps);
+        ``time_budget``: a new slice, trained on for that much wall time from now (e.g. ``"2h"``),
+        so a run can span several sittings and train as one longer run would have."""
         cfg = self.config
-        if total_steps is not None and int(total_steps) != cfg.total_steps:
+        if total_steps is not None and time_budget is not None:
+            from .errors import UsageError
+            raise UsageError(f"--steps {total_steps} and --time-budget {time_budget} with --resume: a run goes on "
+                             "to a step count or for a time", "give one of them")
+        extend = total_steps is not None and (int(total_steps) != cfg.total_steps or cfg.time_budget)
+        if extend or time_budget is not None:
             from .config import finalize
-            from .schedules import check_extension
+            from .schedules import check_extension, check_new_budget
             st = ckpt.load_state(self.path / ckpt.CHECKPOINT, "checkpoint", mmap=True)
             at = st["epoch"], st["epoch_step"], st["steps"]
             del st  # (the trainer loads its own)
-            check_extension(cfg, int(total_steps), *at, self.path)
-            cfg.total_steps = int(total_steps)
+            if time_budget is not None:
+                check_new_budget(cfg, str(time_budget), at[0], at[1], self.path)
+                cfg.time_budget = str(time_budget)
+            else:
+                check_extension(cfg, int(total_steps), *at, self.path)
+                cfg.total_steps, cfg.time_budget = int(total_steps), None
             cfg.run_dir = str(self.path)  # a copy of another run's directory records its own
             cfg = finalize(cfg)  # the runner writes it to config.yaml: later resumes keep it
         if shards is not None or ray_address is not None:
@@ -79,11 +90,11 @@ class Run:
                    **({"address": ray_address} if ray_address is not None else {})}
             cfg.ray = ray
             cfg = finalize(cfg)  # the runner writes it to config.yaml once it runs: later resumes keep it
-        return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks)
+        return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks, new_budget=time_budget is not None)
 
 
-def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> "Run":
-    return Run(run_trainer(cfg, run_dir, resume, callbacks))
+def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False) -> "Run":
+    return Run(run_trainer(cfg, run_dir, resume, callbacks, new_budget=new_budget))
 
 
 class Policy:
@@ -138,13 +149,15 @@ def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> 
 
 
 def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_address: str | None = None,
-           total_steps: int | None = None) -> Run:
+           total_steps: int | None = None, time_budget: str | None = None) -> Run:
     """Continue a run from its last checkpoint (``shards``/``ray_address``: re-shard it;
-    ``total_steps``: to that many steps in all, e.g. a finished 100k run on to 500k)."""
+    ``total_steps``: to that many steps in all, e.g. a finished 100k run on to 500k;
+    ``time_budget``: train on for that long from now, e.g. ``"2h"``, a run's next slice)."""
     if ckpt.is_seed_group(ckpt.resolve_run(path)):
         raise RunDirError(f"{path} is a seed group; this resumes one run", f"resume the group with `aac train "
                           f"--resume {path}`, or one of its runs: resume('{path}/seed-N')")
     run = load_run(path)
     ckpt.check_started(run.path, run.info)
     ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work
-    return run.resume(callbacks, shards=shards, ray_address=ray_address, total_steps=total_steps)
+    return run.resume(callbacks, shards=shards, ray_address=ray_address, total_steps=total_steps,
+                      time_budget=time_budget)

@@ -68,8 +68,9 @@ def _anchor_params(cfg: RunConfig, domain: Domain, params_file: str | Path | Non
     return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 
-def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> Path:
-    """Start (or resume) the run in ``run_dir``; returns the run directory.
+def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False) -> Path:
+    """Start (or resume) the run in ``run_dir``; returns the run directory. ``new_budget``: the
+    resumed run's time budget is a new slice, counted from now.
 
     The trainer (its envs, buffer and learner) is built before config.yaml and run.json are
     written, so a config this machine cannot hold fails with the directory left free for the
@@ -96,7 +97,7 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None) -> 
     except BaseException:
         trainer.close()
         raise
-    trainer.run(resume=resume)
+    trainer.run(resume=resume, new_budget=new_budget)
     return run_dir
 
 

@@ -50,6 +50,7 @@ class TimeBudget:
     def __init__(self, seconds: float | None):
         self.seconds = seconds
         self.before = 0.0  # the run's wall time before this session (from its checkpoint)
+        self.since = 0.0  # the run's wall time when this budget began (a later slice's: its start)
         self.start = time.monotonic()
 
     def begin_session(self, elapsed_before: float = 0.0) -> None:
@@ -59,10 +60,12 @@ class TimeBudget:
         return self.before + time.monotonic() - self.start
 
     def fit(self, done: int, warmup_seconds: float) -> tuple[int, float, float]:
-        """After ``done`` epochs: (epochs in all, seconds per epoch, seconds left)."""
+        """After ``done`` epochs: (epochs in all, seconds per epoch, seconds left). The budget
+        counts from ``since``; the epoch time is the run's mean over all its slices."""
         spent = self.elapsed()
         per_epoch = (spent - warmup_seconds) / done
-        return epochs_within_budget(done, spent, per_epoch, self.seconds), per_epoch, max(0.0, self.seconds - spent)
+        used = spent - self.since
+        return epochs_within_budget(done, used, per_epoch, self.seconds), per_epoch, max(0.0, self.seconds - used)
 
 
 def parse_duration(text: str) -> float:
@@ -125,14 +128,24 @@ def loss_ratio_beta(start: float, end: float, steps_done: int, total_steps: int)
     return start + (end - start) * steps_done / max(1, total_steps)
 
 
+def check_new_budget(cfg, budget: str, epoch: int, epoch_step: int, run: object) -> None:
+    """A run resumed with ``--time-budget`` (a new slice: it trains on for that long from now)
+    goes on exactly as a run planned longer from the start would have, or this says in one line
+    why it cannot."""
+    parse_duration(budget)  # a budget that is no duration, or 0, is named before any work
+    old = Horizon(cfg.total_steps, cfg.epoch_steps, cfg.population, None)
+    if not cfg.time_budget and epoch >= old.epochs and not epoch_step and old.train_steps % cfg.epoch_steps:
+        raise ConfigError(f"--time-budget {budget} for run {run}: its last epoch was short "
+                          f"({old.train_steps % cfg.epoch_steps} of {cfg.epoch_steps} steps), so a longer run "
+                          "would not continue it", "start a new run with --time-budget")
+
+
 def check_extension(cfg, total_steps: int, epoch: int, epoch_step: int, steps: int, run: object) -> None:
     """A run (``cfg``, its checkpoint at ``epoch``/``epoch_step``/``steps``) resumed to train
     ``total_steps`` in all goes on exactly as a run planned that long from the start would have,
     or this says in one line why it cannot (nothing is changed before it)."""
     def refuse(what: str, fix: str):
         raise ConfigError(f"--steps {total_steps} for run {run}: {what}", fix)
-    if cfg.time_budget:
-        refuse(f"its length is fitted to its time budget ({cfg.time_budget})", "resume it without --steps")
     if cfg.critic_schedule == "loss-ratio":
         refuse("its loss-ratio threshold (SR-SAC) is scheduled over the run's total_steps, so a longer run "
                "would not continue this one", "start a new run with --steps")
@@ -140,9 +153,9 @@ def check_extension(cfg, total_steps: int, epoch: int, epoch_step: int, steps: i
     if total_steps < steps:
         refuse(f"it has trained {steps} steps already", f"give at least {steps}")
     finished = epoch >= old.epochs
-    if finished and old.train_steps % cfg.epoch_steps:
+    if finished and old.train_steps % cfg.epoch_steps and not cfg.time_budget:  # (a budget's epochs are whole)
         refuse(f"its last epoch was short ({old.train_steps % cfg.epoch_steps} of {cfg.epoch_steps} steps), "
                "so a longer run would not continue it", "start a new run with --steps")
     if not epoch_step and new.epochs <= epoch:  # (mid-epoch, at least `steps` is enough)
-        refuse(f"it has {'finished' if finished else 'done'} {epoch} epochs of {cfg.epoch_steps * cfg.population} "
+        refuse(f"it has {'finished' if finished or cfg.time_budget else 'done'} {epoch} epochs of {cfg.epoch_steps * cfg.population} "
                f"steps", f"give at least {(epoch * cfg.epoch_steps + 1) * cfg.population}")

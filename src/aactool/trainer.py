@@ -75,15 +75,16 @@ class Trainer:
             self.cb.on_message(text)
 
     # -- Algorithm 1 -------------------------------------------------------------------
-    def run(self, resume: bool = False, stop_after_epoch: int | None = None) -> dict[str, Any]:
-        """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs)."""
+    def run(self, resume: bool = False, stop_after_epoch: int | None = None, new_budget: bool = False) -> dict[str, Any]:
+        """Train to the end (or until epoch ``stop_after_epoch``, for tests and staged runs);
+        ``new_budget``: a resumed run's time budget is a new slice, counted from now."""
         record: dict[str, Any] = {}
         status = "failed"
         if not isinstance(self.cb, CallbackList):  # a callback (list) set on the trainer after __init__
             self.cb = CallbackList(self.cb)
         with self.signals:
             try:
-                self.start(resume)
+                self.start(resume, new_budget)
                 while self.state.epoch < self.horizon.epochs:
                     if self.state.epoch_step == 0:
                         self.begin_epoch()
@@ -125,7 +126,7 @@ class Trainer:
                 if status in ("finished", "stopped"):
                     raise
 
-    def start(self, resume: bool) -> None:
+    def start(self, resume: bool, new_budget: bool = False) -> None:
         if self.cfg.threads:
             torch.set_num_threads(self.cfg.threads)
         self.horizon.clock.begin_session()
@@ -133,10 +134,15 @@ class Trainer:
             run_state.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
             self.horizon.clock.before = self.state.elapsed  # the load itself counts as this session's time
             ckpt.trim_metrics(self.run_dir, self.state.epoch)
-            if self.horizon.budget is not None and self.state.budget_epochs:
-                self.horizon.set_epochs(self.state.budget_epochs)  # resume keeps the budget's remainder
-            self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, self.state.steps)
-            self._select_if_extended()
+            s = self.state
+            if self.horizon.budget is not None:
+                if new_budget:  # a new slice: open-ended until its first fit, counted from now
+                    s.budget_from, s.budget_epochs = s.elapsed, None
+                elif s.budget_epochs:
+                    self.horizon.set_epochs(s.budget_epochs)  # resume keeps the budget's remainder
+                self.horizon.clock.since = s.budget_from
+            self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, s.steps)
+            self._select_if_extended(new_budget)
         else:
             if self.cfg.init_from:
                 self._message(run_state.warm_start(self, self.cfg.init_from))
@@ -147,13 +153,14 @@ class Trainer:
             self.save_checkpoint()  # epoch-0 boundary: an interrupt in epoch 1 resumes exactly
         self._epoch_start = time.monotonic() - self.state.epoch_seconds
 
-    def _select_if_extended(self) -> None:
-        """A finished run resumed with more steps (``aac train --resume RUN --steps N``): make the
-        selection its last epoch skipped, with the fitness and generator state that epoch left, so
-        the run goes on exactly as one planned for N steps from the start. The checkpoint then
-        records it made, so a second resume does not make it again."""
+    def _select_if_extended(self, new_budget: bool = False) -> None:
+        """A finished run resumed with more steps (``aac train --resume RUN --steps N``) or a new
+        time budget (``--time-budget``): make the selection its last epoch skipped, with the
+        fitness and generator state that epoch left, so the run goes on exactly as one planned
+        longer from the start. The checkpoint then records it made, so a second resume does not
+        make it again."""
         s = self.state
-        if self.horizon.budget is not None:  # (its length is fitted to the budget: never extended)
+        if self.horizon.budget is not None and not new_budget:  # (the same budget resumed: its remainder only)
             return
         legacy = s.selection_skipped is None
         if legacy:  # a checkpoint from before the field: a selection (n >= 2) always leaves a lineage
@@ -168,8 +175,9 @@ class Trainer:
         ckpt.set_lineage(self.run_dir, s.epoch, pairs)  # first: made again (the same pairs) if cut here
         s.selection_skipped = False
         self.save_checkpoint()
-        self._message(f"extended to {self.horizon.total_steps} steps: epoch {s.epoch}'s selection, skipped as "
-                      f"the run's last, made now ({len(pairs)} members replaced)")
+        to = f"a new time budget ({self.cfg.time_budget})" if new_budget else f"{self.horizon.total_steps} steps"
+        self._message(f"extended to {to}: epoch {s.epoch}'s selection, skipped as the run's last, made now "
+                      f"({len(pairs)} members replaced)")
 
     def steps_in_epoch(self) -> int:
         return self.horizon.steps_in(self.state.epoch)

@@ -15,10 +15,10 @@ aac_dmc = pytest.importorskip("aac_dmc", reason="the aac-dmc plugin is not insta
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from aac_dmc import DMCEnv, make_dmc_env, valid_tasks  # noqa: E402
-from aac_dmc.domains import PAPER_TASKS  # noqa: E402
+from aac_dmc.domains import EXTRA_TASKS, PAPER_TASKS  # noqa: E402
 from aactool.domains import ENTRY_POINT_GROUP, DomainDefaults, discover, resolve  # noqa: E402
 
-PAPER_NAMES = [f"dmc:{d}-{t}" for d, t in PAPER_TASKS]
+PAPER_NAMES = [f"dmc:{d}-{t}" for d, t in PAPER_TASKS + EXTRA_TASKS]
 
 
 def _suite():

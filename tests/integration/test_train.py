@@ -309,14 +309,15 @@ def _assert_same(a, b, where: str) -> None:
         assert a == b, where
 
 
-def _same_checkpoint(a: Path, b: Path) -> None:
+def _same_checkpoint(a: Path, b: Path, also: tuple[str, ...] = ()) -> None:
     """Everything a resume reads (learner, buffer, streams, every generator, the loop's state),
     but the clocks and the pickled envs: envs unpickled by a resume pickle to other bytes (after
-    a plain resume too), and their episodes show in the metrics instead."""
+    a plain resume too), and their episodes show in the metrics instead; ``also``: further
+    fields of the loop's state left out (a time budget's own)."""
     sa, sb = (ckpt.load_state(d / ckpt.CHECKPOINT, "checkpoint") for d in (a, b))
     for st in (sa, sb):
         st.pop("envs")
-        for k in _CLOCKS:
+        for k in (*_CLOCKS, *also):
             st["state"].pop(k)
     _assert_same(sa, sb, "checkpoint")
 
@@ -389,8 +390,9 @@ def test_steps_on_resume_that_cannot_continue_the_run_are_refused(tmp_path):
             aactool.resume(run.path, total_steps=steps)
     assert {p.name: p.read_bytes() for p in run.path.iterdir() if p.is_file()} == before
     cfg, _ = build_config([{**TINY}])
-    with pytest.raises(ConfigError, match="time budget"):
-        check_extension(build_config([{**TINY, "time_budget": "1h"}])[0], 600, 3, 0, 180, "r")
+    check_extension(build_config([{**TINY, "time_budget": "1h"}])[0], 600, 3, 0, 180, "r")  # a budget run goes on
+    with pytest.raises(ConfigError, match="finished 3 epochs of 60 steps.*at least 183"):
+        check_extension(build_config([{**TINY, "time_budget": "1h"}])[0], 180, 3, 0, 180, "r")
     with pytest.raises(ConfigError, match="loss-ratio"):
         check_extension(build_config([{**TINY, "critic_schedule": "loss-ratio"}])[0], 600, 3, 0, 180, "r")
     short_last = build_config([{**TINY, "total_steps": 3 * 50}])[0]  # 50 training steps: epochs of 20, 20, 10
@@ -422,3 +424,80 @@ def test_a_ray_trial_resuming_a_run_trained_on_keeps_its_new_length(tmp_path, mo
     _trial({"layers": [{**TINY}], "run_dir": str(run.path), "threads": 1})
     assert _metrics(run.path) == _metrics(long.path)
     assert ckpt.read_config(run.path)["total_steps"] == 300
+
+
+_BUDGET = ("budget_epochs", "budget_from")
+
+
+def _budget_slice(path: Path, budget: str, messages: list | None = None, first: bool = False) -> int:
+    """One slice of a time-budgeted run (the first starts it); the epochs it has after."""
+    cb = Callbacks(on_message=messages.append) if messages is not None else None
+    if first:
+        aactool.train({**TINY, "total_steps": 3 * 20 * 1000, "time_budget": budget, "run_dir": str(path)},
+                      callbacks=cb)
+    else:
+        aactool.resume(path, time_budget=budget, callbacks=cb)
+    assert json.loads((path / "run.json").read_text())["status"] == "finished"
+    return len(_metrics(path))
+
+
+def test_a_run_in_two_time_budget_slices_equals_one_run_of_the_same_length(tmp_path):
+    """`aac train --resume RUN --time-budget D`: a finished time-budgeted run trains on for D
+    from now, its first slice's skipped selection made, so the two slices are bit for bit one
+    run of their total length; a plain resume of a finished slice still trains nothing."""
+    messages: list[str] = []
+    e1 = _budget_slice(tmp_path / "sliced", "1.5s", first=True)
+    before = (tmp_path / "sliced" / ckpt.METRICS).read_bytes()
+    aactool.resume(tmp_path / "sliced")  # the same budget again: spent, nothing trains
+    assert (tmp_path / "sliced" / ckpt.METRICS).read_bytes() == before
+    e2 = _budget_slice(tmp_path / "sliced", "1.5s", messages)
+    assert e2 > e1 >= 1
+    assert any(m.startswith("extended to a new time budget (1.5s)") for m in messages)
+    wall = [r["wall_time"] for r in ckpt.read_metrics(tmp_path / "sliced")]
+    assert wall[-1] - wall[e1 - 1] <= 1.5 + 2 * (wall[-1] / e2)  # the second slice kept to its own budget
+    one = aactool.train({**TINY, "total_steps": 3 * 20 * e2, "run_dir": str(tmp_path / "one")})
+    assert _metrics(tmp_path / "sliced") == _metrics(one.path)
+    _same_checkpoint(tmp_path / "sliced", one.path, also=_BUDGET)
+    assert ckpt.read_config(tmp_path / "sliced")["time_budget"] == "1.5s"
+
+
+def test_a_time_budgeted_run_resumed_with_steps_equals_the_run_of_that_length(tmp_path):
+    e1 = _budget_slice(tmp_path / "b", "1s", first=True)
+    aactool.resume(tmp_path / "b", total_steps=3 * 20 * (e1 + 2))
+    one = aactool.train({**TINY, "total_steps": 3 * 20 * (e1 + 2), "run_dir": str(tmp_path / "one")})
+    assert _metrics(tmp_path / "b") == _metrics(one.path)
+    _same_checkpoint(tmp_path / "b", one.path, also=_BUDGET)
+    cfg = ckpt.read_config(tmp_path / "b")
+    assert cfg["time_budget"] is None and cfg["total_steps"] == 3 * 20 * (e1 + 2)
+
+
+def test_slices_refuse_bad_input_in_one_line_before_any_work(tmp_path):
+    from aactool.config import ConfigError
+    from aactool.errors import UsageError
+    run = aactool.train({**TINY, "total_steps": 3 * 50, "run_dir": str(tmp_path / "short")})  # epochs 20, 20, 10
+    before = {p.name: p.read_bytes() for p in run.path.iterdir() if p.is_file()}
+    for budget, match in (("0", "not a duration"), ("soon", "not a duration"), ("1h", "last epoch was short")):
+        with pytest.raises(ConfigError, match=match):
+            aactool.resume(run.path, time_budget=budget)
+    with pytest.raises(UsageError, match="give one of them"):
+        aactool.resume(run.path, time_budget="1h", total_steps=600)
+    assert {p.name: p.read_bytes() for p in run.path.iterdir() if p.is_file()} == before
+
+
+def test_the_cli_resumes_with_a_time_budget_and_names_bad_budgets(tmp_path):
+    import sys as _sys
+    from tiny_cli import tiny_train
+    r = subprocess.run(tiny_train("gym:Pendulum-v1", str(tmp_path / "r"), "--time-budget", "2s", steps=3 * 10**5),
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    n = len(_metrics(tmp_path / "r"))
+    base = [_sys.executable, "-m", "aactool.cli", "train", "--resume", str(tmp_path / "r"), "--quiet"]
+    r = subprocess.run([*base, "--time-budget", "2s"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert len(_metrics(tmp_path / "r")) > n
+    for bad in ("0", "-5m"):
+        r = subprocess.run([*base, "--time-budget", bad], capture_output=True, text=True, cwd=tmp_path)
+        assert r.returncode != 0
+        lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+        assert any("time_budget" in ln and bad in ln for ln in lines), lines
+        assert "Traceback" not in r.stderr

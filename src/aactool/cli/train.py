@@ -31,7 +31,7 @@ def train(
     precision: Optional[str] = typer.Option(None, "--precision", help=field_help("precision")),
     run_dir: Optional[Path] = typer.Option(None, "--run-dir", help="Write the run here (default runs/<domain>-<time>)."),
     runs_root: Optional[Path] = typer.Option(None, "--runs-root", help="Parent of run directories (default runs)."),
-    resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint; with --steps N, to N steps in all (a finished run goes on exactly as one started with --steps N)."),
+    resume: Optional[Path] = typer.Option(None, "--resume", help="Continue the run in this directory from its last checkpoint; with --steps N, to N steps in all (a finished run goes on exactly as one started with --steps N); with --time-budget D, for D more wall time (a run in slices trains as one longer run would have)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one log line per epoch."),
     track: Optional[List[str]] = typer.Option(None, "--track", help="Log every epoch to a tracker: tensorboard (RUN/tensorboard), wandb (WANDB_PROJECT, WANDB_MODE) or mlflow (MLFLOW_TRACKING_URI, default sqlite:///mlflow.db in the working directory); repeatable; needs aactool[NAME]."),
     tensorboard: bool = typer.Option(False, "--tensorboard", help="Same as --track tensorboard."),
@@ -65,16 +65,18 @@ def train(
                          "under its storage path (ray.storage_path)")
     if resume is not None:
         if (any(v is not None for v in (domain, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, time_budget, threads, init_from,
+                                        k_schedule, run_dir, runs_root, threads, init_from,
                                         anchor, anchor_params)) or set_ or env_kwargs
                 or seeds != 1 or (ray is not None and shards is None)):
             raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
-                             "(but --steps N, to train to N steps in all, and --shards S --ray ADDR, to re-shard it)",
+                             "(but --steps N, to train to N steps in all, --time-budget D, to train on for D from now, "
+                             "and --shards S --ray ADDR, to re-shard it)",
                              "drop the other flags, or start a new run")
         path = ckpt.resolve_run(resume)
-        if ckpt.is_seed_group(path) and steps is not None:
-            raise UsageError(f"--steps with --resume {path}: a seed group's runs are extended one by one",
-                             f"run `aac train --resume {path}/seed-N --steps {steps}` for each seed")
+        if ckpt.is_seed_group(path) and (steps is not None or time_budget is not None):
+            flag = f"--steps {steps}" if steps is not None else f"--time-budget {time_budget}"
+            raise UsageError(f"{flag.split()[0]} with --resume {path}: a seed group's runs are extended one by one",
+                             f"run `aac train --resume {path}/seed-N {flag}` for each seed")
         if ckpt.is_seed_group(path):
             if shards is not None or ray is not None:
                 raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
@@ -82,7 +84,8 @@ def train(
             _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers)
             return
         with _callbacks(quiet, trackers) as cb:
-            run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps)
+            run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps,
+                             time_budget=time_budget)
         _print_done(run)
         return
     if seeds < 1:
@@ -268,21 +271,50 @@ def _print_done(run) -> None:
 
 
 class _Display:
-    """Rich live display: progress over steps with ETA and steps/s, a table row per epoch."""
+    """Rich live display: progress over steps with ETA and steps/s, a table row per epoch.
+    Where stdout is no terminal (a ``nohup`` log, CI, ``| tee``) the live bar is replaced by a
+    plain progress line at the first training step and then at most every ``PLAIN_EVERY``
+    seconds: steps, rate, ETA and the last epoch's best fitness."""
 
-    def __init__(self, quiet: bool, trackers: list[str] = ()):
+    PLAIN_EVERY = 60.0
+
+    def __init__(self, quiet: bool, trackers: list[str] = (), plain: bool | None = None,
+                 clock=time.monotonic):
         from ..callbacks import Callbacks, make_tracker
         self.quiet = quiet
+        self.plain = (not console.is_terminal) if plain is None else plain
+        self.clock = clock
         self.progress = None
         self.task = None
         self._t0 = None
         self._s0 = None
+        self._last_line = None
+        self._last_fitness = None
         self._header_done = False
-        self.callbacks = [Callbacks(on_step=None if quiet else self.on_step, on_epoch=self.on_epoch,
-                                    on_message=self.on_message), *(make_tracker(name) for name in trackers)]
+        on_step = None if quiet else (self.on_step_plain if self.plain else self.on_step)
+        self.callbacks = [Callbacks(on_step=on_step, on_epoch=self.on_epoch, on_message=self.on_message),
+                          *(make_tracker(name) for name in trackers)]
+
+    def on_step_plain(self, p) -> None:
+        now = self.clock()
+        if self._t0 is None:
+            self._t0, self._s0 = now, p.steps
+        if self._last_line is not None and now - self._last_line < self.PLAIN_EVERY:
+            return
+        self._last_line = now
+        open_ended = p.epochs >= 10**6  # a time budget before its first fit
+        el = now - self._t0
+        done = p.steps - self._s0
+        rate = f"{done / el:.1f}" if el > 0 and done > 0 else "-"
+        left = None if open_ended else eta_seconds(el, done, p.total_steps - p.steps)
+        of = "" if open_ended else f"/{p.total_steps}"
+        fit = "-" if self._last_fitness is None else f"{self._last_fitness:.4g}"
+        console.print(f"progress: step {p.steps}{of}, epoch {p.epoch + 1}/{'?' if open_ended else p.epochs}, "
+                      f"{rate} steps/s, eta {'-' if left is None else _clock(left)}, last best fitness {fit}",
+                      markup=False, highlight=False, soft_wrap=True)
 
     def __enter__(self):
-        if not self.quiet:
+        if not self.quiet and not self.plain:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
             self.progress = Progress(TextColumn("[bold]epoch {task.fields[epoch]}/{task.fields[epochs]}"),
                                      BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]} steps/s"),
@@ -332,6 +364,7 @@ class _Display:
             self._header_done = True
         b = rec["best_member"]
         hp = rec["hparams"][b]
+        self._last_fitness = rec["fitness/best"]
         def fmt(v):  # at most 9 characters
             if v is None:
                 return "-"

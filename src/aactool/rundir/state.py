@@ -45,6 +45,8 @@ class TrainerState:
     """Wall time of the whole run (all sessions) up to the last checkpoint."""
     budget_epochs: int | None = None
     """With a time budget: the epoch count fitted to it (updated after every epoch)."""
+    budget_from: float = 0.0
+    """With a time budget: the run's wall time when it began (0, or where a resumed slice began)."""
     selection_skipped: bool | None = None
     """Whether the last evaluation's selection was skipped because its epoch was the run's last
     (a run extended by ``--steps`` makes it on resume, as a run planned that long would have);

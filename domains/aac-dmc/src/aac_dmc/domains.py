@@ -8,7 +8,8 @@ from aactool.domains import Domain, DomainDefaults
 from .env import DMCEnv, make_dmc_env
 
 __all__ = ["PAPER_DEFAULTS", "PAPER_TASKS", "dmc", "task_domain", "cheetah_run", "fish_swim",
-           "humanoid_stand", "reacher_hard", "swimmer_swimmer6", "walker_run"]
+           "humanoid_stand", "reacher_hard", "swimmer_swimmer6", "walker_run", "walker_walk",
+           "EXTRA_TASKS"]
 
 PAPER_DEFAULTS = DomainDefaults(k_max=15, epoch_steps=1000, batch_size=512, eval_episodes=10,
                                 reward_scale=1.0, population=20, warmup_steps=10_000)
@@ -19,6 +20,10 @@ PAPER_TASKS: tuple[tuple[str, str], ...] = (
     ("humanoid", "stand"), ("reacher", "hard"), ("cheetah", "run"),
 )
 """The suite tasks the paper reports, each registered as ``dmc:<domain>-<task>``."""
+
+EXTRA_TASKS: tuple[tuple[str, str], ...] = (("walker", "walk"),)
+"""Suite tasks registered beside the paper's: walker-walk is the usual second task of SAC
+comparisons (benchmarks/sb3_compare.py)."""
 
 dmc = Domain(
     name="dmc",
@@ -63,3 +68,4 @@ swimmer_swimmer6 = task_domain("swimmer", "swimmer6")
 humanoid_stand = task_domain("humanoid", "stand")
 reacher_hard = task_domain("reacher", "hard")
 cheetah_run = task_domain("cheetah", "run")
+walker_walk = task_domain("walker", "walk")
