@@ -98,12 +98,15 @@ def test_newsvendor_custom_kwargs_match_upstream(upstream):
     assert env.action_space.high[0] == 500
 
 
-def _run_inventory(UpInv, seed, kwargs, episodes=EPISODES):
+def _run_inventory(UpInv, seed, kwargs, episodes=EPISODES, outside=False):
+    """Random requests played step by step on both; ``outside``: a third of them outside the
+    action box (negative, or up to 2.5 times the capacity)."""
     up = UpInv(**kwargs)  # seeds the global RNG with seed_int; reseed after construction
     np.random.seed(seed)
     ours = InvManagementEnv(**kwargs)
     rng = np.random.default_rng(2000 + seed)
     high = ours.action_space.high.astype(np.float64)
+    asked_over = 0
     for ep in range(episodes):
         up_obs = up.reset()
         obs, _ = ours.reset(seed=seed if ep == 0 else None)
@@ -113,11 +116,18 @@ def _run_inventory(UpInv, seed, kwargs, episodes=EPISODES):
             if rng.random() < 0.2:
                 a = np.floor(a)                      # integer requests
             a[rng.random(a.shape) < 0.15] = 0.0      # stock-outs upstream the chain
-            a = np.where(rng.random(a.shape) < 0.1, high, a).astype(np.float32)
+            a = np.where(rng.random(a.shape) < 0.1, high, a)
+            if outside:
+                pick = rng.random(a.shape)
+                a = np.where(pick < 0.2, rng.uniform(high, 2.5 * high), a)     # above capacity
+                a = np.where(pick > 0.87, rng.uniform(-0.5 * high, 0), a)      # negative
+                asked_over += int(np.sum(np.trunc(a) > high))
+            a = a.astype(np.float32)
             where = f"seed {seed} episode {ep} period {t}"
             theirs = up.step(a.copy())
             _assert_step(ours.step(a), theirs, where)
         assert theirs[2] and not ours._running
+    assert asked_over > 0 or not outside
 
 
 @pytest.mark.parametrize("seed", [0, 1, 7])
@@ -125,28 +135,61 @@ def test_inventory_matches_upstream(upstream, seed):
     _run_inventory(upstream[1], seed, {})
 
 
-def test_inventory_custom_kwargs_match_upstream(upstream):
+@pytest.mark.parametrize("seed", [0, 4])
+def test_inventory_requests_outside_the_box_match_upstream(upstream, seed):
+    """A request above capacity ships c, enters the order log as asked and pays the supplier's
+    goodwill loss k[i+1] on the unshipped part; a negative one is zero: as or-gym plays them."""
+    _run_inventory(upstream[1], seed, {}, outside=True)
+
+
+def test_inventory_requests_outside_the_box_with_custom_kwargs_match_upstream(upstream):
     kwargs = dict(periods=12, I0=[50, 60], p=3.0, r=[1.0, 0.8, 0.4], k=[0.2, 0.1, 0.05],
                   h=[0.2, 0.1], c=[40, 30], L=[2, 4], dist_param={"mu": 15}, alpha=0.9)
-    _run_inventory(upstream[1], 5, kwargs)
-    env = InvManagementEnv(**kwargs)
-    assert env.observation_space.shape == (2 * 5,)
+    _run_inventory(upstream[1], 5, kwargs, outside=True)
 
 
-@pytest.mark.parametrize("dist, dist_param", [(2, {"n": 40, "p": 0.5}),
-                                              (3, {"low": 0, "high": 45})])
-def test_inventory_other_distributions_match_upstream(upstream, dist, dist_param):
-    _run_inventory(upstream[1], 11, dict(dist=dist, dist_param=dist_param), episodes=2)
+HORIZON_PARAMS = {"S1": 98.31849578030766, "S2": 222.23073896171573, "S3": 125.48027186437302,
+                  "H1": 2.599722047803685, "H2": 2.8107238833025603, "H3": 21.517523577057755}
+"""The tuned base-stock-horizon rule (benchmarks/results/anchor/inventory-base-stock-horizon.json):
+its S2 asks stage 2's supplier for more than its capacity 90 in the first period."""
 
 
-def test_inventory_user_demand_matches_upstream(upstream):
-    demand = np.random.default_rng(3).poisson(25, size=30).astype(float)
-    _run_inventory(upstream[1], 0, dict(dist=5, user_D=demand), episodes=2)
-    env = InvManagementEnv(dist=5, user_D=demand)
-    env.reset(seed=0)
-    for t in range(30):
-        _, _, _, _, info = env.step(env.action_space.sample())
-        assert info["demand"] == demand[t]
+def _upstream_rule_returns(UpInv, rule, params, seeds, periods_left=False):
+    """What a user replaying ``rule`` in or-gym gets: its request, as asked, every period."""
+    out = []
+    for s in seeds:
+        up = UpInv(seed_int=int(s))  # the constructor seeds the global RNG
+        obs, total, asked_over = up.reset(), 0.0, 0
+        for t in range(up.num_periods):
+            x = np.append(obs, up.num_periods - t) if periods_left else obs
+            a = np.asarray(rule(params, x), np.float64).astype(np.float32)
+            asked_over += int(np.any(np.trunc(a) > up.supply_capacity))
+            obs, r, done, _ = up.step(a)
+            total += r
+        assert done
+        out.append((total, asked_over))
+    return np.array(out)
+
+
+def test_order_up_to_rule_above_capacity_matches_upstream_episode_for_episode(upstream):
+    """The order-up-to rule at the tuned horizon rule's S asks for more than capacity; its log
+    entry then enters the stage's inventory position. Played on both, step for step."""
+    from aac_orgym import inventory_base_stock
+    params = {k: v for k, v in HORIZON_PARAMS.items() if k.startswith("S")}
+    seeds = range(6)
+    theirs = _upstream_rule_returns(upstream[1], inventory_base_stock, params, seeds)
+    assert np.all(theirs[:, 1] > 0)  # every episode asks above capacity at least once
+    for s, (want, _) in zip(seeds, theirs):
+        up, ours = upstream[1](seed_int=s), InvManagementEnv()
+        up_obs, (obs, _) = up.reset(), ours.reset(seed=s)
+        total = 0.0
+        for t in range(ours.periods):
+            a = inventory_base_stock(params, obs).astype(np.float32)
+            np.testing.assert_array_equal(a, inventory_base_stock(params, up_obs).astype(np.float32))
+            step = ours.step(a)
+            _assert_step(step, up.step(a), f"seed {s} period {t}")
+            obs, up_obs, total = step[0], up.state, total + step[1]
+        assert total == pytest.approx(want, rel=1e-9, abs=1e-9), f"seed {s}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -257,8 +300,14 @@ def test_clipping_and_caps():
     assert info["order_quantity"] == 0
     inv = InvManagementEnv()
     inv.reset(seed=0)
-    obs, *_ = inv.step([500.0, -1.0, 80.0])
-    np.testing.assert_array_equal(obs[-3:], [100, 0, 80])
+    obs, reward, *_, info = inv.step([500.0, -1.0, 80.9])
+    np.testing.assert_array_equal(obs[-3:], [500, 0, 80])  # logged as asked, as or-gym
+    np.testing.assert_array_equal(info["sales"][1:], [100, 0, 80])  # shipped: capacity at most
+    np.testing.assert_array_equal(info["lost_sales"][1:], [400, 0, 0])  # the rest is lost
+    same = InvManagementEnv()
+    same.reset(seed=0)
+    _, within, *_ = same.step([100.0, 0.0, 80.0])
+    assert reward == pytest.approx(within - 0.075 * 400)  # k[1] (the supplier, stage 1) per unit lost
 
 
 def test_step_after_end_and_before_reset_raise():

@@ -6,11 +6,13 @@ Reinforcement Learning Library for Operations Research Problems"). A serial supp
 orders from stage ``i + 1``, and the last stage buys from an unlimited supplier. Every
 period:
 
-0. each stage requests an integer replenishment (the action, truncated toward zero); a
-   shipment is capped by the supplier's capacity ``c[i]`` and by the supplier's on-hand stock;
+0. each stage requests an integer replenishment (the action, truncated toward zero; a negative
+   request is zero); a shipment is capped by the supplier's capacity ``c[i]`` and by the
+   supplier's on-hand stock. The request is logged as asked, even above ``c[i]``;
 1. shipments placed ``L[i]`` periods ago arrive;
 2. one customer demand is drawn and served from the retailer's stock;
-3. unmet demand and unmet replenishment requests are lost (with a goodwill penalty ``k``);
+3. unmet demand and the unshipped part of every request (above capacity or above the
+   supplier's stock) are lost, with the supplier's goodwill penalty ``k[i + 1]`` per unit;
 4. leftover stock is charged holding cost ``h``.
 
 The period's profit is discounted *inside* the env by ``alpha**t`` (as upstream).
@@ -43,8 +45,12 @@ class InvManagementEnv(gym.Env):
     last ``max(L)`` periods, oldest first, one row of ``S`` per period, right-aligned with
     leading zeros early in the episode (33 values by default).
 
-    Action (float32, shape ``(S,)``): requested order per stage in ``[0, c]``; clipped to
-    that box, then truncated to an integer.
+    Action (float32, shape ``(S,)``): requested order per stage, declared in ``[0, c]`` (the
+    box a learned policy acts in), truncated to an integer. ``step`` also plays a request
+    outside the box as or-gym does: a negative one is zero; one above ``c[i]`` ships ``c[i]``
+    at most, enters the order log as asked and pays ``k[i + 1]`` for every unit not shipped.
+    Such a log entry exceeds the observation's declared bound ``c[i]``, which every action
+    inside the box keeps.
 
     The episode ends after ``periods`` periods with ``truncated=True``.
     """
@@ -112,7 +118,8 @@ class InvManagementEnv(gym.Env):
         self._holding = np.append(self.h, 0.0)
 
         # On-hand stock of stage i never exceeds I0[i] plus every shipment it could receive;
-        # logged requests are clipped to c.
+        # a logged request stays within c while the action is inside the action box (one above
+        # c is logged as asked, as upstream, and exceeds this bound).
         inv_hi = self.I0 + self.c * self.periods
         high = np.concatenate([inv_hi, np.tile(self.c, self.lt_max)] + ([[self.periods]] if self.observe_periods_left else []))
         self.observation_space = gym.spaces.Box(np.zeros(len(high), np.float32),
@@ -220,11 +227,14 @@ class InvManagementEnv(gym.Env):
                                "call reset() before step()")
         a = check_action(type(self).__name__, action, (self.n_stock,))
         n, L = self.period, self.L
-        requested = np.clip(a, 0.0, self.c).astype(int).astype(np.float64)
+        # As upstream: a negative request is zero, a fraction is truncated, and the request is
+        # logged as asked, even above the capacity (so the next observations show it).
+        requested = np.trunc(np.maximum(a, 0.0))
         self._requested[n] = requested
         inv = self._inv[n].copy()
 
         # Ship what the supplier can: capacity, then the supplier's stock (last: unlimited).
+        # What is not shipped (above capacity or above the stock) is lost below.
         supplier_stock = np.append(inv[1:], np.inf)
         shipped = np.minimum(np.minimum(requested, self.c), supplier_stock)
         self._shipped[n] = shipped
