@@ -38,13 +38,16 @@ def heuristic_of(domain: Domain, name: str) -> Heuristic:
 
 
 def episode_returns(domain: Domain, heuristic: Heuristic, params: Mapping[str, float],
-                    env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
-    """The family at ``params``: one episode per seed on the raw env (env units)."""
+                    env_kwargs: Mapping[str, Any], seeds, clip: bool | None = None) -> np.ndarray:
+    """The family at ``params``: one episode per seed on the raw env (env units), its actions
+    clipped to the action space unless the heuristic says otherwise (:attr:`Heuristic.clip_actions`;
+    ``clip`` overrides it)."""
     env = domain.make(**dict(env_kwargs))
     seeds = list(seeds)
     out = np.zeros(len(seeds))
+    clip = heuristic.clip_actions if clip is None else bool(clip)
     try:
-        for episode, _, _, reward in rollouts(env, lambda obs: heuristic.policy(dict(params), obs), seeds):
+        for episode, _, _, reward in rollouts(env, lambda obs: heuristic.policy(dict(params), obs), seeds, clip):
             out[episode] += reward
     finally:
         env.close()

@@ -69,6 +69,12 @@ class Heuristic:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Env kwargs this policy needs (e.g. a feature it reads that is off by default): tuning,
     anchoring and ``aac domains check`` refuse, or use, an env without them."""
+    clip_actions: bool = True
+    """False: ``aac baseline`` (tuning and evaluation) hands the env the policy's action as it is,
+    outside the action space too, for an env that plays such actions as its upstream does (or-gym's
+    InvManagement-v1 logs an order above capacity and charges its unshipped part). An anchored
+    policy still clips the rule plus its correction to the bounds, and so does the anchor's own
+    fitness (``fitness/anchor``), which is that policy at a zero correction."""
 
     def missing_env_kwargs(self, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
         """Those of :attr:`env_kwargs` that ``env_kwargs`` (the env's, defaults included) lacks."""

@@ -267,7 +267,7 @@ class Trainer:
         from .baseline import episode_returns
         cfg = self.cfg
         return float(episode_returns(self.domain, self.domain.heuristics[cfg.anchor], cfg.anchor_params,
-                                     cfg.env_kwargs, seeds).mean())
+                                     cfg.env_kwargs, seeds, clip=True).mean())  # the anchor clips, always
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed

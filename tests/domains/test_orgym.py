@@ -192,6 +192,52 @@ def test_order_up_to_rule_above_capacity_matches_upstream_episode_for_episode(up
         assert total == pytest.approx(want, rel=1e-9, abs=1e-9), f"seed {s}"
 
 
+def test_aac_baseline_plays_the_inventory_rules_as_upstream(upstream):
+    """``aac baseline``'s episodes (baseline.episode_returns) of both inventory rules equal the rule
+    replayed in or-gym; clipped to the action box (what an anchored policy plays at a zero
+    correction) they differ, and equal the rule capped at c."""
+    from aac_orgym import inventory, inventory_base_stock, inventory_base_stock_horizon
+    from aactool.baseline import episode_returns
+    seeds = np.arange(4) + 12345
+    plain = {k: v for k, v in HORIZON_PARAMS.items() if k.startswith("S")}
+    for name, rule, params, kwargs in (("base-stock", inventory_base_stock, plain, {}),
+                                       ("base-stock-horizon", inventory_base_stock_horizon, HORIZON_PARAMS,
+                                        {"observe_periods_left": True})):
+        h = inventory.heuristics[name]
+        got = episode_returns(inventory, h, params, kwargs, seeds)
+        want = _upstream_rule_returns(upstream[1], rule, params, seeds, periods_left=bool(kwargs))
+        np.testing.assert_allclose(got, want[:, 0], rtol=1e-9, atol=1e-9, err_msg=name)
+        clipped = episode_returns(inventory, h, params, kwargs, seeds, clip=True)
+        capped = _upstream_rule_returns(upstream[1], lambda p, x: np.minimum(rule(p, x), [100, 90, 80]),
+                                        params, seeds, periods_left=bool(kwargs))
+        np.testing.assert_allclose(clipped, capped[:, 0], rtol=1e-9, atol=1e-9, err_msg=name)
+        assert np.all(np.abs(got - clipped) > 1e-6), name
+
+
+def test_inventory_custom_kwargs_match_upstream(upstream):
+    kwargs = dict(periods=12, I0=[50, 60], p=3.0, r=[1.0, 0.8, 0.4], k=[0.2, 0.1, 0.05],
+                  h=[0.2, 0.1], c=[40, 30], L=[2, 4], dist_param={"mu": 15}, alpha=0.9)
+    _run_inventory(upstream[1], 5, kwargs)
+    env = InvManagementEnv(**kwargs)
+    assert env.observation_space.shape == (2 * 5,)
+
+
+@pytest.mark.parametrize("dist, dist_param", [(2, {"n": 40, "p": 0.5}),
+                                              (3, {"low": 0, "high": 45})])
+def test_inventory_other_distributions_match_upstream(upstream, dist, dist_param):
+    _run_inventory(upstream[1], 11, dict(dist=dist, dist_param=dist_param), episodes=2)
+
+
+def test_inventory_user_demand_matches_upstream(upstream):
+    demand = np.random.default_rng(3).poisson(25, size=30).astype(float)
+    _run_inventory(upstream[1], 0, dict(dist=5, user_D=demand), episodes=2)
+    env = InvManagementEnv(dist=5, user_D=demand)
+    env.reset(seed=0)
+    for t in range(30):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert info["demand"] == demand[t]
+
+
 # --------------------------------------------------------------------------------------------
 # our own behaviour
 def test_default_spaces_and_episode_lengths():

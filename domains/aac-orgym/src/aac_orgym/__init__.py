@@ -202,6 +202,12 @@ newsvendor = Domain(
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
 
+# The order-up-to rules may ask a stage for more than its supplier's capacity c (a high S_i
+# early in the episode). or-gym's step plays such a request: it ships c, logs the request as
+# asked (the rules then count it in the stage's inventory position) and charges the unshipped
+# part as lost. A user replaying a rule in or-gym gets that, so `aac baseline` plays the rules'
+# requests unclipped (clip_actions=False). An anchored policy acts inside [0, c]: it clips the
+# rule plus its correction to the action space, as before.
 inventory = Domain(
     name="inventory",
     description="OR-Gym InvManagement-v1: 3-stage supply chain with lost sales, 30 periods "
@@ -210,14 +216,15 @@ inventory = Domain(
     defaults=OR_DEFAULTS,
     heuristics={"base-stock": Heuristic(inventory_base_stock, {f"S{i}": (0.0, 500.0) for i in (1, 2, 3)},
                                         "per-echelon order-up-to S_i on the stage's inventory position",
-                                        torch_policy=inventory_base_stock_torch, residual_scale=5.0),
+                                        torch_policy=inventory_base_stock_torch, residual_scale=5.0,
+                                        clip_actions=False),
                 "base-stock-horizon": Heuristic(
                     inventory_base_stock_horizon,
                     {**{f"S{i}": (0.0, 500.0) for i in (1, 2, 3)}, **{f"H{i}": (0.0, 30.0) for i in (1, 2, 3)}},
                     "base-stock that stops stage i's orders once H_i or fewer periods are left "
                     "(needs --env-kwargs observe_periods_left=true)",
                     torch_policy=inventory_base_stock_horizon_torch, residual_scale=5.0,
-                    env_kwargs={"observe_periods_left": True})},
+                    env_kwargs={"observe_periods_left": True}, clip_actions=False)},
     oracle=inventory_oracle,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
