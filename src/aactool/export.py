@@ -310,7 +310,7 @@ def build_policy(pop: TrainedPopulation, sel):
         "format": "aactool-policy", "format_version": 1, "aactool_version": __version__,
         "torch_version": torch.__version__, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "domain": pop.domain_name, "env_kwargs": pop.env_kwargs,
-        "source_run": str(pop.path), "epoch": pop.epoch, "steps": pop.steps,
+        "source_run": pop.path.name, "epoch": pop.epoch, "steps": pop.steps,
         "policy": sel.kind, "label": sel.label, "members": sel.members, "ensemble_size": len(sel.members),
         "best_member": pop.best, "k_tuned": k_tuned, "k_max": pop.k_max,
         "observation": {"dim": policy.obs_dim, "low": bound(obs_low), "high": bound(obs_high),

@@ -142,7 +142,7 @@ def build_report(run: str | Path | None = None, out: str | Path | None = None, e
     title = f"aactool report: {pop.domain_name}"
     doc = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
            f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"
-           f"<p class='sub'>{html.escape(str(pop.path))} · epoch {pop.epoch} · made "
+           f"<p class='sub'>{html.escape(pop.path.name)} · epoch {pop.epoch} · made "
            f"{time.strftime('%Y-%m-%d %H:%M')} in {time.monotonic() - t0:.0f} s</p>{notes}{''.join(parts)}"
            "</body></html>")
     path = Path(out) if out is not None else pop.path / "report.html"

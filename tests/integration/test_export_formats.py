@@ -172,3 +172,12 @@ def test_an_onnx_that_onnxruntime_cannot_run_is_refused_at_export(tmp_path):
     _check_runs_in_onnxruntime(data[torch.float32], policy)
     with pytest.raises(UsageError, match="does not run in onnxruntime.*Erf"):
         _check_runs_in_onnxruntime(data[torch.float64], policy)
+
+
+def test_the_card_names_its_run_without_a_machine_path(runs, tmp_path):
+    """A card packaged beside its run reads the same in any clone: the run by its directory's name."""
+    out = tmp_path / "policy.pt"
+    export_policy(out, run=runs["fixed"])
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert card["source_run"] == "fixed"
+    assert str(runs["fixed"].parent) not in out.with_suffix(".json").read_text()

@@ -69,6 +69,11 @@ def test_report_notes_a_range_end_that_holds_half_the_members_and_leaves_out_wha
     assert _range_section(pop) == []
 
 
+def test_report_names_its_run_without_a_machine_path(report):
+    sub = re.search(r"<p class='sub'>([^<]*)</p>", report.read_text()).group(1)
+    assert sub.startswith("run · epoch") and str(report.parent.parent) not in sub
+
+
 def test_report_without_evaluation_runs_no_episodes(report, tmp_path):
     out = build_report(report.parent, out=tmp_path / "r.html", evaluate=False)
     text = out.read_text()
