@@ -39,4 +39,4 @@ seed: 0
 checkpoint_every: 1
 checkpoint_seconds: 600.0
 runs_root: runs
-run_dir: /tmp/crn/inventory
+run_dir: crn/inventory

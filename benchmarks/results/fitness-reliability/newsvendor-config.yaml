@@ -38,4 +38,4 @@ seed: 0
 checkpoint_every: 1
 checkpoint_seconds: 600.0
 runs_root: runs
-run_dir: /tmp/crn/newsvendor
+run_dir: crn/newsvendor

@@ -39,7 +39,7 @@ anchor_params:
 anchor_scale: 5.0
 anchor_source:
   how: file
-  file: /work/main/benchmarks/results/anchor/inventory-base-stock-horizon.json
+  file: ../inventory-base-stock-horizon.json
   mean: 465.09622014317813
   std: 27.712605615009252
   episodes: 100

@@ -33,7 +33,7 @@ anchor_params:
 anchor_scale: 10.0
 anchor_source:
   how: file
-  file: /work/main/benchmarks/results/anchor/newsvendor-fractile.json
+  file: ../newsvendor-fractile.json
   mean: 136234.00185079855
   std: 124453.2921948952
   episodes: 1000
