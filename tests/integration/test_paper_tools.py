@@ -1,5 +1,5 @@
-"""The tooling that carries the paper's long runs across sessions (issue 24), run as a session
-runs it: ``benchmarks/resumable.sh`` (start, resume, skip, lock, one log per run), and
+"""The tooling that carries the paper's long runs across restarts, run as a restart runs it:
+``benchmarks/resumable.sh`` (start, resume, skip, lock, one log per run), and
 ``paper_results.py`` -> ``paper_table.py`` / ``paper_log.py`` on a finished (tiny) run."""
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def test_resumable_hold_lets_one_invocation_work_in_a_root(tmp_path):
 
 
 def test_missing_pinned_code_is_made_from_the_commit_its_name_ends_in(tmp_path):
-    """A new machine has main's commits but no runs/: the pinned worktree (and, here, a stand-in
+    """A fresh clone has main's commits but no runs/: the pinned worktree (and, here, a stand-in
     venv) is made again at the commit its directory names, then used; a name whose commit the
     repository lacks is a one-line error."""
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
@@ -202,7 +202,7 @@ def test_paper_queue_trains_and_packages_every_run_once(tmp_path):
 
 
 def test_paper_queue_leaves_a_packaged_run_alone_on_a_new_machine(tmp_path):
-    # the headline's results are committed, but runs/paper is gone (a new machine)
+    # the headline's results are committed, but runs/paper is gone (a fresh clone)
     (tmp_path / "results" / "newsvendor-aac-500k").mkdir(parents=True)
     (tmp_path / "results" / "newsvendor-aac-500k" / "eval.json").write_text("{}")
     r = _queue(tmp_path)
@@ -330,7 +330,7 @@ def test_paper_table_and_log_read_the_packaged_run(finished_run, tmp_path):
     assert cells[6].endswith(" UTC")
 
 
-def test_paper_log_on_a_new_machine_reads_packaged_runs_from_their_results(finished_run, tmp_path):
+def test_paper_log_in_a_fresh_clone_reads_packaged_runs_from_their_results(finished_run, tmp_path):
     """runs/paper is gone: a packaged run's row is rebuilt from its committed metrics (its end
     time as written), and a run that was training is queued again rather than "running"."""
     runs, out, name = finished_run
@@ -341,7 +341,7 @@ def test_paper_log_on_a_new_machine_reads_packaged_runs_from_their_results(finis
     other = "inventory-sac-500k"
     lines = [ln if not ln.startswith(f"| {other} |") else f"| {other} | 500,000 | running (abc1234) | 3 of 1000 | x | y | z |"
              for ln in there.split("\n")]
-    gone, _ = paper_log.fill("\n".join(lines), tmp_path / "new-machine", out, most=60)
+    gone, _ = paper_log.fill("\n".join(lines), tmp_path / "fresh-clone", out, most=60)
     assert [ln for ln in gone.split("\n") if ln.startswith(f"| {name} |")] == [row]
     assert f"| {other} | 500,000 | queued (abc1234) | – | – | – | – |" in gone.split("\n")
 
@@ -397,12 +397,12 @@ def test_paper_results_adds_returns_to_an_old_package_from_its_export_when_the_r
     kept = {p: ev[p].pop("returns") for p in ("best", "ensemble")}  # as packaged before it kept them
     (results / name / "eval.json").write_text(json.dumps(ev))
     add = [sys.executable, str(BENCH / "paper_results.py"), name, "--out", str(results), "--add-returns"]
-    r = subprocess.run(add + ["--runs", str(tmp_path / "new-machine")], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(add + ["--runs", str(tmp_path / "fresh-clone")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "returns added for best, ensemble" in r.stdout, r.stderr
     back = json.loads((results / name / "eval.json").read_text())
     assert {p: back[p]["returns"] for p in kept} == kept  # the rebuilt population: the very same episodes
     assert "policy.onnx" in back["returns_from"]["source"] and back["returns_from"]["mean_rel_diff"] == 0.0
-    assert not (tmp_path / "new-machine").exists()  # rebuilt in a scratch folder, not in the runs root
+    assert not (tmp_path / "fresh-clone").exists()  # rebuilt in a scratch folder, not in the runs root
     r = subprocess.run(add + ["--runs", str(runs)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "has its returns already" in r.stdout, r.stderr
 
@@ -418,7 +418,7 @@ def test_ablation_table_packages_a_finished_run_and_reads_it_on_a_new_machine(fi
     again = subprocess.run(ev["commands"]["best"].split() + ["--json"], capture_output=True, text=True, cwd=ROOT,
                            timeout=120)
     assert again.returncode == 0 and json.loads(again.stdout)["mean"] == pytest.approx(ev["best"]["mean"])
-    # runs/ablations gone (a new machine): the row comes from the packaged folder
+    # runs/ablations gone (a fresh clone): the row comes from the packaged folder
     r = subprocess.run(table + ["--runs", str(tmp_path / "gone")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     row = next(ln for ln in r.stdout.splitlines() if ln.startswith(f"| {name} |"))
@@ -594,13 +594,13 @@ def test_packaged_trains_packages_once_and_a_failed_packaging_goes_on(tmp_path):
 
 
 def test_packaged_with_remake_trains_a_lost_run_again_and_says_whether_it_is_the_packages(tmp_path):
-    """A new machine has the committed package but not the run a 500k row goes on from: with REMAKE
+    """A fresh clone has the committed package but not the run a 500k row goes on from: with REMAKE
     set the run is trained again (not packaged again) and compared with the package, epoch by epoch."""
     calls = tmp_path / "calls.txt"
     line = lambda fit: json.dumps({"epoch": 1, "steps": 9, "fitness": fit, "wall_time": 3.0})
     assert _packaged(tmp_path, "a").returncode == 0  # trained and packaged
     (tmp_path / "res" / "a" / "metrics.jsonl").write_text(line([1.0, 2.0]) + "\n")
-    shutil.rmtree(tmp_path / "root" / "a")  # the new machine
+    shutil.rmtree(tmp_path / "root" / "a")  # a fresh clone
     n = len(calls.read_text().splitlines())
     r = _packaged(tmp_path, "a")  # without REMAKE: left alone
     assert "a: packaged already" in r.stdout and len(calls.read_text().splitlines()) == n
@@ -660,7 +660,7 @@ def test_extended_trains_a_copy_of_a_finished_run_on_then_packages_it_once(tmp_p
 
 
 def test_anchor_table_pairs_lot_sizing_rows_against_the_tuned_s_S_and_has_no_gap_without_a_bound(tmp_path):
-    """The lot-sizing rows (issue 42's domain none of us tuned): paired against the (s,S) its anchored
+    """The lot-sizing rows (the domain with no tuned configuration): paired against the (s,S) its anchored
     run starts from, on the same 100 fresh seeds; no oracle, so no "gap closed"; an anchored run whose
     (s,S) is not the reference's is refused, not paired against the wrong rule."""
     results = tmp_path / "res"
@@ -734,11 +734,11 @@ def test_anchor_table_lists_the_runs_the_queue_trains_once_each_in_its_order(tmp
             assert source == row.replace("-500k-", "-100k-"), line
         return r.stdout.split(), [n for n in rows if n != stopped]
 
-    # a new machine: no run here, so seed 0's 100k runs are trained again (REMAKE names them twice)
+    # a fresh clone: no run here, so seed 0's 100k runs are trained again (REMAKE names them twice)
     printed, rows = queued_and_rows()
     assert list(dict.fromkeys(printed)) == rows
     assert printed.count("newsvendor-fractile-100k-s0") == 2 and "inventory-horizon-500k-s0" in rows
-    # a kept machine: the 500k rows go on from a finished 100k run here (the lowest seed), or stay
+    # the 100k runs kept: the 500k rows go on from a finished 100k run here (the lowest seed), or stay
     # with the seed of a 500k row begun; nothing is trained again
     for name, status in (("newsvendor-fractile-100k-s0", "finished"), ("newsvendor-fractile-100k-s2", "finished"),
                          ("inventory-horizon-100k-s0", "running"), ("inventory-horizon-100k-s1", "finished"),
