@@ -170,3 +170,33 @@ def test_the_site_builds_strict(tmp_path):
     for command in ("aac train", "aac eval", "aac sweep-k", "aac ensemble", "aac report", "aac baseline"):
         assert command in cli, command
     assert "--anchor" in cli and "anchor_params" in (tmp_path / "site" / "reference" / "config" / "index.html").read_text()
+
+
+DATE = re.compile(r"\b20\d\d-\d\d-\d\d\b")
+MACHINE = re.compile(r"\b(Xeon|EPYC|Ryzen|Core i\d|Apple M\d|H100|H200|A100|any CPU)\b")
+FIGURE = re.compile(r"\d\.\d|\d,\d{3}|\d\s*±\s*\d")  # a measured number: decimals, thousands, mean ± s.e.
+
+
+def undated_figures(text: str) -> list[str]:
+    """The headings of the sections (the page's top and each ``## `` section) that hold a measured
+    figure but name no date (YYYY-MM-DD) or no machine. Code blocks are not figures; a table's
+    "measured on" cells and a "Measured 2026-12-20 on ..." line both count."""
+    out = []
+    for section in re.split(r"^(?=## )", text, flags=re.M):
+        prose = re.sub(r"^```.*?^```", "", section, flags=re.S | re.M)
+        if FIGURE.search(prose) and not (DATE.search(section) and MACHINE.search(section)):
+            out.append(section.splitlines()[0] if section.strip() else "")
+    return out
+
+
+def test_every_results_figure_names_its_date_and_machine():
+    pages = sorted((ROOT / "docs" / "results").glob("*.md"))
+    assert pages
+    missing = {p.name: found for p in pages if (found := undated_figures(p.read_text()))}
+    assert not missing, f"results sections with figures but no date or machine: {missing}"
+
+
+def test_the_date_check_finds_an_undated_figure():
+    assert undated_figures("# T\n\n## Speed\n\nA step takes 1.25 s.\n") == ["## Speed"]
+    assert undated_figures("# T\n\n## Speed\n\nMeasured 2026-12-20 on an Intel Xeon: a step takes 1.25 s.\n") == []
+    assert undated_figures("# T\n\n## How\n\n```text\nepoch 1 1.87e+05\n```\nNo numbers here.\n") == []
