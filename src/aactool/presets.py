@@ -14,10 +14,13 @@ SAC_GAMMA = 0.99
 SAC_G = math.log(1.0 - SAC_GAMMA)  # gamma = 1 - exp(g)
 
 # Literature SAC (Appendix D): one agent, 1 critic + 1 actor update per step, tau 0.005 target
-# critics updated every 2 critic steps, gamma 0.99, H = -|A|, k = 1 (still in the state).
+# critics updated every 2 critic steps, gamma 0.99, H = -|A|, k = 1 (still in the state). The
+# temperature's learning rate is 3e-4 (Stable-Baselines3's, the actor's), not the paper table's
+# 1e-4: from alpha_0 = 0.1 at 1e-4, one alpha update per step, the temperature takes ~3x as many
+# steps to fall, and SAC on DMC wastes its first 8-15k samples (docs/results/sac-reference.md).
 _SAC = {
     "population": 1, "evolve": False, "target_tau": 0.005, "target_delay": 2, "warmup_steps": 1000,
-    "fixed_hparams": {"a": 1, "c": 1, "k": 1, "g": SAC_G, "h": 1.0},
+    "alpha_lr": 3e-4, "fixed_hparams": {"a": 1, "c": 1, "k": 1, "g": SAC_G, "h": 1.0},
 }
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -31,15 +34,19 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Rand-SAC: SAC with hparams drawn uniformly from AAC's space (and tau around 0.005), per seed.
     "rand-sac": {**_SAC, "fixed_hparams": {}},
 }
+# `paper: true`: the paper's own values where the defaults above differ from its Appendix D
+PAPER_VALUES: dict[str, dict[str, Any]] = {algo: {"alpha_lr": 1e-4} for algo in ("sac", "k-sac", "sr-sac", "rand-sac")}
 TAU_RANGE = (0.0025, 0.01)  # Rand-SAC draws tau log-uniformly around the literature 0.005
 
 ALGOS = ("aac", "sac", "k-sac", "sr-sac", "rand-sac")
 
 
-def preset_for(algo: str, domain=None, seed: int = 0) -> dict[str, Any]:
+def preset_for(algo: str, domain=None, seed: int = 0, paper: bool = False) -> dict[str, Any]:
+    """The algorithm's preset layer; ``paper``: with the paper's Appendix-D values (PAPER_VALUES)."""
     if algo not in ALGOS:
         raise ConfigError(f"unknown algo {algo!r}", f"choose one of {', '.join(ALGOS)}")
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in PRESETS[algo].items()}
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in {**PRESETS[algo], **(PAPER_VALUES.get(algo, {})
+                                                                                     if paper else {})}.items()}
     if algo == "rand-sac":
         import numpy as np
         rng = np.random.default_rng([seed, 0x7A4])  # a stream of its own: the draw depends on the seed only

@@ -29,7 +29,8 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
         raise ConfigError("no domain given", "pass --domain NAME (see `aac domains`) or set domain: in the config")
     domain = resolve(name)
     algo = merged.get("algo", "aac")
-    cfg = resolve_config(layers, domain_defaults(domain), preset_for(algo, domain, int(merged.get("seed", 0))))
+    preset = preset_for(algo, domain, int(merged.get("seed", 0)), paper=bool(merged.get("paper", False)))
+    cfg = resolve_config(layers, domain_defaults(domain), preset)
     from .anchor import check_config
     check_config(cfg, domain)
     return cfg, domain

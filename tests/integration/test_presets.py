@@ -19,11 +19,22 @@ def cfg_for(algo, domain="gym:Pendulum-v1", **over):
 
 
 def test_sac_preset_matches_appendix_d():
-    c = cfg_for("sac")
+    c = cfg_for("sac", paper=True)
     assert (c.population, c.evolve, c.target_tau, c.target_delay, c.warmup_steps) == (1, False, 0.005, 2, 1000)
     assert (c.actor_lr, c.critic_lr, c.alpha_lr, c.hidden) == (3e-4, 3e-4, 1e-4, 256)
     assert c.fixed_hparams == {"a": 1, "c": 1, "k": 1, "g": G99, "h": 1.0}
     assert c.critic_schedule == "fixed" and not c.eval_all_k
+
+
+@pytest.mark.parametrize("algo", ["sac", "k-sac", "sr-sac", "rand-sac"])
+def test_sac_presets_learn_alpha_at_the_actors_rate_unless_paper(algo):
+    """The SAC baselines' temperature learns at 3e-4 (the paper's 1e-4 wastes DMC's first ~10k
+    samples: docs/results/sac-reference.md); `paper: true` restores the paper's table, a user's
+    alpha_lr still wins over both, and AAC's members keep the paper's 1e-4."""
+    assert cfg_for(algo).alpha_lr == 3e-4
+    assert cfg_for(algo, paper=True).alpha_lr == 1e-4
+    assert cfg_for(algo, paper=True, alpha_lr=2e-4).alpha_lr == 2e-4
+    assert cfg_for("aac").alpha_lr == cfg_for("aac", paper=True).alpha_lr == 1e-4
 
 
 def test_sac_batch_comes_from_domain():
