@@ -110,14 +110,16 @@ def evaluate_heuristic(domain: Domain, name: str, params: Mapping[str, float], e
 
 
 def oracle(domain: Domain, env_kwargs=None, episodes: int = 100, seed: int = 12345) -> dict[str, Any]:
-    """The domain's perfect-information bound on seeds ``seed .. seed+episodes-1`` (``aac eval --json``'s format)."""
+    """The domain's oracle on seeds ``seed .. seed+episodes-1`` (``aac eval --json``'s format): an
+    optimum or a perfect-information bound, as its ``oracle_label`` says (kept as ``oracle_label``)."""
     if domain.oracle is None:
-        raise UsageError(f"domain {domain.name!r} declares no perfect-information oracle",
+        raise UsageError(f"domain {domain.name!r} declares no oracle (an optimum or a perfect-information bound)",
                          "use a domain that declares one (newsvendor, inventory), or Domain(oracle=...) in its plugin")
     kwargs = {**domain.env_kwargs, **dict(env_kwargs or {})}
     returns = np.asarray([domain.oracle(kwargs, int(seed) + e) for e in range(int(episodes))])
-    return {"domain": domain.name, "policy": "oracle (perfect information)", "env_kwargs": dict(env_kwargs or {}),
-            "episodes": int(episodes), "seeds": [int(seed), int(seed) + int(episodes) - 1],
+    return {"domain": domain.name, "policy": f"oracle ({domain.oracle_label})", "oracle_label": domain.oracle_label,
+            "env_kwargs": dict(env_kwargs or {}), "episodes": int(episodes),
+            "seeds": [int(seed), int(seed) + int(episodes) - 1],
             **{k: v for k, v in summarize(returns).items() if k != "episodes"},
             "returns": [float(r) for r in returns]}
 
@@ -132,8 +134,8 @@ def saved_baselines(run_dir: Path) -> list[dict[str, Any]]:
             if "heuristic" in b:
                 params = ", ".join(f"{k}={v:.4g}" for k, v in b["params"].items())
                 label, extra = f"heuristic {b['heuristic']} ({params})", {"heuristic": b["heuristic"], "params": b["params"]}
-            else:
-                label, extra = "perfect-information bound", {}
+            else:  # an oracle.json written before oracles said what they are held a bound
+                label, extra = str(b.get("oracle_label", "perfect-information bound")), {}
             out.append({"label": label, **extra, **{k: b[k] for k in ("mean", "std", "episodes", "seeds")}})
         except (ValueError, KeyError, TypeError):
             continue  # not one of ours: left alone

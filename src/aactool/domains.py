@@ -100,8 +100,13 @@ class Domain:
     heuristics: dict[str, Heuristic] = field(default_factory=dict)
     """Policy families to compare against (``aac baseline --heuristic NAME``)."""
     oracle: Callable[[dict[str, Any], int], float] | None = None
-    """``oracle(env_kwargs, seed)``: the episode's perfect-information return (its demand known
-    in advance), a bound for ``aac baseline --oracle``."""
+    """``oracle(env_kwargs, seed)``: a reference return for episode ``seed``, for ``aac baseline
+    --oracle``: either the optimum (the expected return of the best policy, which a policy can
+    reach) or a perfect-information bound (the best return with the episode's randomness known in
+    advance, which none reaches). Say which in :attr:`oracle_label`."""
+    oracle_label: str = "perfect-information bound"
+    """What :attr:`oracle` returns, as ``aac baseline --oracle`` and the readers label it (the
+    default suits a bound, which is what an oracle meant before this field existed)."""
     features: dict[str, int] = field(default_factory=dict)
     """Names of raw observation features (name -> index), for ``aac eval --policy-map NAME``
     and the report's policy map (its first entry)."""

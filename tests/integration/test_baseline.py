@@ -76,7 +76,7 @@ def test_orgym_base_stock_through_the_cli_and_bad_input(tmp_path):
     for args, text in ((["--domain", "newsvendor", "--heuristic", "nope"], "has no heuristic 'nope'"),
                        (["--domain", "gym:Pendulum-v1", "--heuristic", "x"], "declares no heuristics"),
                        (["--heuristic", "base-stock"], "needs --domain NAME or --run RUN"),
-                       (["--domain", "gym:Pendulum-v1", "--oracle"], "declares no perfect-information oracle"),
+                       (["--domain", "gym:Pendulum-v1", "--oracle"], "declares no oracle"),
                        (["--domain", "newsvendor", "--oracle", "--heuristic", "base-stock"], "exactly one of"),
                        (["--domain", "newsvendor", "--heuristic", "base-stock", "--episodes", "0"],
                         "--episodes must be >= 1, got 0"),
@@ -123,11 +123,13 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
     r = _aac(["baseline", "--run", str(run.path), "--oracle", "--episodes", "3"], tmp_path)
     assert r.returncode == 0 and (run.path / "oracle.json").exists(), r.stderr
     r = _aac(["sweep-k", str(run.path), "--k-range", "1-2", "--episodes", "1"], tmp_path)
-    assert r.returncode == 0 and "beside it, heuristic base-stock" in r.stdout and "perfect-information" in r.stdout
+    # newsvendor's oracle is its exact optimum, labelled as such (not as a bound)
+    assert r.returncode == 0 and "beside it, heuristic base-stock" in r.stdout and "beside it, optimum (" in r.stdout
+    assert "perfect-information" not in r.stdout
     r = _aac(["report", str(run.path), "--episodes", "1", "--out", str(tmp_path / "r.html")], tmp_path)
     page = (tmp_path / "r.html").read_text()
     assert r.returncode == 0 and "What the policy does" in page
-    assert "heuristic base-stock (z=" in page and "perfect-information bound" in page
+    assert "heuristic base-stock (z=" in page and "optimum (the best policy" in page
 
 
 def test_the_lot_sizing_template_declares_s_S_and_it_tunes():
@@ -149,7 +151,7 @@ def test_the_perfect_information_bounds_are_achievable_and_above_every_policy():
     except DomainError:
         pytest.skip("aac-orgym is not installed")
     from aac_orgym.inventory_env import InvManagementEnv
-    from aac_orgym.oracle import inventory_plan
+    from aac_orgym.oracle import inventory_plan, newsvendor_bound
     for seed in (1, 2):  # the LP's plan, placed as orders in the env, earns exactly the LP's value
         value, plan = inventory_plan({}, seed)
         env = InvManagementEnv()
@@ -158,6 +160,9 @@ def test_the_perfect_information_bounds_are_achievable_and_above_every_policy():
         assert earned == pytest.approx(value, abs=1e-6)
     for name, params in (("inventory", {"S1": 95.0, "S2": 169.0, "S3": 84.0}), ("newsvendor", {"z": -2.0})):
         dom = resolve(name)
-        bound = np.asarray(__import__("aactool.baseline", fromlist=["oracle"]).oracle(dom, episodes=8)["returns"])
+        if name == "inventory":  # its oracle is the LP bound; newsvendor's is the optimum, its bound separate
+            bound = np.asarray(__import__("aactool.baseline", fromlist=["oracle"]).oracle(dom, episodes=8)["returns"])
+        else:
+            bound = np.asarray([newsvendor_bound({}, 12345 + e) for e in range(8)])
         policy = np.asarray(evaluate_heuristic(dom, "base-stock", params, episodes=8)["returns"])
         assert (bound >= policy - 1e-6).all() and (bound > policy).any(), (name, bound, policy)

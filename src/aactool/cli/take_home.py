@@ -85,7 +85,7 @@ def report(
 @app.command()
 def baseline(
     heuristic: Optional[str] = typer.Option(None, "--heuristic", help="The domain's heuristic family to tune (e.g. base-stock)."),
-    oracle_: bool = typer.Option(False, "--oracle", help="Instead: the domain's perfect-information bound (demand known in advance) on the evaluation seeds."),
+    oracle_: bool = typer.Option(False, "--oracle", help="Instead: the domain's oracle on the evaluation seeds (an optimum or a perfect-information bound, as the domain declares)."),
     domain: Optional[str] = typer.Option(None, "--domain", "-d", help="Domain name (or take it from --run)."),
     run: Optional[Path] = typer.Option(None, "--run", help="A run directory: its domain and env kwargs, and the "
                                        "result is written into it (RUN/baseline-NAME.json) for `aac eval` to show."),
@@ -136,7 +136,7 @@ def baseline(
 def _write_oracle(dom, kwargs, episodes: int, seed: int, out, run, json_out: bool) -> None:
     from ..baseline import oracle
     _save_baseline(oracle(dom, kwargs, episodes, seed), "oracle", dom.name, out, run, json_out,
-                   f" --oracle: {dom.name} with its demand known in advance, {episodes} episodes")
+                   f" --oracle: {dom.name}'s {dom.oracle_label}, {episodes} episodes")
 
 
 def _save_baseline(res: dict, name: str, domain: str, out, run, json_out: bool, what: str) -> None:

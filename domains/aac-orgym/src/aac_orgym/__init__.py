@@ -8,6 +8,10 @@ Registers two domains under the entry-point group ``aactool.domains``:
 Training defaults follow the paper's OR-Gym settings: k_max 5 (episodes are only 40 and 30
 steps), 500-step epochs, batch 128, population 20, 10,000 warm-up steps, fitness over 10 episodes. Newsvendor rewards
 are scaled by 1e-4 for learning (returns reach -1e8); reported returns stay in env units.
+
+Oracles (``aac baseline --oracle``): newsvendor's is the exact optimum, the expected return of the
+best policy (:func:`newsvendor_optimum`, with its order schedule; the perfect-information bound is
+:func:`newsvendor_bound`); inventory's is a perfect-information bound (an LP, :mod:`aac_orgym.oracle`).
 """
 from __future__ import annotations
 
@@ -19,11 +23,13 @@ from aactool.domains import Domain, DomainDefaults, Heuristic
 
 from .inventory_env import InvManagementEnv
 from .newsvendor_env import NewsvendorEnv
-from .oracle import inventory_oracle, newsvendor_oracle
+from .oracle import (inventory_oracle, newsvendor_bound, newsvendor_expected_return, newsvendor_optimum,
+                     newsvendor_oracle)
 
 __version__ = "0.1.0"
 
-__all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_DEFAULTS"]
+__all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_DEFAULTS", "newsvendor_optimum",
+           "newsvendor_bound", "newsvendor_expected_return", "NEWSVENDOR_ORACLE", "INVENTORY_ORACLE"]
 
 OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=10,
                              reward_scale=1.0, population=20, warmup_steps=10_000)
@@ -136,6 +142,11 @@ def newsvendor_fractile_torch(params, obs):
     return _fractile(params, obs, torch)[0]
 
 
+# what each domain's oracle is (aac baseline --oracle and the readers show it): newsvendor's is the exact
+# optimum, a return an ideal policy earns on average; inventory's a perfect-information bound, which none reaches
+NEWSVENDOR_ORACLE = "optimum (the best policy's expected return, by dynamic programme)"
+INVENTORY_ORACLE = "perfect-information bound (LP relaxation, demand known in advance)"
+
 INVENTORY_LEAD_TIMES = (3, 5, 10)  # InvManagement-v1's defaults
 INVENTORY_OBS = 3 + 3 * max(INVENTORY_LEAD_TIMES)  # on hand, then the order log (then, optionally, periods left)
 
@@ -199,6 +210,7 @@ newsvendor = Domain(
                                       "the one-period newsvendor quantile, with or-gym's purchase term in its "
                                       "critical ratio", torch_policy=newsvendor_fractile_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
+    oracle_label=NEWSVENDOR_ORACLE,
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
 
@@ -219,6 +231,7 @@ inventory = Domain(
                     torch_policy=inventory_base_stock_horizon_torch, residual_scale=5.0,
                     env_kwargs={"observe_periods_left": True})},
     oracle=inventory_oracle,
+    oracle_label=INVENTORY_ORACLE,
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
 
