@@ -435,3 +435,62 @@ def test_observe_periods_left_appends_the_periods_left_and_the_horizon_rule_stop
         inventory_base_stock_horizon(params, a)
     with pytest.raises(ValueError, match="observe_periods_left must be true or false"):
         InvManagementEnv(observe_periods_left="yes")
+
+
+def test_newsvendor_observe_periods_left_appends_the_calendar_and_the_rules_ignore_it():
+    """Newsvendor's observe_periods_left (off by default: upstream's observation) appends
+    step_limit - t as the last feature, inside its declared bounds; the other features, rewards
+    and ends are the plain env's; base-stock and fractile (numpy and torch) order the same with
+    or without it."""
+    import torch
+    from gymnasium.utils.env_checker import check_env
+    from aac_orgym import (newsvendor_base_stock, newsvendor_base_stock_torch, newsvendor_fractile,
+                           newsvendor_fractile_torch)
+    plain, timed = NewsvendorEnv(), NewsvendorEnv(observe_periods_left=True)
+    assert plain.observation_space.shape == (10,) and timed.observation_space.shape == (11,)
+    np.testing.assert_array_equal(timed.observation_space.low[:-1], plain.observation_space.low)
+    np.testing.assert_array_equal(timed.observation_space.high[:-1], plain.observation_space.high)
+    assert (timed.observation_space.low[-1], timed.observation_space.high[-1]) == (0.0, 40.0)
+    (a, _), (b, _) = plain.reset(seed=3), timed.reset(seed=3)
+    rules = ((newsvendor_base_stock, newsvendor_base_stock_torch, {"z": 0.5}),
+             (newsvendor_fractile, newsvendor_fractile_torch, {"z_shift": 0.0}))
+    seen = []
+    for t in range(40):
+        assert b[-1] == 40 - t and np.array_equal(a, b[:-1]) and timed.observation_space.contains(b)
+        for rule, torch_rule, params in rules:
+            np.testing.assert_array_equal(rule(params, a), rule(params, b))
+        seen.append(np.asarray(b, np.float64))
+        order = newsvendor_fractile({"z_shift": 0.0}, b).astype(np.float32)
+        a, ra, ta, sa, _ = plain.step(order)
+        b, rb, tb, sb, _ = timed.step(order)
+        assert (ra, ta, sa) == (rb, tb, sb)
+    assert sb and b[-1] == 0 and timed.observation_space.contains(b)
+    batch = torch.as_tensor(np.stack(seen))
+    for rule, torch_rule, params in rules:
+        np.testing.assert_allclose(torch_rule(params, batch).numpy(), torch_rule(params, batch[:, :-1]).numpy(),
+                                   rtol=0, atol=0)
+    assert NewsvendorEnv(observe_periods_left=True, step_limit=7, lead_time=2).reset(seed=0)[0][-1] == 7
+    with pytest.raises(ValueError, match="observe_periods_left must be true or false"):
+        NewsvendorEnv(observe_periods_left="yes")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(NewsvendorEnv(observe_periods_left=True), skip_render_check=True)
+    assert not [str(w.message) for w in caught if "symmetric and normalized" not in str(w.message)]
+
+
+def test_newsvendor_with_the_calendar_is_upstream_plus_one_feature(upstream):
+    """With observe_periods_left on, everything but the last feature still matches or-gym step
+    for step (and the default, off, is upstream's observation: the conformance tests above)."""
+    up = upstream[0]()
+    np.random.seed(11)
+    ours = NewsvendorEnv(observe_periods_left=True)
+    rng = np.random.default_rng(11)
+    for ep in range(2):
+        up_obs = up.reset()
+        obs, _ = ours.reset(seed=11 if ep == 0 else None)
+        np.testing.assert_array_equal(obs[:-1], up_obs.astype(np.float32))
+        for t, a in enumerate(_nv_actions(rng, up.step_limit, ours.action_space.high[0])):
+            o, r, term, trunc, _ = ours.step(a)
+            theirs = up.step(float(a))
+            assert o[-1] == up.step_limit - t - 1
+            _assert_step((o[:-1], r, term, trunc, {}), theirs, f"episode {ep} step {t}")

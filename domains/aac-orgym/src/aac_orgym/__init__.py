@@ -40,13 +40,14 @@ def newsvendor_base_stock(params, obs):
     that order meets is the order itself: order up to ``S = mu + z·sqrt(mu)`` (Poisson
     demand's mean plus z standard deviations) every period. An order-up-to on the pipeline
     would count orders that serve earlier periods (and, measured, tunes z to its lower bound:
-    one huge order every L+1 periods, mostly expired). obs ``[price, cost, h, k, mu, pipeline...]``."""
+    one huge order every L+1 periods, mostly expired). obs ``[price, cost, h, k, mu, pipeline...]``
+    (then the periods left, with ``observe_periods_left``: not read)."""
     mu = float(obs[4])
     return np.array([max(0.0, mu + params["z"] * np.sqrt(mu))])
 
 
 def newsvendor_base_stock_torch(params, obs):
-    """:func:`newsvendor_base_stock` on a batch ``obs [B, 5 + L]`` (float64), in traceable torch."""
+    """:func:`newsvendor_base_stock` on a batch ``obs [B, 5 + L (+ 1)]`` (float64), in traceable torch."""
     mu = obs[:, 4:5]
     return (mu + params["z"] * mu.sqrt()).clamp(min=0.0)
 
@@ -92,7 +93,8 @@ def _erf(x, xp):
 
 
 def _fractile(params, obs, xp, q_hat=None):
-    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` with array module ``xp``; returns
+    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L (+ 1)]`` with array module ``xp`` (it reads
+    the first six features: a calendar feature after the pipeline is ignored); returns
     (orders ``[B, 1]``, the steady orders ``q_hat``, which depend on the episode's draws only)."""
     p, c, h, k, mu = (obs[:, i:i + 1] for i in range(5))
     sigma = xp.sqrt(xp.where(mu > 1e-9, mu, 1e-9))  # Poisson demand as Normal(mu, mu)
@@ -137,7 +139,7 @@ _STEADY: dict[tuple, np.ndarray] = {}
 
 
 def newsvendor_fractile_torch(params, obs):
-    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L]`` (float64), in traceable torch."""
+    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L (+ 1)]`` (float64), in traceable torch."""
     import torch
     return _fractile(params, obs, torch)[0]
 

@@ -25,7 +25,10 @@ class NewsvendorEnv(gym.Env):
     """Newsvendor-v0.
 
     Observation (float32, ``5 + lead_time``): ``[price, cost, h, k, mu, pipeline...]`` where
-    ``pipeline[0]`` is the order that is sold this period and ``pipeline[-1]`` the newest.
+    ``pipeline[0]`` is the order that is sold this period and ``pipeline[-1]`` the newest. With
+    ``observe_periods_left=True`` (not in or-gym; off by default) one more, last feature: the
+    periods left to the episode's end, ``step_limit − t`` (``step_limit`` at reset, 1 in the last
+    period, 0 in the observation the last step returns).
 
     Action (float32, shape (1,)): order quantity in ``[0, max_order_quantity]``. Out-of-range
     actions are clipped to that box; the order is further capped so the pipeline never holds
@@ -44,13 +47,22 @@ class NewsvendorEnv(gym.Env):
     def __init__(self, *, lead_time: int = 5, max_inventory: float = 4000,
                  max_order_quantity: float = 2000, step_limit: int = 40, p_max: float = 100,
                  h_max: float = 5, k_max: float = 10, mu_max: float = 200, gamma: float = 1.0,
-                 purchase_cost: str = "orgym", env_config: dict | None = None, **unknown: Any):
+                 purchase_cost: str = "orgym", observe_periods_left: bool = False,
+                 env_config: dict | None = None, **unknown: Any):
         owner = type(self).__name__
         params = merge_kwargs(owner, dict(
             lead_time=lead_time, max_inventory=max_inventory,
             max_order_quantity=max_order_quantity, step_limit=step_limit, p_max=p_max,
             h_max=h_max, k_max=k_max, mu_max=mu_max, gamma=gamma, purchase_cost=purchase_cost,
+            observe_periods_left=observe_periods_left,
         ), unknown, env_config)
+        if params["observe_periods_left"] not in (True, False, 0, 1):
+            raise ValueError(f"{owner}: observe_periods_left must be true or false, got "
+                             f"{params['observe_periods_left']!r}")
+        # not in or-gym: the periods left to the episode's end as one more (last) feature: the
+        # optimal order depends on it (orders that arrive after the end are wasted), and the
+        # calendar tells any planner; off by default, so the observation is upstream's
+        self.observe_periods_left = bool(params["observe_periods_left"])
         self.lead_time = as_int(owner, "lead_time", params["lead_time"], low=0)
         self.max_inventory = as_real(owner, "max_inventory", params["max_inventory"], low=0)
         self.max_order_quantity = as_real(owner, "max_order_quantity",
@@ -70,9 +82,10 @@ class NewsvendorEnv(gym.Env):
         # holds clipped orders, each <= max_order_quantity and <= max_inventory.
         price_hi = max(1.0, self.p_max)
         q_hi = min(self.max_order_quantity, self.max_inventory)
-        low = np.array([1.0, 1.0, 0.0, 0.0, 0.0] + [0.0] * self.lead_time)
+        calendar = [float(self.step_limit)] if self.observe_periods_left else []
+        low = np.array([1.0, 1.0, 0.0, 0.0, 0.0] + [0.0] * self.lead_time + [0.0] * len(calendar))
         high = np.array([price_hi, price_hi, min(price_hi, self.h_max), self.k_max, self.mu_max]
-                        + [q_hi] * self.lead_time)
+                        + [q_hi] * self.lead_time + calendar)
         self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32),
                                                 dtype=np.float32)
         self.action_space = gym.spaces.Box(np.zeros(1, np.float32),
@@ -88,7 +101,8 @@ class NewsvendorEnv(gym.Env):
     # ------------------------------------------------------------------------------------
     def _obs(self) -> np.ndarray:
         head = np.array([self.price, self.cost, self.h, self.k, self.mu], dtype=np.float64)
-        return np.concatenate([head, self._pipeline]).astype(np.float32)
+        tail = [self.step_limit - self.step_count] if self.observe_periods_left else []
+        return np.concatenate([head, self._pipeline, tail]).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
