@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-FRESH_SEED = 2**31
+from aactool.compare import FRESH_SEED
+
 SCALE = 1e-4
 MU = "obs_4"  # [price, cost, h, k, mu, pipeline...] (the trajectory's obs columns are the env's own)
 

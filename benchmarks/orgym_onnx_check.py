@@ -2,7 +2,7 @@
 port: onnxruntime maps each raw observation to the env action (an anchored run's ONNX carries its
 heuristic, correction and scaling), held for the policy's k periods, on the episodes that
 ``aac eval --seed S`` plays (``np.random.seed(S + e)`` replays our env's episode ``S + e`` upstream).
-It prints the mean return and, given the run's ``eval.json`` (paper_results.py's), the difference
+It prints the mean return and, given the run's ``eval.json`` (``package.py run``'s), the difference
 from that policy's recorded returns over the same seeds, episode by episode, and from its mean.
 
     python benchmarks/orgym_onnx_check.py benchmarks/results/anchor/NAME/policy.onnx --domain newsvendor \\
@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 
-FRESH_SEED = 2**31
+from aactool.compare import FRESH_SEED
 
 
 def upstream_env(domain: str):

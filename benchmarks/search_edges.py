@@ -17,8 +17,8 @@ from pathlib import Path
 
 from aactool.config import gamma_of, load_yaml
 from aactool.report import range_edges_of_run
+from aactool.compare import locate
 from aactool.rundir import read_metrics
-from paper_results import locate
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -16,8 +16,8 @@ import json
 import statistics
 from pathlib import Path
 
-from aactool.checkpoint import metric, read_metrics
-from paper_results import locate
+from aactool.compare import locate
+from aactool.rundir import metric, read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 
