@@ -1,6 +1,6 @@
 """Where a Newsvendor policy wins and loses: its return per episode against the episode's mean
 demand (Newsvendor draws price, cost, h, k and mu once per episode), from ``aac eval
---trajectory`` on fresh seeds. Written for the headline run (issue 24), whose mean is pulled
+--trajectory`` on fresh seeds. Written for the headline run, whose mean is pulled
 far below its median by a tail of low-demand episodes.
 
     python benchmarks/newsvendor_tail.py runs/paper/newsvendor-aac-500k \\

@@ -236,7 +236,7 @@ SHAPES = {  # domain and the paper's epoch length (training steps) for the proje
 
 
 TARGETS = {("newsvendor", "bf16"): 0.5, ("newsvendor", "fp32"): 0.75, ("dmc", "bf16"): 0.6, ("dmc", "fp32"): 0.85}
-"""The fraction of the GEMM-only ceiling a training step should reach (issue 23)."""
+"""The fraction of the GEMM-only ceiling a training step should reach."""
 
 
 def run_trainer(shape: str, precision: str, steps: int, compile_mode: str | None = None, device: str = "cpu",

@@ -63,7 +63,7 @@ def flush_denormals() -> bool:
     A long run leaves Adam moments of dead units decaying into the denormal range (a quarter to
     a half of them after 200k steps on Newsvendor), where x86 arithmetic runs ~25x slower: the
     batched Adam step over those rows took 27.6 ms instead of 1.1 ms, which made a training step
-    about 2x slower (``python benchmarks/denormals.py``). Flushing them changes values below
+    about 2x slower (docs/development/performance-log.md). Flushing them changes values below
     1.2e-38 only. The mode is per thread and a new thread inherits its creator's, so it holds on
     torch's worker threads only when set before torch's first parallel op: the CLI sets it
     first, the trainer and the Ray processes again (the main thread at least), and each gives the

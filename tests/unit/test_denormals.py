@@ -1,6 +1,6 @@
 """Float32 denormals are flushed on every torch thread of a CPU training process (FTZ/DAZ): in a
 long run Adam's moments of dead units decay into them, and x86 arithmetic on them is ~25x slower
-(benchmarks/denormals.py)."""
+(docs/development/performance-log.md)."""
 from __future__ import annotations
 
 import subprocess

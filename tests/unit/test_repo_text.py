@@ -36,18 +36,12 @@ ARTIFACT_DIRS = ("benchmarks/results/", "docs/", "examples/")
 
 # Not scanned for narration:
 # * this file, whose patterns and synthetic examples are the narration it looks for;
-# * the shell run queues, benchmarks/*.sh, which are to be removed from the repository;
-# * files that other changes are rewording at the same time (the benchmark scripts' docstrings
-#   name the issues they were written for; trainer.py and schedules.py say "this session" for a
-#   process's share of a resumed run). Remove a name from this list once its file is clean.
-NARRATION_SKIP_GLOBS = ("tests/unit/test_repo_text.py", "benchmarks/*.sh")
+# * files that other changes are rewording at the same time (trainer.py and schedules.py say
+#   "this session" for a process's share of a resumed run). Remove a name from this list once
+#   its file is clean.
+NARRATION_SKIP_GLOBS = ("tests/unit/test_repo_text.py",)
 NARRATION_SKIP_FILES = frozenset({
     "src/aactool/trainer.py", "src/aactool/schedules.py",
-    "benchmarks/anchor_critic_probe.py", "benchmarks/anchor_levers.py", "benchmarks/anchor_table.py",
-    "benchmarks/fused_adam_probe.py", "benchmarks/newsvendor_fractile.py", "benchmarks/newsvendor_tail.py",
-    "benchmarks/paper_log.py", "benchmarks/paper_recover.py", "benchmarks/paper_results.py",
-    "benchmarks/paper_table.py", "benchmarks/precision_compare.py", "benchmarks/relu_backward_probe.py",
-    "benchmarks/scaled_obs.py", "benchmarks/train_throughput.py",
 })
 
 
@@ -124,7 +118,7 @@ def test_scanner_finds_narration(line):
     "A run resumed from its checkpoint keeps its wall time.",
     "the machine's CPU has AVX2 only",
     "If you find a bug, open an issue.",
-    "python benchmarks/paper_runs.sh  # 12 runs, 36 h",
+    "python benchmarks/train_throughput.py  # about 10 minutes",
 ])
 def test_scanner_passes_product_text(line):
     assert narration(line) == []
