@@ -1,4 +1,4 @@
-"""Run a set of algorithms x seeds on one domain and write the paper-style comparison.
+"""Algorithms x seeds on one domain, the paper-style comparison (uses internals: aactool.evaluation, aactool.envs).
 
     python benchmarks/compare_algos.py --domain gym:Pendulum-v1 --algos random,sac,aac \\
         --seeds 2 --steps 20000 --out benchmarks/results/pendulum
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir
 from aactool.config import parse_set_flags
 from aactool.domains import resolve
 from aactool.envs import make_wrapped
@@ -98,7 +98,7 @@ def main():
                 {"domain": args.domain, "algo": algo, "total_steps": args.steps, "seed": s,
                  "runs_root": str(out / "runs"), **overrides})
             scores.append(final_score(run, args.episodes, 10_000 + s))
-            curves.setdefault(algo, []).append([(r["steps"], ckpt.metric(r, "fitness/best")) for r in run.metrics()])
+            curves.setdefault(algo, []).append([(r["steps"], rundir.metric(r, "fitness/best")) for r in run.metrics()])
             print(json.dumps({"algo": algo, "seed": s, "score": scores[-1], "seconds": round(time.time() - t0, 1)}),
                   flush=True)
         results[algo] = {"mean": float(np.mean(scores)), "std": float(np.std(scores)), "scores": scores}

@@ -1,4 +1,4 @@
-"""How much of a fitness ranking is skill? Two independent fitness evaluations of one trained
+"""How much of a fitness ranking is skill (uses internals: aactool.evaluation's EnvGrid)? Two independent fitness evaluations of one trained
 population, and the Spearman rank correlation between them, with and without common random
 numbers (CRN: every member on the same episode seeds), at several episode counts.
 
@@ -16,9 +16,8 @@ import sys
 
 import numpy as np
 
-from aactool.evaluation import EnvGrid, episode_seeds, run_episodes
-from aactool.checkpoint import load_population
-from aactool.evaluation import group_policy
+from aactool.evaluation import EnvGrid, episode_seeds, group_policy, run_episodes
+from aactool.rundir import load_population
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:

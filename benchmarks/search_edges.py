@@ -15,9 +15,9 @@ import argparse
 import json
 from pathlib import Path
 
+from aactool.compare import locate
 from aactool.config import gamma_of, load_yaml
 from aactool.report import range_edges_of_run
-from aactool.compare import locate
 from aactool.rundir import read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,4 +1,4 @@
-"""Warm start against from scratch, at the same small budget, after the costs change.
+"""Warm start against from scratch, at the same small budget, after the costs change (uses aactool.evaluation).
 
     python benchmarks/warm_start.py --out benchmarks/results/warm-start
 
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir
 from aactool.config import parse_assignments
 from aactool.evaluation import evaluate
 
@@ -47,18 +47,18 @@ def main() -> int:
         if name in runs:
             continue
         path = out / "runs" / name
-        if not (path / ckpt.FINAL).exists() or json.loads((path / ckpt.RUN_JSON).read_text()).get("status") != "finished":
+        if not (path / rundir.FINAL).exists() or json.loads((path / rundir.RUN_JSON).read_text()).get("status") != "finished":
             import shutil
             shutil.rmtree(path, ignore_errors=True)
             cfg = {**base, **over, "run_dir": str(path), **({"init_from": str(runs["source"])} if name == "warm" else {})}
             print(f"training {name} ...", flush=True)
             aactool.train(cfg)
         runs[name] = path
-    source = json.loads((runs["warm"] / ckpt.RUN_JSON).read_text())["init_from"]  # what the warm run started from
+    source = json.loads((runs["warm"] / rundir.RUN_JSON).read_text())["init_from"]  # what the warm run started from
     results = {"args": vars(args), "source": source, "runs": {}}
     returns = {}
     for name in ("warm", "scratch"):
-        m = ckpt.read_metrics(runs[name])
+        m = rundir.read_metrics(runs[name])
         best = evaluate(runs[name], member="best", episodes=args.episodes, seed=12345)
         ens = evaluate(runs[name], ensemble=True, episodes=args.episodes, seed=12345)
         returns[name] = {"best": np.array(best["returns"]), "ensemble": np.array(ens["returns"])}
