@@ -4,7 +4,7 @@ demand (Newsvendor draws price, cost, h, k and mu once per episode), from ``aac 
 far below its median by a tail of low-demand episodes.
 
     python benchmarks/newsvendor_tail.py runs/paper/newsvendor-aac-500k \\
-        [--aac runs/paper-code/.venv/bin/aac] [--episodes 1000] [--out FILE.json]
+        [--aac PATH] [--episodes 1000] [--out FILE.json]
 
 Prints (and writes with --out) the quantiles of the return, the share of the mean lost to the
 worst 5% of episodes, and the mean, std and min by quintile of mean demand, ×1e-4.
@@ -62,7 +62,7 @@ def breakdown(ret: np.ndarray, mu: np.ndarray, order: np.ndarray) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run")
-    ap.add_argument("--aac", default="aac", help="the aac that trained the run (its pinned code)")
+    ap.add_argument("--aac", default="aac", help="this aac in place of the one on PATH")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=FRESH_SEED)
     ap.add_argument("--ensemble", action="store_true")
