@@ -125,9 +125,9 @@ def job(spec: dict) -> dict:
     with tempfile.TemporaryDirectory(prefix="sb3cmp-") as tmp:
         out = fn(spec["task"], spec["seed"], spec["samples"], spec["episodes"], spec["precision"], spec["sets"],
                  Path(tmp))
-    row = {**spec, **out, "wall_seconds": time.monotonic() - t0, "cpu": cpu_name(),
-           "date": time.strftime("%Y-%m-%d", time.gmtime())}
     path = Path(spec["row_path"])
+    row = {**{k: v for k, v in spec.items() if k != "row_path"}, **out, "wall_seconds": time.monotonic() - t0,
+           "cpu": cpu_name(), "date": time.strftime("%Y-%m-%d", time.gmtime())}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_path = path.with_suffix(".tmp")
     tmp_path.write_text(json.dumps(row, indent=1))

@@ -27,7 +27,7 @@ import torch
 from torch import nn
 
 from .domains import Domain, Heuristic, check_env_kwargs
-from .envs import rollouts
+from .rollouts import rollouts
 from .errors import ConfigError
 
 DEFAULT_SCALE_FRACTION = 0.1

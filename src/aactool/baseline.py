@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .domains import Domain, Heuristic, check_env_kwargs
-from .envs import rollouts
+from .rollouts import rollouts
 from .errors import UsageError
 from .evaluation import summarize
 

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from .domains import Domain
-from .envs import PersistenceWrapper, check_spaces, rollouts
+from .envs import PersistenceWrapper, check_spaces
+from .rollouts import rollouts
 from .errors import AacError
 
 
