@@ -143,3 +143,11 @@ def saved_baselines(run_dir: Path) -> list[dict[str, Any]]:
         except (ValueError, KeyError, TypeError):
             continue  # not one of ours: left alone
     return out
+
+
+def anchor_fitness(domain: Domain, cfg, seeds) -> float:
+    """An anchored run's heuristic on its own (a zero correction, k = 1) on the members' common
+    evaluation episodes: what each member's fitness is read against (``fitness/anchor``). Its
+    actions are clipped to the bounds, always, as the anchored policy's are."""
+    return float(episode_returns(domain, domain.heuristics[cfg.anchor], cfg.anchor_params, cfg.env_kwargs, seeds,
+                                 clip=True).mean())

@@ -24,6 +24,7 @@ from .rundir.state import TrainerState
 from .config import RunConfig, gamma_of, target_entropy_of
 from .domains import Domain
 from .errors import DivergenceError, Interrupted
+from .baseline import anchor_fitness
 from .evaluation import member_fitness
 from .evolution import inherit, sample_hparams, selection_pairs
 from .members import LocalMembers, Members, warm_up
@@ -131,18 +132,7 @@ class Trainer:
             torch.set_num_threads(self.cfg.threads)
         self.horizon.clock.begin_session()
         if resume:
-            run_state.load_trainer(self, ckpt.load_state(self.run_dir / ckpt.CHECKPOINT, "checkpoint"))
-            self.horizon.clock.before = self.state.elapsed  # the load itself counts as this session's time
-            ckpt.trim_metrics(self.run_dir, self.state.epoch)
-            s = self.state
-            if self.horizon.budget is not None:
-                if new_budget:  # a new slice: open-ended until its first fit, counted from now
-                    s.budget_from, s.budget_epochs = s.elapsed, None
-                elif s.budget_epochs:
-                    self.horizon.set_epochs(s.budget_epochs)  # resume keeps the budget's remainder
-                self.horizon.clock.since = s.budget_from
-            self.cb.on_start(self.run_dir, self.cfg.to_dict(), True, s.steps)
-            self._select_if_extended(new_budget)
+            run_state.resume_trainer(self, new_budget)
         else:
             if self.cfg.init_from:
                 self._message(run_state.warm_start(self, self.cfg.init_from))
@@ -152,32 +142,6 @@ class Trainer:
             self.state.warmup_seconds = time.monotonic() - t0
             self.save_checkpoint()  # epoch-0 boundary: an interrupt in epoch 1 resumes exactly
         self._epoch_start = time.monotonic() - self.state.epoch_seconds
-
-    def _select_if_extended(self, new_budget: bool = False) -> None:
-        """A finished run resumed with more steps (``aac train --resume RUN --steps N``) or a new
-        time budget (``--time-budget``): make the selection its last epoch skipped, with the
-        fitness and generator state that epoch left, so the run goes on exactly as one planned
-        longer from the start. The checkpoint then records it made, so a second resume does not
-        make it again."""
-        s = self.state
-        if self.horizon.budget is not None and not new_budget:  # (the same budget resumed: its remainder only)
-            return
-        legacy = s.selection_skipped is None
-        if legacy:  # a checkpoint from before the field: a selection (n >= 2) always leaves a lineage
-            last = ckpt.read_metrics(self.run_dir)[-1:] if s.epoch and not s.epoch_step else []
-            s.selection_skipped = bool(self.cfg.evolve and last and last[0]["epoch"] == s.epoch
-                                       and not last[0].get("lineage"))
-        if not (s.selection_skipped and s.epoch_step == 0 and s.epoch < self.horizon.epochs):
-            return
-        if legacy:
-            self.save_checkpoint()  # the inference recorded before the lineage it reads is written
-        pairs = self._selection(np.asarray(s.fitness, dtype=np.float64))
-        ckpt.set_lineage(self.run_dir, s.epoch, pairs)  # first: made again (the same pairs) if cut here
-        s.selection_skipped = False
-        self.save_checkpoint()
-        to = f"a new time budget ({self.cfg.time_budget})" if new_budget else f"{self.horizon.total_steps} steps"
-        self._message(f"extended to {to}: epoch {s.epoch}'s selection, skipped as the run's last, made now "
-                      f"({len(pairs)} members replaced)")
 
     def steps_in_epoch(self) -> int:
         return self.horizon.steps_in(self.state.epoch)
@@ -265,17 +229,9 @@ class Trainer:
                                   "checkpoint is kept", "lower learning rates or reward_scale, then resume")
         self._hparams_evaluated = [dict(h) for h in self.state.hparams]
         common = cfg.anchor != "none" and cfg.common_eval_seeds  # the heuristic alone on the members' episodes
-        self._anchor_fitness = self.anchor_fitness(seeds[0]) if common else None
+        self._anchor_fitness = anchor_fitness(self.domain, cfg, seeds[0]) if common else None
         self.state.fitness = [float(f) for f in fitness]
         return fitness
-
-    def anchor_fitness(self, seeds: np.ndarray) -> float:
-        """The anchored heuristic on its own (a zero correction, k = 1) on the members' common
-        evaluation episodes: what each member's fitness is read against (``fitness/anchor``)."""
-        from .baseline import episode_returns
-        cfg = self.cfg
-        return float(episode_returns(self.domain, self.domain.heuristics[cfg.anchor], cfg.anchor_params,
-                                     cfg.env_kwargs, seeds, clip=True).mean())  # the anchor clips, always
 
     def select(self, fitness: np.ndarray) -> list[tuple[int, int]]:
         """Truncation selection: the bottom copy the top (weights, optimizer state) with perturbed

@@ -15,6 +15,7 @@ from ..errors import RunDirError
 from .files import (CHECKPOINT, FINAL, FORMAT_VERSION, atomic_torch_save, is_seed_group, load_state, read_config,
                     read_run_json, write_run_json)
 from .lifecycle import check_started
+from . import metrics as _metrics
 from .reading import resolve_run
 
 
@@ -91,6 +92,46 @@ def load_trainer(t, st: dict[str, Any]) -> None:
     t.rng.bit_generator.state = st["rng"]
     # no env state (an unpicklable env, or a 0.1 checkpoint): the episodes restart, seeded
     t.members.load(st["learner"], st["buffer"], st["streams"], st.get("envs"), [int(h["k"]) for h in t.state.hparams])
+
+
+def resume_trainer(t, new_budget: bool = False) -> None:
+    """Resume the trainer ``t`` from its run's checkpoint: the loop's state, the run's clock,
+    its metrics trimmed to the checkpoint, its time budget (``new_budget``: a new slice, counted
+    from now, open-ended until its first fit; else what is left of the last), and the selection
+    a finished run skipped, made when the run goes on."""
+    import numpy as np
+    load_trainer(t, load_state(t.run_dir / CHECKPOINT, "checkpoint"))
+    s, horizon = t.state, t.horizon
+    horizon.clock.before = s.elapsed  # the load itself counts as this process's time
+    _metrics.trim_metrics(t.run_dir, s.epoch)
+    if horizon.budget is not None:
+        if new_budget:
+            s.budget_from, s.budget_epochs = s.elapsed, None
+        elif s.budget_epochs:
+            horizon.set_epochs(s.budget_epochs)
+        horizon.clock.since = s.budget_from
+    t.cb.on_start(t.run_dir, t.cfg.to_dict(), True, s.steps)
+    if horizon.budget is not None and not new_budget:  # the same budget resumed: its remainder only
+        return
+    # A finished run resumed with more steps (--steps N) or a new time budget: the selection its
+    # last epoch skipped is made now, from the fitness and generator state that epoch left, so the
+    # run goes on exactly as one planned longer from the start; the checkpoint records it made.
+    legacy = s.selection_skipped is None
+    if legacy:  # a checkpoint from before the field: a selection (n >= 2) always leaves a lineage
+        last = _metrics.read_metrics(t.run_dir)[-1:] if s.epoch and not s.epoch_step else []
+        s.selection_skipped = bool(t.cfg.evolve and last and last[0]["epoch"] == s.epoch and not last[0].get("lineage"))
+    if not (s.selection_skipped and s.epoch_step == 0 and s.epoch < horizon.epochs):
+        return
+    if legacy:
+        t.save_checkpoint()  # the inference recorded before the lineage it reads is written
+    pairs = t._selection(np.asarray(s.fitness, dtype=np.float64))
+    from .. import rundir  # (through the package: what a test cuts in between)
+    rundir.set_lineage(t.run_dir, s.epoch, pairs)  # first: made again (the same pairs) if cut here
+    s.selection_skipped = False
+    t.save_checkpoint()
+    to = f"a new time budget ({t.cfg.time_budget})" if new_budget else f"{horizon.total_steps} steps"
+    t._message(f"extended to {to}: epoch {s.epoch}'s selection, skipped as the run's last, made now "
+               f"({len(pairs)} members replaced)")
 
 
 def _same_map(spec: dict[str, Any] | None) -> tuple:
