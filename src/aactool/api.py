@@ -57,7 +57,8 @@ class Run:
         return Policy(module, card, k)
 
     def resume(self, callbacks=None, shards: int | None = None, ray_address: str | None = None,
-               total_steps: int | None = None, time_budget: str | None = None) -> "Run":
+               total_steps: int | None = None, time_budget: str | None = None,
+               validation_episodes: int | None = None) -> "Run":
         """Continue from the last checkpoint; ``shards``: on that many Ray actors from now on
         (1: in this process; the checkpoint format is the same either way); ``total_steps``: train
         to that many steps in all instead (a finished run goes on, exactly as a run planned that
@@ -90,11 +91,20 @@ class Run:
                    **({"address": ray_address} if ray_address is not None else {})}
             cfg.ray = ray
             cfg = finalize(cfg)  # the runner writes it to config.yaml once it runs: later resumes keep it
-        return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks, new_budget=time_budget is not None)
+        return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks, new_budget=time_budget is not None,
+                            validation_episodes=validation_episodes)
+
+    def validation(self, episodes: int | None = None) -> dict[str, Any]:
+        """An anchored run's best member, ensemble and anchor alone on the same fresh validation
+        episodes, paired (``validation.json``, computed and written if missing; :mod:`aactool.validation`)."""
+        from .validation import load_or_validate
+        return load_or_validate(self.path, episodes)
 
 
-def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False) -> "Run":
-    return Run(run_trainer(cfg, run_dir, resume, callbacks, new_budget=new_budget))
+def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,
+                 validation_episodes: int | None = None) -> "Run":
+    return Run(run_trainer(cfg, run_dir, resume, callbacks, new_budget=new_budget,
+                           validation_episodes=validation_episodes))
 
 
 class Policy:
@@ -129,8 +139,10 @@ class Policy:
         return f"Policy({self.card['label']} of {self.card['domain']}, k={self.k})"
 
 
-def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
-    """Train from a config mapping (same keys as the YAML file) and return the :class:`Run`."""
+def train(config: Mapping[str, Any] | RunConfig, callbacks=None, validation_episodes: int | None = None) -> Run:
+    """Train from a config mapping (same keys as the YAML file) and return the :class:`Run`. An
+    anchored run ends with its validation against the anchor (``validation_episodes``, default
+    100; 0: none), in ``validation.json``."""
     if isinstance(config, RunConfig):
         # only what the caller changed: RunConfig's own defaults must not mask domain defaults/presets
         defaults = RunConfig().to_dict()
@@ -141,7 +153,7 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None) -> Run:
         cfg, _ = build_config([dict(config), anchor])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     ckpt.make_run_dir(run_dir)
-    return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks)
+    return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks, validation_episodes=validation_episodes)
 
 
 def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> Run:
@@ -149,7 +161,8 @@ def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> 
 
 
 def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_address: str | None = None,
-           total_steps: int | None = None, time_budget: str | None = None) -> Run:
+           total_steps: int | None = None, time_budget: str | None = None,
+           validation_episodes: int | None = None) -> Run:
     """Continue a run from its last checkpoint (``shards``/``ray_address``: re-shard it;
     ``total_steps``: to that many steps in all, e.g. a finished 100k run on to 500k;
     ``time_budget``: train on for that long from now, e.g. ``"2h"``, a run's next slice)."""
@@ -160,4 +173,4 @@ def resume(path: str | Path, callbacks=None, shards: int | None = None, ray_addr
     ckpt.check_started(run.path, run.info)
     ckpt.load_state(run.path / ckpt.CHECKPOINT, "checkpoint")  # clear error before any work
     return run.resume(callbacks, shards=shards, ray_address=ray_address, total_steps=total_steps,
-                      time_budget=time_budget)
+                      time_budget=time_budget, validation_episodes=validation_episodes)

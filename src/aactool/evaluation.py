@@ -188,7 +188,7 @@ def _refuse_learned_k(pop: TrainedPopulation, what: str) -> None:
 # ----------------------------------------------------------------------------- selection
 @dataclass
 class Selection:
-    kind: str  # "member" | "ensemble"
+    kind: str  # "member" | "ensemble" | "anchor" (aac ensemble: the heuristic alone, no members)
     members: list[int]
     label: str
     k_member: int  # whose k is the default persistence (best member of the selection)

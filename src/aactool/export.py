@@ -296,13 +296,19 @@ def build_policy(pop: TrainedPopulation, sel):
         obs_high = np.asarray(inner_obs.high, np.float64).reshape(-1)
     finally:
         env.close()
-    k_tuned = pop.own_k(sel.k_member)
-    idx = torch.as_tensor(sel.members, dtype=torch.long)
+    alone = sel.kind == "anchor"
+    if alone:  # the same graph, its correction zeroed: one all-zero actor gives u = 0 (and k_next = 1)
+        k_tuned, actor = 1, torch.zeros(1, pop.actor.shape[1])
+        if pop.learned_k:
+            sizes = pop.layout.sizes
+            actor[0, actor.shape[1] - sizes[-1] + pop.act_dim - 1] = -20.0  # tanh -> -1: k = 1
+    else:
+        k_tuned, actor = pop.own_k(sel.k_member), pop.actor[torch.as_tensor(sel.members, dtype=torch.long)]
     if iface is None:
-        policy = EnsemblePolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
+        policy = EnsemblePolicy(actor, pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
                                 learned_k=pop.learned_k)
     else:
-        policy = AnchoredPolicy(pop.actor[idx], pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
+        policy = AnchoredPolicy(actor, pop.layout, pop.act_dim, low, high, k_tuned, pop.k_max,
                                 pop.learned_k, iface.module())
     policy.eval()
     bound = lambda xs: [finite_or_none(x) for x in xs]  # noqa: E731  (null = unbounded)
@@ -326,6 +332,8 @@ def build_policy(pop: TrainedPopulation, sel):
                    "dtype": "float64",
                    "how": "mean over members of tanh(mu_i([k, *obs])) in [-1, 1], rescaled to [low, high]"
                    if iface is None or not iface.anchored else
+                   f"clip({iface.anchor}(obs; params), low, high): the anchor alone, its correction u held at 0 "
+                   "(the learned policy's graph with an all-zero actor)" if alone else
                    f"clip({iface.anchor}(obs; params) + scale * u, low, high), u the mean over members of "
                    "tanh(mu_i([k, *features(obs)])) in [-1, 1]"},
         **({"interface": iface.spec()} if iface is not None else {}),
@@ -333,6 +341,36 @@ def build_policy(pop: TrainedPopulation, sel):
         "hparams": [pop.member_card(i) for i in sel.members],
     }
     return policy, card
+
+
+def chosen_selection(pop: TrainedPopulation, member=None, top: int | None = None,
+                     validation_episodes: int | None = None):
+    """What ``aac ensemble`` exports: ``member`` ``best``, ``ensemble`` (of the ``top`` N), ``anchor``
+    or an index; None: for an anchored run the best of the three on its validation episodes
+    (:mod:`aactool.validation`: the anchor unless the learned policy is ahead by 2 s.e.), else the
+    ensemble. Returns (the selection, the validation or None)."""
+    from .evaluation import Selection, select
+    from .validation import is_anchored, load_or_validate
+    name = None if member is None else str(member).strip().lower()
+    if name not in (None, "best", "ensemble", "anchor") and top is not None:
+        raise UsageError("--member and --top exclude each other",
+                         "use --member i for one member, or --top N for the N fittest")
+    if name in ("best", "anchor") and top is not None:
+        raise UsageError(f"--top selects ensemble members; --member {name} exports no ensemble",
+                         "drop --top, or use --member ensemble --top N")
+    if name == "anchor" and not is_anchored(pop):
+        raise UsageError(f"run {pop.path} has no anchor (it trained without --anchor)",
+                         "use --member best, ensemble or a member index")
+    val = None
+    if name is None and is_anchored(pop) and top is None:
+        val = load_or_validate(pop=pop, episodes=validation_episodes)
+        name = val["choice"]["policy"]
+    if name == "anchor":
+        params = ", ".join(f"{k}={v:.4g}" for k, v in (pop.interface.get("params") or {}).items())
+        return Selection("anchor", [], f"anchor {pop.interface['anchor']} ({params}) alone", pop.best), val
+    if name in (None, "ensemble"):
+        return select(pop, None, ensemble=True, top=top), val
+    return select(pop, member, ensemble=False), val
 
 
 _USAGE = {
@@ -362,10 +400,11 @@ def resolve_format(out: Path, format: str | None) -> str:
 
 
 def export_policy(out: str | Path, run: str | Path | None = None, top: int | None = None,
-                  member: int | None = None, pop: TrainedPopulation | None = None,
-                  format: str | None = None) -> dict[str, Any]:
+                  member: int | str | None = None, pop: TrainedPopulation | None = None,
+                  format: str | None = None, validation_episodes: int | None = None) -> dict[str, Any]:
     """Write the policy to ``out`` (``format``: onnx, pt2 or torchscript; default by ``out``'s
-    suffix, else onnx) and the model card to ``out`` with ``.json``."""
+    suffix, else onnx) and the model card to ``out`` with ``.json``. ``member``: see
+    :func:`chosen_selection` (default: an anchored run's validated choice, else the ensemble)."""
     out = Path(out)
     format = resolve_format(out, format)
     if out.suffix.lower() == ".json":
@@ -375,19 +414,20 @@ def export_policy(out: str | Path, run: str | Path | None = None, top: int | Non
         raise UsageError(f"--out {str(out)!r} is a directory", "pass a file name, e.g. --out policy.pt")
     check_out_file(out, "--out")
     pop = pop or load_population(run)
-    if member is not None and top is not None:
-        raise UsageError("--member and --top exclude each other",
-                         "use --member i for one member, or --top N for the N fittest")
-    from .evaluation import select
-    sel = select(pop, member, ensemble=False) if member is not None else select(pop, None, ensemble=True, top=top)
+    sel, val = chosen_selection(pop, member, top, validation_episodes)
     if sel.dropped:
         warnings.warn(f"left members {', '.join(map(str, sel.dropped))} out (non-finite weights)", AacWarning,
                       stacklevel=2)
     policy, card = build_policy(pop, sel)
+    if val is not None:  # why this one: the validation's choice and the three rows' statistics
+        card["chosen_by"] = {"validation_episodes": val["episodes"], "seeds": val["seeds"], **val["choice"],
+                             "rows": {n: {k: r[k] for k in ("label", "k", "mean", "se") if k in r}
+                                      | ({"vs_anchor": r["vs_anchor"]} if "vs_anchor" in r else {})
+                                      for n, r in val["rows"].items()}}
     card_path = out.with_suffix(".json")
     card["file"], card["export_format"], card["usage"] = out.name, format, _USAGE[format]
     data = save(policy, card, format)
     ckpt.atomic_write_bytes(out, data)
     ckpt.atomic_write_text(card_path, json.dumps(card, indent=2, allow_nan=False))
     return {"policy_file": str(out), "model_card": str(card_path), "bytes": len(data), "card": card,
-            "dropped_members": sel.dropped, "format": format}
+            "dropped_members": sel.dropped, "format": format, "validation": val}

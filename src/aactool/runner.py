@@ -68,9 +68,13 @@ def _anchor_params(cfg: RunConfig, domain: Domain, params_file: str | Path | Non
     return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 
-def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False) -> Path:
+def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,
+                validation_episodes: int | None = None) -> Path:
     """Start (or resume) the run in ``run_dir``; returns the run directory. ``new_budget``: the
-    resumed run's time budget is a new slice, counted from now.
+    resumed run's time budget is a new slice, counted from now. An anchored run then plays its
+    best member, ensemble and anchor alone on the same fresh validation episodes
+    (``validation_episodes``, default :data:`aactool.validation.DEFAULT_EPISODES`; 0: not) and
+    writes ``validation.json`` (:mod:`aactool.validation`).
 
     The trainer (its envs, buffer and learner) is built before config.yaml and run.json are
     written, so a config this machine cannot hold fails with the directory left free for the
@@ -98,7 +102,24 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new
         trainer.close()
         raise
     trainer.run(resume=resume, new_budget=new_budget)
+    if cfg.anchor != "none" and validation_episodes != 0:
+        end_of_run_validation(run_dir, validation_episodes)
     return run_dir
+
+
+def end_of_run_validation(run_dir: Path, episodes: int | None = None) -> dict[str, Any] | None:
+    """:func:`aactool.validation.validate` on the run just trained, written to ``validation.json``
+    (None, with a warning, where it cannot run: every member diverged, say)."""
+    import warnings
+    from . import validation
+    from .errors import AacError, AacWarning
+    try:
+        res = validation.validate(run_dir, validation.DEFAULT_EPISODES if episodes is None else episodes)
+    except AacError as exc:
+        warnings.warn(f"no validation of {run_dir} against its anchor: {exc.message}", AacWarning, stacklevel=2)
+        return None
+    validation.write(res)
+    return res
 
 
 def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None):

@@ -137,7 +137,7 @@ def test_the_anchored_onnx_is_the_whole_policy_in_an_onnxruntime_only_venv(runs,
     py = venv / "bin" / "python"
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "onnxruntime", "numpy"],
                    check=True, timeout=600)
-    export_policy(tmp_path / "anchored.onnx", run=runs["anchored"])
+    export_policy(tmp_path / "anchored.onnx", run=runs["anchored"], member="ensemble")
     card = json.loads((tmp_path / "anchored.json").read_text())
     pop = ckpt.load_population(runs["anchored"])
     env = pop.make_env()
@@ -198,7 +198,7 @@ def test_the_anchored_onnx_plays_upstream_orgym_as_aac_eval_scores_it(runs, tmp_
     """benchmarks/orgym_onnx_check.py: the export in or-gym 0.5.0 itself (not our port) on the
     seeds `aac eval --seed S` plays gives the same returns, episode by episode."""
     pytest.importorskip("or_gym")
-    export_policy(tmp_path / "p.onnx", run=runs["anchored"])
+    export_policy(tmp_path / "p.onnx", run=runs["anchored"], member="ensemble")
     res = evaluate(runs["anchored"], ensemble=True, episodes=6, seed=2**31)
     (tmp_path / "eval.json").write_text(json.dumps({"eval_seeds": 2**31, "ensemble": {
         "returns": res["returns"], "mean": res["mean"], "episodes": 6}}))
@@ -255,3 +255,117 @@ def test_the_epoch_table_shows_the_heuristic_column_within_80_columns(monkeypatc
     assert lines[1].startswith("heuristic: the anchor alone")
     assert lines[2].split()[5] == "heuristic" and lines[3].split()[3:6] == ["1.88e+05", "1.86e+05", "1.83e+05"]
     assert all(len(line) <= 80 for line in lines), lines
+
+
+# ----------------------------------------------------------------------------- never worse than its anchor
+def test_the_run_ends_with_a_paired_validation_against_its_anchor(runs):
+    from aactool.baseline import episode_returns
+    from aactool.validation import FILE, VALIDATION_SEED, validate
+    saved = json.loads((runs["anchored"] / FILE).read_text())  # written when aactool.train returned
+    assert saved["episodes"] == 100 and saved["seeds"][0] == VALIDATION_SEED
+    assert not (runs["plain"] / FILE).exists()  # nothing to guard without an anchor
+    res = validate(runs["anchored"], episodes=12)
+    seeds = VALIDATION_SEED + np.arange(12)
+    dom = resolve("newsvendor")
+    heur = episode_returns(dom, dom.heuristics["base-stock"], {"z": Z}, {}, seeds, clip=True)
+    # the heuristic's own episodes (to float32 rounding: `aac baseline` hands the env the action
+    # space's float32, the policies' wrapper float64, as an exported policy returns it)
+    np.testing.assert_allclose(res["rows"]["anchor"]["returns"], heur, rtol=1e-6)
+    best = evaluate(runs["anchored"], member="best", episodes=12, seed=VALIDATION_SEED)
+    ens = evaluate(runs["anchored"], ensemble=True, episodes=12, seed=VALIDATION_SEED)
+    np.testing.assert_allclose(res["rows"]["best"]["returns"], best["returns"])
+    np.testing.assert_allclose(res["rows"]["ensemble"]["returns"], ens["returns"])
+    for name, r in (("best", best), ("ensemble", ens)):
+        d = np.subtract(r["returns"], res["rows"]["anchor"]["returns"])  # episode by episode
+        assert res["rows"][name]["vs_anchor"]["mean"] == pytest.approx(d.mean())
+        assert res["rows"][name]["vs_anchor"]["se"] == pytest.approx(d.std(ddof=1) / np.sqrt(12))
+
+
+def _zero_correction_copy(run: Path, dest: Path) -> Path:
+    """The run with every member's correction at zero: the learned policy IS the anchor."""
+    import shutil
+    from aactool.validation import FILE
+    shutil.copytree(run, dest, symlinks=True)
+    (dest / FILE).unlink()
+    st = ckpt.load_state(dest / ckpt.FINAL, "final population")
+    actor = st["actor"].clone()
+    w, b = ckpt.load_population(dest).layout.layers(actor)[-1]
+    w[:, :, :1] = 0.0
+    b[:, :, :1] = 0.0
+    torch.save({**st, "actor": actor}, dest / ckpt.FINAL)
+    return dest
+
+
+def _onnx_actions(path: Path, obs: np.ndarray, k: float) -> np.ndarray:
+    import onnxruntime as ort
+    s = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return s.run(None, {"obs": obs, "k": np.full(len(obs), k, np.float32)})[0]
+
+
+def _raw_observations(pop, n: int = 12) -> np.ndarray:
+    env = pop.make_env()
+    out = []
+    for seed in range(n):
+        env.reset(seed=seed)
+        for _ in range(seed % 3):
+            env.step(np.zeros(1, np.float32))
+        out.append(env.raw_observation.astype(np.float32))
+    return np.stack(out)
+
+
+def test_aac_ensemble_exports_the_anchor_when_the_learner_is_not_ahead(runs, tmp_path):
+    pytest.importorskip("onnxruntime")
+    run = _zero_correction_copy(runs["anchored"], tmp_path / "zero")
+    r = _aac(["ensemble", str(run), "--out", str(tmp_path / "p.onnx"), "--validation-episodes", "20"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "not ahead of its anchor by 2 s.e." in r.stdout and "exporting anchor base-stock (z=-2) alone" in r.stdout
+    assert "vs the anchor (paired, 20 episodes)" in r.stdout, r.stdout
+    card = json.loads((tmp_path / "p.json").read_text())
+    assert card["policy"] == "anchor" and card["chosen_by"]["policy"] == "anchor" and card["k_tuned"] == 1
+    assert json.loads((run / "validation.json").read_text())["episodes"] == 20
+    obs = _raw_observations(ckpt.load_population(run))
+    mu = obs[:, 4].astype(np.float64)
+    for k in (1.0, 3.0):  # the anchor's action whatever k the caller passes
+        np.testing.assert_allclose(_onnx_actions(tmp_path / "p.onnx", obs, k)[:, 0],
+                                   np.maximum(0.0, mu + Z * np.sqrt(mu)), rtol=1e-6)
+    # the explicit choice overrides it
+    r = _aac(["ensemble", str(run), "--out", str(tmp_path / "e.onnx"), "--member", "ensemble"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "e.json").read_text())["policy"] == "ensemble" and "validation" not in r.stdout
+
+
+def test_member_anchor_exports_the_heuristic_not_the_learned_correction(runs, tmp_path):
+    pytest.importorskip("onnxruntime")
+    res = export_policy(tmp_path / "a.onnx", run=runs["anchored"], member="anchor")
+    assert res["card"]["policy"] == "anchor" and res["card"]["members"] == [] and res["validation"] is None
+    export_policy(tmp_path / "l.onnx", run=runs["anchored"], member="best")
+    pop = ckpt.load_population(runs["anchored"])
+    obs = _raw_observations(pop)
+    mu = obs[:, 4].astype(np.float64)
+    got = _onnx_actions(tmp_path / "a.onnx", obs, 3.0)
+    np.testing.assert_allclose(got[:, 0], np.maximum(0.0, mu + Z * np.sqrt(mu)), rtol=1e-6)
+    assert not np.allclose(_onnx_actions(tmp_path / "l.onnx", obs, 3.0), got)  # the trained one does correct
+    onnx = pytest.importorskip("onnx")
+    a, b = (onnx.load(str(tmp_path / f)) for f in ("a.onnx", "l.onnx"))
+    assert [n.op_type for n in a.graph.node] == [n.op_type for n in b.graph.node]  # one member's graph
+    assert [i.name for i in a.graph.input] == [i.name for i in b.graph.input] == ["obs", "k"]
+    with pytest.raises(aactool.errors.UsageError, match="has no anchor"):
+        export_policy(tmp_path / "x.onnx", run=runs["plain"], member="anchor")
+    with pytest.raises(aactool.errors.UsageError, match="exports no ensemble"):
+        export_policy(tmp_path / "x.onnx", run=runs["anchored"], member="anchor", top=2)
+
+
+def test_aac_eval_shows_the_validation_table_computing_it_when_missing(runs, tmp_path):
+    import shutil
+    from aactool.validation import FILE
+    run = tmp_path / "copy"
+    shutil.copytree(runs["anchored"], run, symlinks=True)
+    (run / FILE).unlink()
+    r = _aac(["eval", str(run), "--episodes", "2", "--validation-episodes", "8"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "validation: 8 fresh episodes (seeds 3221225472..3221225479)" in r.stdout
+    for label in ("best member (", "ensemble of 3", "anchor base-stock (z=-2) alone", "aac ensemble exports"):
+        assert label in r.stdout, (label, r.stdout)
+    assert json.loads((run / FILE).read_text())["episodes"] == 8
+    r = _aac(["eval", str(runs["plain"]), "--episodes", "2", "--json"], tmp_path)
+    assert r.returncode == 0 and "validation" not in json.loads(r.stdout)

@@ -83,7 +83,7 @@ def _evaluated(run, group, args, plots, trajectory, video, video_episodes):
 
 
 def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
-             trajectory=None, video=None, video_episodes=1, policy_map=None) -> None:
+             trajectory=None, video=None, video_episodes=1, policy_map=None, validation_episodes=None) -> None:
     args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
                 seed=seed)
     group = ckpt.seed_group_runs(run)
@@ -116,6 +116,11 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         res["baselines"] = baselines
     if policy_map is not None:
         res["policy_map"] = _policy_map(Path(res["run"]), policy_map, seed)
+    from ..validation import is_anchored, lines, load_or_validate
+    pop = ckpt.load_population(Path(res["run"]))
+    if is_anchored(pop):
+        with shown_warnings():
+            res["validation"] = load_or_validate(pop=pop, episodes=validation_episodes)
     if json_out:
         _print_json(console, res)
         return
@@ -143,6 +148,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
               + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)
     _print_baselines(console, baselines)
+    for line in lines(res["validation"]) if "validation" in res else []:
+        console.print(line, markup=False, highlight=False, soft_wrap=True)
 
 
 def _print_baselines(console, baselines) -> None:
@@ -241,12 +248,25 @@ def _print_sweep(console, res: dict[str, Any]) -> None:
         console.print(mt)
 
 
-def cmd_ensemble(run, out, top, member, console, format=None) -> None:
+def cmd_ensemble(run, out, top, member, console, format=None, validation_episodes=None) -> None:
     from ..export import export_policy
+    if validation_episodes is not None and member is not None:
+        raise UsageError(f"--validation-episodes chooses the policy; --member {member} names it",
+                         "drop one of them")
     with shown_warnings():
-        res = export_policy(out, run=run, top=top, member=member, format=format)
+        res = export_policy(out, run=run, top=top, member=member, format=format,
+                            validation_episodes=validation_episodes)
     card = res["card"]
-    what = (f"member {card['members'][0]}" if card["policy"] == "member"
+    val = res.get("validation")
+    if val is not None:
+        from ..validation import lines
+        for line in lines(val)[:-1]:
+            console.print(line, markup=False, highlight=False, soft_wrap=True)
+        c = val["choice"]
+        console.print(f"exporting {card['label']}: {c['reason']}"
+                      + (" (--member best, ensemble or an index exports a learned one anyway)" if not c["ahead"]
+                         else " (--member anchor exports the anchor alone)"), markup=False, soft_wrap=True)
+    what = (f"member {card['members'][0]}" if card["policy"] == "member" else card["label"] if card["policy"] == "anchor"
             else f"{card['label']} (members {', '.join(map(str, card['members']))})")
     console.print(f"wrote {res['policy_file']} ({res['format']}, {what}, {res['bytes'] / 1e6:.2f} MB) "
                   f"and its model card {res['model_card']}", soft_wrap=True, markup=False)

@@ -28,11 +28,16 @@ def eval_(
     video: Optional[Path] = typer.Option(None, "--video", help="Also render episodes to MP4 files in this directory (DMC: offscreen EGL/OSMesa; needs aactool[video])."),
     video_episodes: int = typer.Option(1, "--video-episodes", help="How many of the seeded episodes --video renders."),
     policy_map: Optional[str] = typer.Option(None, "--policy-map", help="Also draw the action against this observation feature (a name the domain gives, e.g. 'mean demand', or an index), the others at their mean over visited states: best member, ensemble, tuned heuristic -> RUN/plots/policy-map-I.png."),
+    validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help="An anchored run: also "
+                                                      "the validation table (best member, ensemble, anchor alone on "
+                                                      "the same fresh episodes, paired) over this many episodes "
+                                                      "(default: those of RUN/validation.json, else 100)."),
 ):
-    """Evaluate one member or the ensemble of a trained run."""
+    """Evaluate one member or the ensemble of a trained run (an anchored run: and its validation against the anchor)."""
     from .readers import cmd_eval
     cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory,
-             video=video, video_episodes=video_episodes, policy_map=policy_map)
+             video=video, video_episodes=video_episodes, policy_map=policy_map,
+             validation_episodes=validation_episodes)
 
 
 @app.command("sweep-k")
@@ -56,14 +61,21 @@ def ensemble(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file (default policy.onnx, .pt2 or .pt by --format)."),
     format: Optional[str] = typer.Option(None, "--format", "-f", help="onnx (ONNX Runtime; needs aactool[onnx]), pt2 (torch.export) or torchscript; default: by --out's suffix, else onnx."),
     top: Optional[int] = typer.Option(None, "--top", help="Ensemble only the N fittest members."),
-    member: Optional[int] = typer.Option(None, "--member", help="Export a single member instead."),
+    member: Optional[str] = typer.Option(None, "--member", help="best | ensemble | anchor | a member index. Default: "
+                                         "for an anchored run the best of best member, ensemble and anchor alone on "
+                                         "its validation episodes (the anchor unless the learned policy is ahead of "
+                                         "it by 2 s.e., paired); for any other run the ensemble."),
+    validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help="Validation episodes "
+                                                      "for the default choice (default: those of RUN/validation.json, "
+                                                      "else 100)."),
 ):
-    """Export the ensemble as one self-contained file ((obs, k) -> action in env units) plus a JSON model card."""
+    """Export a policy as one self-contained file ((obs, k) -> action in env units) plus a JSON model card:
+    an anchored run's best of learned and anchor, else the ensemble."""
     from ..export import FORMATS
     from .readers import cmd_ensemble
     if out is None:
         out = Path("policy" + FORMATS.get(format or "onnx", ".onnx"))
-    cmd_ensemble(run, out, top, member, console, format)
+    cmd_ensemble(run, out, top, member, console, format, validation_episodes)
 
 
 @app.command()

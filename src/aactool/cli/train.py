@@ -46,6 +46,10 @@ def train(
     anchor_params: Optional[Path] = typer.Option(None, "--anchor-params", help="The anchored heuristic's parameters "
                                                  "from an `aac baseline --out FILE` JSON (default: tuned by CMA-ES "
                                                  "when the run starts)."),
+    validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help="An anchored run ends by "
+                                                      "playing its best member, its ensemble and its anchor alone on "
+                                                      "the same fresh validation episodes (paired; RUN/validation.json): "
+                                                      "this many (default 100; 0: none)."),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory."""
     from .. import api
@@ -54,6 +58,8 @@ def train(
 
     from ..callbacks import make_tracker
 
+    if validation_episodes is not None and validation_episodes < 0:
+        raise UsageError(f"--validation-episodes must be >= 0, got {validation_episodes}", "e.g. --validation-episodes 100")
     trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
     for name in trackers:
         make_tracker(name)  # an unknown name or a missing package fails before any work
@@ -81,11 +87,11 @@ def train(
             if shards is not None or ray is not None:
                 raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
                                  f"resume the group without them, or one run with `--resume {path}/seed-N`")
-            _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers)
+            _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers, validation_episodes)
             return
         with _callbacks(quiet, trackers) as cb:
             run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps,
-                             time_budget=time_budget)
+                             time_budget=time_budget, validation_episodes=validation_episodes)
         _print_done(run)
         return
     if seeds < 1:
@@ -100,7 +106,7 @@ def train(
         ("ray", {"shards": shards, "address": ray} if shards is not None else None)) if value is not None}
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers,
-                       anchor_params)
+                       anchor_params, validation_episodes)
 
 
 def _warn_if_busy(threads: int | None) -> None:
@@ -124,7 +130,7 @@ def _torch_threads() -> int:
 
 
 def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers,
-                       anchor_params: Path | None = None) -> None:
+                       anchor_params: Path | None = None, validation_episodes: int | None = None) -> None:
     """A new run (or seed group, sequential or on Ray) from merged config layers."""
     cfg, dom = api.build_config(layers)
     if cfg.anchor != "none" and not cfg.anchor_params and anchor_params is None:
@@ -152,10 +158,10 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         _check_same_plan(ckpt, group, configs)
         ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
         ckpt.point_latest(group, cfg.runs_root)  # `aac eval` finds the group while it trains
-        _run_seed_group(api, ckpt, group, configs, quiet, trackers)
+        _run_seed_group(api, ckpt, group, configs, quiet, trackers, validation_episodes)
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
-    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers))
+    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes))
 
 
 def _seed_group(ckpt, cfg, layers, flags, seeds: int):
@@ -189,7 +195,8 @@ def _group_configs(ckpt, group: Path) -> dict:
     return {name: RunConfig(**validate_mapping(c)) for name, c in ckpt.read_seed_group(group).items()}
 
 
-def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers: list[str]) -> None:
+def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers: list[str],
+                    validation_episodes: int | None = None) -> None:
     """The group's seed runs one after another: a finished one is skipped, one with a checkpoint
     resumes, the others start (so an interrupted group continues with `aac train --resume
     GROUP`, or with the command that started it, as a Ray grid does)."""
@@ -202,10 +209,12 @@ def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers
                 console.print(f"{name}: finished, skipped")
             elif (run_path / ckpt.CHECKPOINT).exists():
                 with _callbacks(quiet, trackers) as cb:
-                    api.resume(run_path, callbacks=cb.callbacks)
+                    api.resume(run_path, callbacks=cb.callbacks, validation_episodes=validation_episodes)
+                _print_validation(run_path)
             else:  # not started, or stopped before its first checkpoint (killed in warm-up, say): afresh
                 ckpt.clear_unstarted(run_path)
-                _train_one(api, ckpt, cfg, run_path, quiet, trackers)
+                _train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes)
+                _print_validation(run_path)
         except Interrupted as exc:  # the group goes on from here, not only this seed
             raise Interrupted(exc.message, f"resume the group with `aac train --resume {group}`") from None
     ckpt.write_run_json(group, status="finished")
@@ -235,7 +244,8 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
     console.print(f"[green]seed group[/]: {group} ({seeds} runs on Ray)")
 
 
-def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str]):
+def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str],
+               validation_episodes: int | None = None):
     ckpt.make_run_dir(run_path)
     cfg.run_dir = str(run_path)
     if not quiet:
@@ -246,7 +256,8 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str])
                       f"steps x population {cfg.population} -> {run_path}")
         _warn_if_busy(cfg.threads)
     with _callbacks(quiet, trackers) as cb:
-        return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks)
+        return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks,
+                                validation_episodes=validation_episodes)
 
 
 def _print_done(run) -> None:
@@ -260,6 +271,7 @@ def _print_done(run) -> None:
         if m and m[-1].get("hparams") else None
     for note in found[1] if found else []:  # where the population piles up at a range's end
         console.print(f"[yellow]search range[/]: {escape(note)}", soft_wrap=True)
+    _print_validation(run.path)
     try:  # the training plots, when matplotlib is there (it is optional)
         import matplotlib  # noqa: F401
     except ImportError:
@@ -268,6 +280,16 @@ def _print_done(run) -> None:
     paths = run_plots(run.path)
     if paths:
         console.print(f"plots: {paths[0].parent}")
+
+
+def _print_validation(run_path: Path) -> None:
+    """An anchored run's validation table (RUN/validation.json), where training wrote one."""
+    from .. import validation
+    res = validation.saved(run_path)
+    if res is not None:
+        for line in validation.lines(res):
+            console.print(line, markup=False, highlight=False, soft_wrap=True)
+        console.print(f"wrote {Path(run_path) / validation.FILE}", markup=False, highlight=False, soft_wrap=True)
 
 
 class _Display:
