@@ -94,6 +94,45 @@ def check_config(cfg, domain: Domain) -> None:
                           "give the correction's reach in env units, e.g. --set anchor_scale=50")
 
 
+def default_layer(domain: Domain, layers: list[Mapping[str, Any]]) -> tuple[dict[str, Any], str | None]:
+    """``aac train``'s default anchor: where no layer names an ``anchor`` and the domain declares
+    :attr:`~aactool.domains.Domain.default_anchor`, the layer that anchors on it (with the env
+    kwargs the heuristic reads, where the layers do not set them) and one line saying so; else
+    ``({}, None)``."""
+    name = domain.default_anchor
+    if name is None or any("anchor" in layer for layer in layers):
+        return {}, None
+    h = _heuristic(domain, name)
+    given: dict[str, Any] = {}
+    for layer in layers:
+        given.update(layer.get("env_kwargs") or {})
+    clash = {k: v for k, v in h.env_kwargs.items() if k in given and given[k] != v}
+    if clash:
+        flags = " ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in clash.items())
+        raise ConfigError(f"{domain.name}'s default anchor {name} reads a feature that needs the env kwargs {flags}, "
+                          "which --env-kwargs sets otherwise",
+                          f"pass --anchor NAME for another rule (one of {', '.join(sorted(domain.heuristics))}), "
+                          "or --anchor none for the paper's AAC")
+    added = {k: v for k, v in h.env_kwargs.items() if k not in given}
+    note = (f"anchored on {name}, {domain.name}'s default rule: every member learns a bounded correction of it "
+            "(--anchor none trains the paper's AAC, --anchor NAME another rule)")
+    if added:
+        flags = " ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in added.items())
+        note += f"; with --env-kwargs {flags}, which the rule reads (the policy's observation includes it)"
+    return {"anchor": name, **({"env_kwargs": added} if added else {})}, note
+
+
+def heuristic_of_file(path: str | Path) -> str | None:
+    """The heuristic an ``aac baseline --out`` JSON holds (None where it names none or cannot be read:
+    :func:`params_file` then says what is wrong)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    name = data.get("heuristic") if isinstance(data, dict) else None
+    return name if isinstance(name, str) else None
+
+
 def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
     """``--anchor-params FILE``: an ``aac baseline --out`` JSON for this domain and heuristic."""
     path = Path(path)

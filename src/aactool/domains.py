@@ -111,6 +111,10 @@ class Domain:
     features: dict[str, int] = field(default_factory=dict)
     """Names of raw observation features (name -> index), for ``aac eval --policy-map NAME``
     and the report's policy map (its first entry)."""
+    default_anchor: str | None = None
+    """The heuristic (a key of :attr:`heuristics`) that ``aac train`` anchors on when no
+    ``--anchor`` is given, with the env kwargs it needs (:attr:`Heuristic.env_kwargs`) applied;
+    None: the paper's AAC. ``--anchor none`` always trains the paper's algorithm."""
 
     def make(self, **env_kwargs: Any) -> gym.Env:
         """Build the env with defaults merged under the user's kwargs."""

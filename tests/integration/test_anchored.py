@@ -183,7 +183,11 @@ def test_cli_bad_anchor_input_is_one_line_and_writes_nothing(tmp_path):
             (["--domain", "newsvendor", "--anchor", "base-stock", "--anchor-params", str(partial)], "missing z"),
             (["--domain", "newsvendor", "--anchor", "base-stock", "--set", "anchor_params.z=9"],
              "outside the heuristic's bounds"),
-            (["--domain", "newsvendor", "--anchor-params", str(partial)], "--anchor-params needs --anchor NAME"),
+            (["--domain", "newsvendor", "--anchor", "none", "--anchor-params", str(partial)],
+             "--anchor-params needs --anchor NAME"),
+            (["--domain", "newsvendor", "--anchor-params", str(partial)], "missing z"),  # the file's heuristic
+            (["--domain", "inventory", "--env-kwargs", "observe_periods_left=false"],
+             "default anchor base-stock-horizon reads a feature"),
             (["--domain", "newsvendor", "--algo", "sac", "--anchor", "base-stock", "--anchor-params",
               str(tmp_path / "nope.json")], "no such file")):
         r = _aac(["train", *args, "--steps", "100"], tmp_path)
@@ -369,3 +373,48 @@ def test_aac_eval_shows_the_validation_table_computing_it_when_missing(runs, tmp
     assert json.loads((run / FILE).read_text())["episodes"] == 8
     r = _aac(["eval", str(runs["plain"]), "--episodes", "2", "--json"], tmp_path)
     assert r.returncode == 0 and "validation" not in json.loads(r.stdout)
+
+
+# ----------------------------------------------------------------------------- the default anchor
+def test_aac_train_anchors_newsvendor_on_its_default_rule_and_anchor_none_is_the_papers(tmp_path):
+    from tiny_cli import tiny_train
+    r = subprocess.run(tiny_train("newsvendor", "d", "--set", "anchor_params.z_shift=0", "--validation-episodes", "6"),
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "anchored on fractile, newsvendor's default rule" in r.stdout and "--anchor none trains the paper" in r.stdout
+    cfg = ckpt.read_config(tmp_path / "d")
+    assert cfg["anchor"] == "fractile" and cfg["anchor_params"] == {"z_shift": 0.0}
+    assert "validation: 6 fresh episodes" in r.stdout and "anchor fractile (z_shift=0) alone" in r.stdout
+    assert json.loads((tmp_path / "d" / "validation.json").read_text())["anchor"] == "fractile"
+    r = subprocess.run(tiny_train("newsvendor", "p", "--anchor", "none"), cwd=tmp_path, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    cfg = ckpt.read_config(tmp_path / "p")
+    assert cfg["anchor"] == "none" and not cfg["anchor_params"] and "anchored on" not in r.stdout
+    assert not (tmp_path / "p" / "validation.json").exists() and "validation:" not in r.stdout
+    assert ckpt.load_state(tmp_path / "p" / ckpt.FINAL, "final population").get("interface") is None
+
+
+def test_the_default_anchor_layer(tmp_path):
+    from aactool.anchor import default_layer
+    from aactool.errors import ConfigError
+    from aactool.cli.train import _default_anchor
+    inv = resolve("inventory")
+    layer, note = default_layer(inv, [{"domain": "inventory"}])
+    assert layer == {"anchor": "base-stock-horizon", "env_kwargs": {"observe_periods_left": True}}
+    assert "with --env-kwargs observe_periods_left=true, which the rule reads" in note
+    # the layers' own choice wins: an anchor named anywhere, none included
+    for given in ({"anchor": "none"}, {"anchor": "base-stock"}):
+        assert default_layer(inv, [{"domain": "inventory"}, given]) == ({}, None)
+    with pytest.raises(ConfigError, match="default anchor base-stock-horizon"):
+        default_layer(inv, [{"domain": "inventory", "env_kwargs": {"observe_periods_left": False}}])
+    assert default_layer(resolve("gym:Pendulum-v1"), [{"domain": "gym:Pendulum-v1"}]) == ({}, None)
+    cfg, _ = build_config([layer, {"domain": "inventory", "anchor_params": {
+        **{f"S{i}": 100.0 for i in (1, 2, 3)}, **{f"H{i}": 2.0 for i in (1, 2, 3)}}}])
+    assert cfg.anchor == "base-stock-horizon" and cfg.env_kwargs == {"observe_periods_left": True}
+    # --anchor-params FILE without --anchor: the file's own heuristic (here base-stock, not the default)
+    f = tmp_path / "b.json"
+    f.write_text(json.dumps({"domain": "newsvendor", "heuristic": "base-stock", "params": {"z": -1.0}}))
+    flags = {"domain": "newsvendor"}
+    layers, flags = _default_anchor([flags], flags, f)
+    assert layers[-1]["anchor"] == flags["anchor"] == "base-stock"

@@ -36,8 +36,8 @@ def _digest(path: Path) -> str:
 
 def test_ctrl_c_in_the_first_epoch_then_every_take_home_command_works(tmp_path):
     sets = [f"--set={k}={v}" for k, v in {**TINY, "epoch_steps": 10**6, "checkpoint_seconds": 0.3}.items()]
-    proc = subprocess.Popen([sys.executable, "-m", "aactool.cli", "train", "--domain", "newsvendor", "--steps",
-                             str(10**7), "--device", "cpu", "-q", *sets], cwd=tmp_path, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "aactool.cli", "train", "--domain", "newsvendor", "--anchor",
+                             "none", "--steps", str(10**7), "--device", "cpu", "-q", *sets], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     run = tmp_path / "runs" / "latest"
     deadline = time.monotonic() + 120

@@ -37,7 +37,7 @@ def source(tmp_path_factory):
 
 def test_a_warm_start_begins_from_the_source_population(source, tmp_path):
     src = ckpt.load_state(source / ckpt.CHECKPOINT, "checkpoint")
-    r = _aac(["train", "--domain", "newsvendor", "--steps", str(3 * 20), "--population", "3", "--init-from",
+    r = _aac(["train", "--domain", "newsvendor", "--anchor", "none", "--steps", str(3 * 20), "--population", "3", "--init-from",
               str(source), "--env-kwargs", "mu_max=240", "--run-dir", "warm", *SETS], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "warm start from" in r.stdout + r.stderr
@@ -57,7 +57,7 @@ def test_a_warm_start_begins_from_the_source_population(source, tmp_path):
 def test_members_that_do_not_fit_are_refused_before_a_run_dir_exists(source, tmp_path):
     for args, text in ((["--population", "4"], "its population size is 3, this run's is 4"),
                        (["--population", "3", "--env-kwargs", "lead_time=3"], "its observation size is 11")):
-        r = _aac(["train", "--domain", "newsvendor", "--steps", "120", *args, "--init-from", str(source),
+        r = _aac(["train", "--domain", "newsvendor", "--anchor", "none", "--steps", "120", *args, "--init-from", str(source),
                   "--run-dir", "bad", *SETS], tmp_path)
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr

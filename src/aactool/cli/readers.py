@@ -96,8 +96,11 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     if video is not None and (group is not None or misleading_k is not None):
         raise UsageError("--video renders one run's policy at its true k",
                          "pass a single run (not a seed group) and drop --misleading-k")
-    with shown_warnings():
+    with shown_warnings():  # one context: a warning the validation's reading repeats is shown once
         res, vid = _evaluated(run, group, args, plots, trajectory, video, video_episodes)
+        if group is None and ckpt.read_config(Path(res["run"])).get("anchor", "none") != "none":
+            from ..validation import load_or_validate
+            res["validation"] = load_or_validate(Path(res["run"]), validation_episodes)
     if group is not None:
         if json_out:
             _print_json(console, res)
@@ -116,11 +119,6 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         res["baselines"] = baselines
     if policy_map is not None:
         res["policy_map"] = _policy_map(Path(res["run"]), policy_map, seed)
-    from ..validation import is_anchored, lines, load_or_validate
-    pop = ckpt.load_population(Path(res["run"]))
-    if is_anchored(pop):
-        with shown_warnings():
-            res["validation"] = load_or_validate(pop=pop, episodes=validation_episodes)
     if json_out:
         _print_json(console, res)
         return
@@ -148,6 +146,7 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
               + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)
     _print_baselines(console, baselines)
+    from ..validation import lines
     for line in lines(res["validation"]) if "validation" in res else []:
         console.print(line, markup=False, highlight=False, soft_wrap=True)
 

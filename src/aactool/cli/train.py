@@ -40,18 +40,26 @@ def train(
     shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
     threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help=field_help("init_from")),
-    anchor: Optional[str] = typer.Option(None, "--anchor", help="none (the paper's AAC), or a heuristic of the domain "
-                                         "(e.g. base-stock) whose action every member learns a bounded correction of; "
-                                         "the run's anchor, anchor_params and anchor_scale fields."),
+    anchor: Optional[str] = typer.Option(None, "--anchor", help="A heuristic of the domain (e.g. base-stock) whose "
+                                         "action every member learns a bounded correction of, or none: the paper's "
+                                         "AAC (and its baselines with --algo). Default: the domain's default rule "
+                                         "(newsvendor: fractile; inventory: base-stock-horizon, with --env-kwargs "
+                                         "observe_periods_left=true), else none. The run's anchor, anchor_params and "
+                                         "anchor_scale fields."),
     anchor_params: Optional[Path] = typer.Option(None, "--anchor-params", help="The anchored heuristic's parameters "
-                                                 "from an `aac baseline --out FILE` JSON (default: tuned by CMA-ES "
-                                                 "when the run starts)."),
+                                                 "from an `aac baseline --out FILE` JSON, its heuristic the anchor "
+                                                 "unless --anchor names one (default: tuned by CMA-ES when the run "
+                                                 "starts)."),
     validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help="An anchored run ends by "
                                                       "playing its best member, its ensemble and its anchor alone on "
                                                       "the same fresh validation episodes (paired; RUN/validation.json): "
                                                       "this many (default 100; 0: none)."),
 ):
-    """Train a population with AAC (or a baseline preset) and write a run directory."""
+    """Train a population with AAC (or a baseline preset) and write a run directory.
+
+    On a domain that declares a default rule (newsvendor, inventory) the run is anchored on it
+    unless --anchor says otherwise; --anchor none trains the paper's algorithm. An anchored run
+    ends with its validation against the anchor (best member, ensemble, anchor alone, paired)."""
     from .. import api
     from ..config import load_yaml, parse_set_flags
     from .. import rundir as ckpt
@@ -132,6 +140,7 @@ def _torch_threads() -> int:
 def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, quiet: bool, trackers,
                        anchor_params: Path | None = None, validation_episodes: int | None = None) -> None:
     """A new run (or seed group, sequential or on Ray) from merged config layers."""
+    layers, flags = _default_anchor(layers, flags, anchor_params)
     cfg, dom = api.build_config(layers)
     if cfg.anchor != "none" and not cfg.anchor_params and anchor_params is None:
         console.print(f"tuning the {escape(cfg.anchor)} anchor by CMA-ES, as `aac baseline` does "
@@ -162,6 +171,25 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes))
+
+
+def _default_anchor(layers, flags, anchor_params: Path | None):
+    """Where no layer names an anchor: the heuristic ``--anchor-params FILE`` holds, else the
+    domain's default anchor (its layer first, under every other; one line says so)."""
+    from ..anchor import default_layer, heuristic_of_file
+    from ..domains import resolve
+    named = next((layer["domain"] for layer in reversed(layers) if layer.get("domain")), None)
+    if named is None or any("anchor" in layer for layer in layers):
+        return layers, flags
+    held = heuristic_of_file(anchor_params) if anchor_params is not None else None
+    if held is not None:  # the flags layer, which a seed group's runs replace with flags
+        flags = {**flags, "anchor": held}
+        return [*layers[:-1], {**layers[-1], "anchor": held}], flags
+    default, note = default_layer(resolve(str(named)), layers)
+    if not default:
+        return layers, flags
+    console.print(escape(note), soft_wrap=True)
+    return [default, *layers], flags
 
 
 def _seed_group(ckpt, cfg, layers, flags, seeds: int):

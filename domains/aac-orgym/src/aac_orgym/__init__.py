@@ -199,6 +199,7 @@ newsvendor = Domain(
                                       "the one-period newsvendor quantile, with or-gym's purchase term in its "
                                       "critical ratio", torch_policy=newsvendor_fractile_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
+    default_anchor="fractile",  # +0.345 ± 0.032 (x1e-4) over the tuned base-stock, untuned
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
 
@@ -226,6 +227,9 @@ inventory = Domain(
                     torch_policy=inventory_base_stock_horizon_torch, residual_scale=5.0,
                     env_kwargs={"observe_periods_left": True}, clip_actions=False)},
     oracle=inventory_oracle,
+    # 516.6 against base-stock's 425.3 on 100 fresh episodes; aac train then turns on the
+    # periods-left feature it reads (observe_periods_left=true) and says so
+    default_anchor="base-stock-horizon",
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
 
