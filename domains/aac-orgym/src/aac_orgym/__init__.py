@@ -8,6 +8,8 @@ Registers two domains under the entry-point group ``aactool.domains``:
 Training defaults follow the paper's OR-Gym settings: k_max 5 (episodes are only 40 and 30
 steps), 500-step epochs, batch 128, population 20, 10,000 warm-up steps, fitness over 10 episodes. Newsvendor rewards
 are scaled by 1e-4 for learning (returns reach -1e8); reported returns stay in env units.
+``aac train`` anchors by default on each domain's best rule (``default_anchor``): Newsvendor's
+``fractile``, the inventory chain's ``base-stock-horizon`` (with ``observe_periods_left=true``).
 """
 from __future__ import annotations
 
