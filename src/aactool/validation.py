@@ -162,15 +162,21 @@ def lines(res: dict[str, Any]) -> list[str]:
     """The table as plain text lines (what ``aac train``, ``aac eval`` and ``aac ensemble`` print)."""
     def f(x):
         return "-" if x is None or not math.isfinite(x) else (f"{x:.5g}" if abs(x) < 1e5 else f"{x:.4g}")
-    rows = res["rows"]
+    rows, w = res["rows"], 34
     out = [f"validation: {res['episodes']} fresh episodes (seeds {res['seeds'][0]}..{res['seeds'][1]}), "
            "each policy on the same ones; difference = policy - anchor, episode by episode",
-           f"{'policy':<34} {'k':>2} {'mean':>10} {'s.e.':>8}  {'vs anchor (paired)':>22}"]
+           f"{'policy':<{w}} {'k':>2} {'mean':>10} {'s.e.':>8}  {'vs anchor (paired)':>22}"]
+    long = None
     for name in ("best", "ensemble", "anchor"):
         r = rows[name]
         d = r.get("vs_anchor")
         diff = f"{d['mean']:+.5g} ± {d['se']:.3g}" if d else ""
-        out.append(f"{r['label'][:34]:<34} {r['k']:>2} {f(r['mean']):>10} {f(r['se']):>8}  {diff:>22}")
+        label = r["label"]
+        if len(label) > w:  # a many-parameter anchor: its parameters on a line of their own
+            label, long = (f"anchor {res['anchor']} alone" if name == "anchor" else label[:w]), r["label"]
+        out.append(f"{label:<{w}} {r['k']:>2} {f(r['mean']):>10} {f(r['se']):>8}  {diff:>22}")
+    if long is not None:
+        out.append(f"({long})")
     c = res["choice"]
     out.append(f"aac ensemble exports {rows[c['policy']]['label']}: {c['reason']}")
     return out
