@@ -12,6 +12,8 @@ are scaled by 1e-4 for learning (returns reach -1e8); reported returns stay in e
 Oracles (``aac baseline --oracle``): newsvendor's is the exact optimum, the expected return of the
 best policy (:func:`newsvendor_optimum`, with its order schedule; the perfect-information bound is
 :func:`newsvendor_bound`); inventory's is a perfect-information bound (an LP, :mod:`aac_orgym.oracle`).
+``aac train`` anchors by default on each domain's best rule (``default_anchor``): Newsvendor's
+``fractile``, the inventory chain's ``base-stock-horizon`` (with ``observe_periods_left=true``).
 """
 from __future__ import annotations
 
@@ -213,6 +215,7 @@ newsvendor = Domain(
                                       "critical ratio", torch_policy=newsvendor_fractile_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
     oracle_label=NEWSVENDOR_ORACLE,
+    default_anchor="fractile",  # +0.345 ± 0.032 (x1e-4) over the tuned base-stock, untuned
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
 
@@ -241,6 +244,9 @@ inventory = Domain(
                     env_kwargs={"observe_periods_left": True}, clip_actions=False)},
     oracle=inventory_oracle,
     oracle_label=INVENTORY_ORACLE,
+    # 516.6 against base-stock's 425.3 on 100 fresh episodes; aac train then turns on the
+    # periods-left feature it reads (observe_periods_left=true) and says so
+    default_anchor="base-stock-horizon",
     features={"stage-1 on hand": 0, "stage-2 on hand": 1, "stage-3 on hand": 2},
 )
 
