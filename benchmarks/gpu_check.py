@@ -66,7 +66,7 @@ def train_and_eval(device: str, quick: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
         t0 = time.monotonic()
-        r = subprocess.run([*aac, "train", "--domain", "newsvendor", "--time-budget", budget, "--device", device,
+        r = subprocess.run([*aac, "train", "--domain", "newsvendor", "--anchor", "none", "--time-budget", budget, "--device", device,
                             "--run-dir", str(run), "-q", *small], capture_output=True, text=True)
         wall = time.monotonic() - t0
         if r.returncode != 0:
