@@ -151,3 +151,105 @@ def anchor_fitness(domain: Domain, cfg, seeds) -> float:
     actions are clipped to the bounds, always, as the anchored policy's are."""
     return float(episode_returns(domain, domain.heuristics[cfg.anchor], cfg.anchor_params, cfg.env_kwargs, seeds,
                                  clip=True).mean())
+
+
+# ----------------------------------------------------------------------------- the share of the gap closed
+REFERENCE = "base-stock"
+"""The heuristic a share of the gap is measured from: the OR user's usual benchmark."""
+REFERENCE_FILE = f"baseline-{REFERENCE}.json"
+"""Where ``aac baseline --run RUN --heuristic base-stock`` keeps it in a run."""
+
+
+def oracle_kind(domain: Domain) -> str:
+    """``"optimum"`` where the domain's oracle is the best policy's expected return (a policy can
+    reach it), else ``"bound"`` (a perfect-information bound, which none reaches)."""
+    return "optimum" if domain.oracle_label.startswith("optimum") else "bound"
+
+
+def gap_title(domain: Domain, reference: str) -> str:
+    """What a share of the gap is, in words: from ``reference`` to the domain's oracle."""
+    if oracle_kind(domain) == "optimum":
+        return f"share of the {reference} → optimum gap closed"
+    return f"share of the gap from {reference} to the perfect-information bound (which no policy reaches)"
+
+
+def load_reference(path: Path, domain: str) -> dict[str, Any]:
+    """A tuned heuristic's record (what ``aac baseline --heuristic NAME`` writes), for ``domain``."""
+    try:
+        ref = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--baseline {path}: not a readable JSON file ({exc.__class__.__name__})",
+                         "pass what aac baseline --heuristic base-stock wrote (baselines/DOMAIN-base-stock.json)") from None
+    if not isinstance(ref, dict) or "heuristic" not in ref or not isinstance(ref.get("params"), dict):
+        raise UsageError(f"--baseline {path} holds no tuned heuristic (its 'heuristic' and 'params')",
+                         "pass what aac baseline --heuristic base-stock wrote (baselines/DOMAIN-base-stock.json)")
+    if ref.get("domain", domain) != domain:
+        raise UsageError(f"--baseline {path} is for domain {ref['domain']!r}, not {domain!r}",
+                         f"tune one for {domain}: aac baseline --domain {domain} --heuristic base-stock")
+    return ref
+
+
+def reference_label(ref: Mapping[str, Any]) -> str:
+    params = ", ".join(f"{k}={v:.4g}" for k, v in ref["params"].items())
+    return f"{ref.get('label', 'tuned ' + ref['heuristic'])} ({params})"
+
+
+def reference_returns(domain: Domain, ref: Mapping[str, Any], env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
+    """A tuned heuristic's returns on ``seeds``: those it kept where it played exactly these episodes
+    (and env kwargs), else it plays them now at its parameters (as ``aac baseline`` does)."""
+    seeds = [int(s) for s in seeds]
+    kept = ref.get("returns")
+    if (kept is not None and len(kept) == len(seeds) and list(ref.get("seeds", [])) == [seeds[0], seeds[-1]]
+            and seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+            and dict(ref.get("env_kwargs") or {}) == dict(env_kwargs or {})):
+        return np.asarray(kept, dtype=np.float64)
+    return episode_returns(domain, heuristic_of(domain, ref["heuristic"]), ref["params"], dict(env_kwargs or {}), seeds)
+
+
+def oracle_returns(domain: Domain, env_kwargs: Mapping[str, Any], seeds) -> np.ndarray:
+    """The domain's oracle on each of ``seeds``: an optimum or a bound (:func:`oracle_kind`)."""
+    kwargs = {**domain.env_kwargs, **dict(env_kwargs or {})}
+    return np.asarray([domain.oracle(kwargs, int(s)) for s in seeds], dtype=np.float64)
+
+
+def gap_shares(domain: Domain, policies: Mapping[str, Any], seeds, env_kwargs, ref: Mapping[str, Any],
+               base=None, oracle_=None) -> dict[str, Any] | None:
+    """Each policy's share of the ``ref`` → oracle gap closed (:func:`aactool.compare.gap_share`), all
+    on the same episodes ``seeds``; ``policies``: name -> returns there. ``base`` / ``oracle_``: the
+    reference's and the oracle's returns there, where already known. None if the domain has no oracle."""
+    from .compare import gap_share, paired_returns
+    if domain.oracle is None:
+        return None
+    base = reference_returns(domain, ref, env_kwargs, seeds) if base is None else np.asarray(base, np.float64)
+    orc = oracle_returns(domain, env_kwargs, seeds) if oracle_ is None else np.asarray(oracle_, np.float64)
+    label = reference_label(ref)
+    gap, gap_se = paired_returns(list(orc), list(base))
+    return {"title": gap_title(domain, label), "kind": oracle_kind(domain), "oracle_label": domain.oracle_label,
+            "reference": label, "reference_mean": float(base.mean()), "oracle_mean": float(orc.mean()),
+            "gap": gap, "gap_se": gap_se, "episodes": len(base),
+            "shares": {name: gap_share(list(map(float, r)), list(base), list(orc)) for name, r in policies.items()}}
+
+
+def share_text(s: Mapping[str, Any]) -> str:
+    """One share: ``+62.3% ± 1.4%`` (``-`` where there is no gap to close)."""
+    return "-" if s["share"] is None else f"{s['share']:+.1%} ± {s['se']:.1%}"
+
+
+def gap_lines(g: Mapping[str, Any], room: bool = False) -> list[str]:
+    """The shares in one line: the title, each policy's share, and how it is measured; ``room``:
+    first, the gap itself (the oracle minus the reference, paired)."""
+    what = "optimum" if g["kind"] == "optimum" else "perfect-information bound"
+    out = [f"the {what} is {g['gap']:+.5g} ± {g['gap_se']:.3g} above {g['reference']} on the same "
+           f"{g['episodes']} episodes (paired): " + ("the most a policy can gain over it, on average"
+                                                    if g["kind"] == "optimum" else "more than any policy can gain")
+           ] if room else []
+    if g["shares"]:
+        shares = ", ".join(f"{name} {share_text(s)}" for name, s in g["shares"].items())
+        out.append(f"{g['title']}: {shares} ((policy − reference) / ({what} − reference), the ratio of the paired "
+                   f"means over {g['episodes']} episodes ± its delta-method s.e.; reference "
+                   f"{_fmt(g['reference_mean'])}, {what} {_fmt(g['oracle_mean'])})")
+    return out
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.5g}" if abs(x) < 1e5 else f"{x:.4g}"

@@ -21,7 +21,7 @@ FRESH_SEED = 2**31
 POLICIES = ("best", "ensemble")
 """The policies an eval.json holds: the best member, and the whole population as an ensemble."""
 
-__all__ = ["FRESH_SEED", "POLICIES", "paired_returns", "paired", "read_eval", "locate"]
+__all__ = ["FRESH_SEED", "POLICIES", "paired_returns", "paired", "gap_share", "read_eval", "locate"]
 
 
 def paired_returns(a: list[float], b: list[float]) -> tuple[float, float]:
@@ -32,6 +32,31 @@ def paired_returns(a: list[float], b: list[float]) -> tuple[float, float]:
         raise ValueError("a paired difference needs at least two episodes")
     mean = sum(d) / len(d)
     return mean, math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d))
+
+
+def gap_share(policy: list[float], base: list[float], oracle: list[float]) -> dict:
+    """The share of the ``base`` → ``oracle`` gap that ``policy`` closes, the three on the same
+    episodes: ``mean(policy − base) / mean(oracle − base)``, a ratio of the paired means (0: no better
+    than ``base``; 1: at the oracle). Its standard error by the delta method:
+    ``sd(d_i − share·g_i) / (sqrt(n)·|mean g|)`` with ``d_i = policy_i − base_i`` and ``g_i = oracle_i −
+    base_i``; it counts the noise of both means and how they move together. (Not the mean of the
+    per-episode ratios ``d_i / g_i``: an episode where the reference is nearly optimal has a gap near
+    zero, and its ratio swamps the mean.) Returns ``share`` and ``se`` (None where the gap's mean is
+    not positive: there is no gap to close), ``gap`` and ``gap_se`` (the mean of ``g_i`` and its s.e.)
+    and ``episodes``."""
+    n = len(policy)
+    if not n == len(base) == len(oracle) or n < 2:
+        raise ValueError("a share of the gap needs the three returns on the same episodes, at least two")
+    d = [p - b for p, b in zip(policy, base)]
+    g = [o - b for o, b in zip(oracle, base)]
+    dm, gm = sum(d) / n, sum(g) / n
+    gap_se = math.sqrt(sum((x - gm) ** 2 for x in g) / (n - 1) / n)
+    out = {"share": None, "se": None, "gap": gm, "gap_se": gap_se, "episodes": n}
+    if gm > 0:
+        r = dm / gm
+        resid = [x - r * y for x, y in zip(d, g)]  # mean zero by construction
+        out.update(share=r, se=math.sqrt(sum(x * x for x in resid) / (n - 1) / n) / gm)
+    return out
 
 
 def paired(ev: dict, ref: dict, key: str) -> tuple[float, float] | None:

@@ -22,6 +22,12 @@ ensemble; it is chosen over the anchor only when it is ahead of it by more than 
 errors of that paired difference (and by more than float rounding), else the anchor is
 (:func:`choice`). The result is written to
 the run directory as ``validation.json``.
+
+Where the domain declares an oracle, the table ends with each policy's share of the gap to it
+closed, on the same episodes (:func:`aactool.baseline.gap_shares`): from the tuned base-stock the
+run keeps (``RUN/baseline-base-stock.json``, what ``aac baseline --run RUN --heuristic base-stock``
+writes), else from the anchor alone; for newsvendor the oracle is the optimum, elsewhere it may be a
+perfect-information bound, and the line says which.
 """
 from __future__ import annotations
 
@@ -119,11 +125,40 @@ def validate(run=None, episodes: int = DEFAULT_EPISODES, pop=None, seed: int = V
             "anchor": _row("anchor", f"anchor {iface['anchor']} ({params}) alone", [], 1, anchor)}
     for name in ("best", "ensemble"):
         rows[name]["vs_anchor"] = paired(rows[name]["returns"], anchor)
-    return {"run": str(pop.path), "domain": pop.domain_name, "anchor": iface["anchor"],
+    res = {"run": str(pop.path), "domain": pop.domain_name, "anchor": iface["anchor"],
             "params": dict(iface.get("params") or {}), "episodes": int(episodes),
             "seeds": [int(seed), int(seed) + int(episodes) - 1], "epoch": pop.epoch, "steps": pop.steps,
-            "population": pop.source, "rows": rows, "choice": choice(rows),
-            "seconds": round(time.monotonic() - t0, 3)}
+            "population": pop.source, "rows": rows, "choice": choice(rows)}
+    res["gap"] = gap(res)
+    return {**res, "seconds": round(time.monotonic() - t0, 3)}
+
+
+def gap(res: dict[str, Any]) -> dict[str, Any] | None:
+    """The rows' shares of the gap to the domain's oracle closed, on the validation episodes: from
+    the run's tuned base-stock (``RUN/baseline-base-stock.json``; the anchor alone then has a share
+    too), else from the anchor alone. None where the domain has no oracle (or its oracle fails)."""
+    import warnings
+
+    from .baseline import REFERENCE_FILE, gap_shares, load_reference
+    from .domains import resolve
+    from .errors import AacWarning
+    run, rows = Path(res["run"]), res["rows"]
+    dom = resolve(res["domain"])
+    if dom.oracle is None:
+        return None
+    kwargs = ckpt.read_config(run).get("env_kwargs") or {}
+    policies = {rows[n]["label"]: rows[n]["returns"] for n in ("best", "ensemble")}
+    ref, base = {"heuristic": res["anchor"], "params": res["params"], "label": f"anchor {res['anchor']}"}, None
+    if (run / REFERENCE_FILE).exists():
+        ref = load_reference(run / REFERENCE_FILE, dom.name)
+        policies["anchor alone"] = rows["anchor"]["returns"]
+    else:
+        base = rows["anchor"]["returns"]
+    try:
+        return gap_shares(dom, policies, range(res["seeds"][0], res["seeds"][1] + 1), kwargs, ref, base=base)
+    except (ValueError, RuntimeError) as exc:  # e.g. newsvendor's programme, where max_inventory caps its orders
+        warnings.warn(f"no share of the gap to the oracle: {exc}", AacWarning, stacklevel=2)
+        return None
 
 
 def write(res: dict[str, Any]) -> Path:
@@ -155,7 +190,16 @@ def load_or_validate(run=None, episodes: int | None = None, pop=None) -> dict[st
     if res is None:
         res = validate(pop=pop, episodes=DEFAULT_EPISODES if episodes is None else episodes)
         write(res)
+    elif "gap" not in res or _stale_gap(res):  # written before the shares, or a base-stock saved since
+        res["gap"] = gap(res)
+        write(res)
     return res
+
+
+def _stale_gap(res: dict[str, Any]) -> bool:
+    from .baseline import REFERENCE_FILE
+    g = res.get("gap")
+    return g is not None and g["reference"].startswith("anchor ") == (Path(res["run"]) / REFERENCE_FILE).exists()
 
 
 def lines(res: dict[str, Any]) -> list[str]:
@@ -177,6 +221,9 @@ def lines(res: dict[str, Any]) -> list[str]:
         out.append(f"{label:<{w}} {r['k']:>2} {f(r['mean']):>10} {f(r['se']):>8}  {diff:>22}")
     if long is not None:
         out.append(f"({long})")
+    if res.get("gap"):
+        from .baseline import gap_lines
+        out += gap_lines(res["gap"])
     c = res["choice"]
     out.append(f"aac ensemble exports {rows[c['policy']]['label']}: {c['reason']}")
     return out

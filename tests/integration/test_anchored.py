@@ -371,6 +371,22 @@ def test_aac_eval_shows_the_validation_table_computing_it_when_missing(runs, tmp
     for label in ("best member (", "ensemble of 3", "anchor base-stock (z=-2) alone", "aac ensemble exports"):
         assert label in r.stdout, (label, r.stdout)
     assert json.loads((run / FILE).read_text())["episodes"] == 8
+    # no tuned base-stock in the run: the share of the anchor -> optimum gap, for the eval's policy and each row
+    assert "share of the anchor base-stock (z=-2) → optimum gap closed: best member (" in r.stdout, r.stdout
+    val = json.loads((run / FILE).read_text())["gap"]
+    rows = json.loads((run / FILE).read_text())["rows"]
+    assert val["reference"] == "anchor base-stock (z=-2)" and set(val["shares"]) == {rows["best"]["label"],
+                                                                                    rows["ensemble"]["label"]}
+    opt = [resolve("newsvendor").oracle({}, s) for s in range(3221225472, 3221225480)]
+    d = np.subtract(rows["ensemble"]["returns"], rows["anchor"]["returns"])
+    assert val["shares"][rows["ensemble"]["label"]]["share"] == pytest.approx(
+        d.mean() / np.subtract(opt, rows["anchor"]["returns"]).mean(), rel=1e-9)
+    # a tuned base-stock saved into the run since: the shares are measured from it, the anchor alone's too
+    (run / "baseline-base-stock.json").write_text(json.dumps({"domain": "newsvendor", "heuristic": "base-stock",
+                                                              "params": {"z": -1.5}}))
+    r = _aac(["eval", str(run), "--episodes", "2", "--validation-episodes", "8"], tmp_path)
+    assert r.returncode == 0 and "share of the tuned base-stock (z=-1.5) → optimum gap closed: best member (" in r.stdout
+    assert "anchor alone " in r.stdout.splitlines()[-2], r.stdout
     r = _aac(["eval", str(runs["plain"]), "--episodes", "2", "--json"], tmp_path)
     assert r.returncode == 0 and "validation" not in json.loads(r.stdout)
 

@@ -14,7 +14,7 @@ from scipy.stats import norm
 
 pytest.importorskip("cma")
 
-from aactool.baseline import evaluate_heuristic, tune  # noqa: E402
+from aactool.baseline import episode_returns, evaluate_heuristic, tune  # noqa: E402
 from aactool.domains import Domain, Heuristic, resolve  # noqa: E402
 from aactool.errors import DomainError  # noqa: E402
 
@@ -102,8 +102,12 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
     assert (run.path / "baseline-base-stock.json").exists()
     r = _aac(["eval", str(run.path), "--episodes", "2"], tmp_path)
     assert r.returncode == 0 and "beside it, heuristic base-stock (z=" in r.stdout, r.stdout + r.stderr
-    r = _aac(["eval", str(run.path), "--episodes", "2", "--json"], tmp_path)
-    assert json.loads(r.stdout)["baselines"][0]["episodes"] == 10
+    # newsvendor's oracle is the optimum: the share of the base-stock -> optimum gap, on the eval's own episodes
+    assert "share of the tuned base-stock (z=" in r.stdout and "→ optimum gap closed: " in r.stdout, r.stdout
+    r = _aac(["eval", str(run.path), "--episodes", "3", "--seed", "500", "--json"], tmp_path)
+    res = json.loads(r.stdout)
+    assert res["baselines"][0]["episodes"] == 10
+    _check_share(res["gap"], res["label"], res["returns"], run.path / "baseline-base-stock.json", range(500, 503))
 
     # the policy map: action against mean demand, the other features at their visited mean
     from aactool.policy_map import policy_map
@@ -120,8 +124,18 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
         r = _aac(["eval", str(run.path), "--episodes", "1", "--policy-map", bad], tmp_path)
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
+    # a second heuristic, then the oracle: the share each closes of the base-stock -> optimum gap
+    r = _aac(["baseline", "--run", str(run.path), "--heuristic", "fractile", "--trials", "4", "--tune-episodes", "3",
+              "--episodes", "6"], tmp_path)
+    assert r.returncode == 0 and "→ optimum gap closed: heuristic fractile " in r.stdout, r.stdout + r.stderr
+    fractile = json.loads((run.path / "baseline-fractile.json").read_text())
+    _check_share(fractile["gap"], "heuristic fractile", fractile["returns"], run.path / "baseline-base-stock.json",
+                 range(12345, 12351))
     r = _aac(["baseline", "--run", str(run.path), "--oracle", "--episodes", "3"], tmp_path)
     assert r.returncode == 0 and (run.path / "oracle.json").exists(), r.stderr
+    assert "--oracle: newsvendor's optimum (the best policy's expected return" in " ".join(r.stdout.split())
+    assert "the optimum is +" in r.stdout and "the most a policy can gain over it" in r.stdout, r.stdout
+    assert "→ optimum gap closed: heuristic fractile " in r.stdout, r.stdout
     r = _aac(["sweep-k", str(run.path), "--k-range", "1-2", "--episodes", "1"], tmp_path)
     # newsvendor's oracle is its exact optimum, labelled as such (not as a bound)
     assert r.returncode == 0 and "beside it, heuristic base-stock" in r.stdout and "beside it, optimum (" in r.stdout
@@ -130,6 +144,21 @@ def test_a_baseline_written_into_a_run_shows_beside_its_evaluation(tmp_path):
     page = (tmp_path / "r.html").read_text()
     assert r.returncode == 0 and "What the policy does" in page
     assert "heuristic base-stock (z=" in page and "optimum (the best policy" in page
+
+
+def _check_share(gap: dict, name: str, returns, base_file, seeds) -> None:
+    """A saved share of the gap, recomputed here from its parts: the tuned base-stock replayed and
+    the optimum on the same seeds, then (policy − base-stock) / (optimum − base-stock) as a ratio of
+    the paired means."""
+    dom = resolve("newsvendor")
+    base_rec = json.loads(base_file.read_text())
+    base = episode_returns(dom, dom.heuristics["base-stock"], base_rec["params"], {}, seeds)
+    opt = np.array([dom.oracle(dict(dom.env_kwargs), s) for s in seeds])
+    assert gap["kind"] == "optimum" and gap["oracle_mean"] == pytest.approx(opt.mean())
+    assert gap["gap"] == pytest.approx((opt - base).mean())
+    want = (np.asarray(returns) - base).mean() / (opt - base).mean()
+    assert gap["shares"][name]["share"] == pytest.approx(want, rel=1e-9)
+    assert gap["shares"][name]["share"] != pytest.approx(np.mean((np.asarray(returns) - base) / (opt - base)), rel=1e-6)
 
 
 def test_the_lot_sizing_template_declares_s_S_and_it_tunes():

@@ -82,11 +82,7 @@ def _evaluated(run, group, args, plots, trajectory, video, video_episodes):
     return res, vid
 
 
-def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
-             trajectory=None, video=None, video_episodes=1, policy_map=None, validation_episodes=None) -> None:
-    args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
-                seed=seed)
-    group = ckpt.seed_group_runs(run)
+def _check_eval_flags(group, trajectory, plots, policy_map, video, misleading_k) -> None:
     one_run = [flag for flag, value in (("--trajectory", trajectory), ("--plots", plots or None),
                                         ("--policy-map", policy_map)) if value is not None]
     if group is not None and one_run:
@@ -96,11 +92,25 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     if video is not None and (group is not None or misleading_k is not None):
         raise UsageError("--video renders one run's policy at its true k",
                          "pass a single run (not a seed group) and drop --misleading-k")
+
+
+def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console,
+             trajectory=None, video=None, video_episodes=1, policy_map=None, validation_episodes=None,
+             reference=None) -> None:
+    args = dict(member=member, ensemble=ensemble, top=top, k=k, misleading_k=misleading_k, episodes=episodes,
+                seed=seed)
+    group = ckpt.seed_group_runs(run)
+    _check_eval_flags(group, trajectory, plots, policy_map, video, misleading_k)
+    if reference is not None and group is not None:
+        raise UsageError("--baseline measures one run's share of the gap", f"pass one of its runs, e.g. {group[0]}")
     with shown_warnings():  # one context: a warning the validation's reading repeats is shown once
         res, vid = _evaluated(run, group, args, plots, trajectory, video, video_episodes)
-        if group is None and ckpt.read_config(Path(res["run"])).get("anchor", "none") != "none":
-            from ..validation import load_or_validate
-            res["validation"] = load_or_validate(Path(res["run"]), validation_episodes)
+        if group is None:
+            run_dir = Path(res["run"])
+            if ckpt.read_config(run_dir).get("anchor", "none") != "none":
+                from ..validation import load_or_validate
+                res["validation"] = load_or_validate(run_dir, validation_episodes)
+            res["gap"], note = eval_gap(res, reference)
     if group is not None:
         if json_out:
             _print_json(console, res)
@@ -111,17 +121,50 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         res["videos"] = vid["videos"]
     from ..anchor import describe
     from ..baseline import saved_baselines
-    anchor = describe(ckpt.read_config(Path(res["run"])))
+    anchor = describe(ckpt.read_config(run_dir))
     if anchor:
         res["anchor"] = anchor
-    baselines = saved_baselines(Path(res["run"]))
+    baselines = saved_baselines(run_dir)
     if baselines:
         res["baselines"] = baselines
+    if res["gap"] is None:
+        del res["gap"]
     if policy_map is not None:
-        res["policy_map"] = _policy_map(Path(res["run"]), policy_map, seed)
+        res["policy_map"] = _policy_map(run_dir, policy_map, seed)
     if json_out:
         _print_json(console, res)
         return
+    _print_eval(console, res, anchor, baselines, note)
+
+
+def eval_gap(res: dict[str, Any], reference: Path | None) -> tuple[dict[str, Any] | None, str | None]:
+    """``aac eval``'s share of the gap to the domain's oracle closed, on the episodes it played: from
+    ``--baseline FILE``, else the run's ``baseline-base-stock.json``, else its anchor; (None, a note
+    why not) where there is none of them (None, None: the domain has no oracle)."""
+    from ..baseline import REFERENCE_FILE, gap_shares, load_reference
+    from ..domains import resolve
+    dom, run_dir = resolve(res["domain"]), Path(res["run"])
+    if dom.oracle is None:
+        return None, None
+    cfg = ckpt.read_config(run_dir)
+    if reference is None and (run_dir / REFERENCE_FILE).exists():
+        reference = run_dir / REFERENCE_FILE
+    if reference is not None:
+        ref = load_reference(reference, dom.name)
+    elif cfg.get("anchor", "none") != "none":
+        ref = {"heuristic": cfg["anchor"], "params": cfg.get("anchor_params") or {}, "label": f"anchor {cfg['anchor']}"}
+    else:
+        return None, (f"no share of the gap to {res['domain']}'s {dom.oracle_label.split(' (')[0]}: no tuned "
+                      f"base-stock to measure it from (aac baseline --run {run_dir} --heuristic base-stock, "
+                      "or --baseline FILE)")
+    try:
+        return gap_shares(dom, {res["label"]: res["returns"]}, range(res["seeds"][0], res["seeds"][1] + 1),
+                          cfg.get("env_kwargs") or {}, ref), None
+    except ValueError as exc:  # e.g. a single episode, or newsvendor's programme capped by max_inventory
+        return None, f"no share of the gap to the oracle: {exc}"
+
+
+def _print_eval(console, res: dict[str, Any], anchor, baselines, note) -> None:
     from rich.table import Table
     _status_note(console, res)
     members = ", ".join(map(str, res["members"])) if res["policy"] == "ensemble" else ""
@@ -137,7 +180,8 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
     if res["misleading"]:
         console.print(f"[yellow]misleading k[/]: the env repeats each action {res['k']} times while the state "
                       f"shows k={res['observed_k']}")
-    console.print(f"returns in env units over seeds {seed}..{seed + episodes - 1} ({res['seconds']:.1f}s)")
+    seeds = res["seeds"]
+    console.print(f"returns in env units over seeds {seeds[0]}..{seeds[1]} ({res['seconds']:.1f}s)")
     console.print(f"best member {res['best_member']}: a={best['a']} c={best['c']} k={best['k']} "
                   f"γ={best['gamma']:.4f} H={best['target_entropy']:.3g}, trained fitness {_fmt(best['fitness'])}")
     if anchor:
@@ -146,6 +190,9 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
               + ([res["policy_map"]] if "policy_map" in res else [])):
         console.print(f"wrote {p}", soft_wrap=True)
     _print_baselines(console, baselines)
+    from ..baseline import gap_lines
+    for line in gap_lines(res["gap"]) if "gap" in res else [f"note: {note}"] if note else []:
+        console.print(line, markup=False, highlight=False, soft_wrap=True)
     from ..validation import lines
     for line in lines(res["validation"]) if "validation" in res else []:
         console.print(line, markup=False, highlight=False, soft_wrap=True)

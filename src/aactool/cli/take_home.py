@@ -32,12 +32,17 @@ def eval_(
                                                       "the validation table (best member, ensemble, anchor alone on "
                                                       "the same fresh episodes, paired) over this many episodes "
                                                       "(default: those of RUN/validation.json, else 100)."),
+    reference: Optional[Path] = typer.Option(None, "--baseline", help="A tuned base-stock (what aac baseline "
+                                             "--heuristic base-stock wrote) to measure the share of its gap to the "
+                                             "domain's oracle closed, on the same episodes (default: "
+                                             "RUN/baseline-base-stock.json, else the run's anchor)."),
 ):
-    """Evaluate one member or the ensemble of a trained run (an anchored run: and its validation against the anchor)."""
+    """Evaluate one member or the ensemble of a trained run (an anchored run: and its validation against the
+    anchor); where the domain has an oracle, the share of the base-stock → oracle gap the policy closes."""
     from .readers import cmd_eval
     cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_out, plots, console, trajectory,
              video=video, video_episodes=video_episodes, policy_map=policy_map,
-             validation_episodes=validation_episodes)
+             validation_episodes=validation_episodes, reference=reference)
 
 
 @app.command("sweep-k")
@@ -108,8 +113,13 @@ def baseline(
     seed: int = typer.Option(12345, "--seed", help="First evaluation seed."),
     out: Optional[Path] = typer.Option(None, "--out", help="JSON file to write (default baselines/DOMAIN-NAME.json)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    reference: Optional[Path] = typer.Option(None, "--baseline", help="A tuned base-stock (what aac baseline "
+                                             "--heuristic base-stock wrote) to measure the share of the gap to the "
+                                             "oracle from (default: RUN/baseline-base-stock.json with --run, else "
+                                             "baselines/DOMAIN-base-stock.json where either is there)."),
 ):
-    """Tune a domain's heuristic policy (e.g. base-stock) by simulation and evaluate it on fresh seeds."""
+    """Tune a domain's heuristic policy (e.g. base-stock) by simulation and evaluate it on fresh seeds;
+    with a tuned base-stock at hand, the share of its gap to the domain's oracle each policy closes."""
     from .. import rundir as ckpt
     from ..baseline import evaluate_heuristic, heuristic_of, tune
     from ..domains import resolve
@@ -132,12 +142,17 @@ def baseline(
     if (heuristic is None) == (not oracle_):
         raise UsageError("aac baseline needs exactly one of --heuristic NAME and --oracle", "e.g. --heuristic base-stock")
     dom = resolve(domain)
+    ref_path = _reference_path(dom, reference, run, None if oracle_ else heuristic)
     if oracle_:
-        _write_oracle(dom, kwargs, episodes, seed, out, run, json_out)
+        _write_oracle(dom, kwargs, episodes, seed, out, run, json_out, ref_path)
         return
     heuristic_of(dom, heuristic)  # a bad name fails before any work
     tuned = tune(dom, heuristic, kwargs, trials=trials, tune_episodes=tune_episodes, seed=0)
     res = {**evaluate_heuristic(dom, heuristic, tuned["params"], kwargs, episodes, seed), "tuning": tuned}
+    if ref_path is not None and dom.oracle is not None:
+        from ..baseline import gap_shares, load_reference
+        res["gap"] = gap_shares(dom, {f"heuristic {heuristic}": res["returns"]}, range(seed, seed + episodes),
+                                kwargs, load_reference(ref_path, dom.name))
     params = ", ".join(f"{k}={v:.4g}" for k, v in tuned["params"].items())
     _save_baseline(res, heuristic, dom.name, out, run, json_out,
                    f": {heuristic} on {domain}, tuned by CMA-ES over {tuned['trials']} candidates x "
@@ -145,10 +160,49 @@ def baseline(
                    "fresh episodes")
 
 
-def _write_oracle(dom, kwargs, episodes: int, seed: int, out, run, json_out: bool) -> None:
-    from ..baseline import oracle
-    _save_baseline(oracle(dom, kwargs, episodes, seed), "oracle", dom.name, out, run, json_out,
+def _reference_path(dom, given: Optional[Path], run: Optional[Path], heuristic: Optional[str]) -> Optional[Path]:
+    """The tuned base-stock a share of the gap is measured from: ``--baseline FILE``, else the one
+    saved in the run (``--run``) or in ``baselines/``; none when tuning base-stock itself."""
+    from .. import rundir as ckpt
+    from ..baseline import REFERENCE, REFERENCE_FILE
+    if given is not None:
+        return given
+    if heuristic == REFERENCE or dom.oracle is None:
+        return None
+    path = (ckpt.resolve_run(run) / REFERENCE_FILE if run is not None
+            else Path("baselines") / f"{ckpt.slug(dom.name)}-{REFERENCE}.json")
+    return path if path.exists() else None
+
+
+def _write_oracle(dom, kwargs, episodes: int, seed: int, out, run, json_out: bool, ref_path) -> None:
+    """``--oracle``; with a tuned base-stock at hand, also the gap it leaves to the oracle and the
+    share of that gap each other heuristic saved beside it closes, on the oracle's episodes."""
+    from ..baseline import gap_shares, load_reference, oracle
+    res = oracle(dom, kwargs, episodes, seed)
+    if ref_path is not None:
+        ref = load_reference(ref_path, dom.name)
+        seeds = range(seed, seed + episodes)
+        others = {f"heuristic {h['heuristic']}": h for h in _saved_heuristics(ref_path.parent, dom.name)
+                  if h["heuristic"] != ref["heuristic"]}
+        from ..baseline import reference_returns
+        res["gap"] = gap_shares(dom, {name: reference_returns(dom, h, kwargs, seeds) for name, h in others.items()},
+                                seeds, kwargs, ref, oracle_=res["returns"])
+    _save_baseline(res, "oracle", dom.name, out, run, json_out,
                    f" --oracle: {dom.name}'s {dom.oracle_label}, {episodes} episodes")
+
+
+def _saved_heuristics(folder: Path, domain: str) -> list[dict]:
+    """The tuned heuristics ``aac baseline`` saved in ``folder`` for ``domain``, by file name."""
+    import json
+    out = []
+    for path in sorted(folder.glob("*.json")):
+        try:
+            h = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(h, dict) and h.get("domain") == domain and "heuristic" in h and isinstance(h.get("params"), dict):
+            out.append(h)
+    return out
 
 
 def _save_baseline(res: dict, name: str, domain: str, out, run, json_out: bool, what: str) -> None:
@@ -167,3 +221,6 @@ def _save_baseline(res: dict, name: str, domain: str, out, run, json_out: bool, 
     console.print(f"[bold]aac baseline[/]{what} (seeds {res['seeds'][0]}..{res['seeds'][1]}): mean {res['mean']:.5g} "
                   f"± {res['std']:.3g}, min {res['min']:.5g}, max {res['max']:.5g}"
                   f"{', IQM ' + format(res['iqm'], '.5g') if 'iqm' in res else ''} -> {path}")
+    from ..baseline import gap_lines
+    for line in gap_lines(res["gap"], room=name == "oracle") if res.get("gap") else []:
+        console.print(line, markup=False, highlight=False, soft_wrap=True)
