@@ -13,6 +13,9 @@ episode i of one run meets the same demand (or the same Industrial Benchmark noi
 of another: differences are paired episode by episode, with the standard error of that mean
 difference, much smaller than the spread of either run's returns.
 
+``paper`` also prints each Newsvendor run's share of the tuned base-stock → optimum gap closed
+(best member, ensemble), on the run's fresh seeds (the optimum computed there, about a second).
+
 ``paper``: a finished run's committed ``benchmarks/results/paper/<name>/eval.json``, else where
 the run stands in ``runs/paper/<name>`` (epochs done and the best member's training fitness, which
 is not the final evaluation), else "not trained here". Only the SAC and AAC rows are filled; the
@@ -34,16 +37,22 @@ it is there, else from ``benchmarks/results/ablations/NAME/``.
 base-stock, on the paper table's fresh episodes (1,000 Newsvendor episodes, 100 inventory). Each
 run's best member and ensemble are paired against the tuned base-stock of the paper table
 (``benchmarks/results/paper/DOMAIN-aac-500k/baseline-base-stock.json``, the parameters every
-anchored run starts from) and against the perfect-information bound on the same seeds (computed
-once by ``aac baseline --oracle``'s code and kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``);
-"gap closed" is (policy − base-stock) / (bound − base-stock). "best − its anchor" pairs the best
+anchored run starts from) and against the domain's oracle on the same seeds (computed once by
+``aac baseline --oracle``'s code and kept in ``benchmarks/results/anchor/oracle-DOMAIN.json``, which
+says which oracle it holds in ``oracle_label``; a file that says another, or nothing, is computed
+again): Newsvendor's is the exact optimum (the best policy's expected return, which a policy can
+reach), inventory's the perfect-information bound (an LP; no policy reaches it). "gap closed" is
+(policy − base-stock) / (oracle − base-stock), the ratio of the paired means ± its delta-method s.e.
+(:func:`aactool.compare.gap_share`): Newsvendor's is the share of the base-stock → optimum gap,
+inventory's the share of the gap to the bound. Newsvendor's bound is kept beside its optimum
+(``bound-newsvendor.json``) and shown under the table. "best − its anchor" pairs the best
 member against its anchor alone on the same episodes (the fractile rule: ``newsvendor-fractile.json``;
 the horizon rule: ``inventory-base-stock-horizon.json``), which is what the learning adds; the last
 column is ``orgym-check.json``, the ensemble's ONNX played in upstream or-gym
 (``benchmarks/orgym_onnx_check.py``). A run not packaged yet shows where it stands in
 ``runs/anchor/``. The lot-sizing template's rows (a domain with no tuned configuration) pair
 against its (s,S) rule tuned as its anchored run tunes it, on 100 fresh seeds
-(``lot-sizing-s-S.json``, made once a lot-sizing row is packaged); it has no bound, so no "gap
+(``lot-sizing-s-S.json``, made once a lot-sizing row is packaged); it has no oracle, so no "gap
 closed". Below the table, the bar: per OR domain and budget, how many of its configuration's seeds
 are packaged and have the best member (and the ensemble) ahead of the tuned base-stock by 2 s.e.
 """
@@ -58,7 +67,7 @@ from pathlib import Path
 
 import yaml
 
-from aactool.compare import FRESH_SEED, POLICIES, locate, paired, paired_returns, read_eval
+from aactool.compare import FRESH_SEED, POLICIES, gap_share, locate, paired, paired_returns, read_eval
 from aactool.rundir import metric, read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -139,6 +148,29 @@ def pair_line(name: str, ref: str, results: Path) -> str:
     shown = ", ".join(f"{what} {m * sc:+.4g} ± {se * sc:.2g}" for what, (m, se) in zip(("best member", "ensemble"), diffs))
     unit = "" if sc == 1 else f" (×1e{round(math.log10(sc))})"
     return f"{name} − {ref}, paired over {evs[0]['best']['episodes']:,} fresh episodes{unit}: {shown}"
+
+
+def share_lines(results: Path) -> list[str]:
+    """Each packaged Newsvendor run's share of the tuned base-stock → optimum gap closed, best member
+    and ensemble, on its fresh seeds (the optimum computed there; ratio of paired means ± s.e.)."""
+    from aactool.baseline import oracle_returns
+    from aactool.domains import resolve
+    base = paper_base_stock("newsvendor")
+    out, opt = [], None
+    for name in [n for n in SCALE if n.startswith("newsvendor")]:
+        if not (results / name / "eval.json").exists():
+            continue
+        ev = read_eval(results / name / "eval.json")
+        if len(ev["best"].get("returns") or []) != len(base["returns"]) or base["seeds"][0] != FRESH_SEED:
+            out.append(f"{name}: no per-episode returns on the tuned base-stock's seeds, no share of the gap")
+            continue
+        if opt is None:
+            opt = {"returns": list(oracle_returns(resolve("newsvendor"), {}, range(FRESH_SEED, FRESH_SEED + len(base["returns"]))))}
+        cells = ", ".join(f"{what} {share_cell(ev[key]['returns'], base, opt)}"
+                          for what, key in (("best member", "best"), ("ensemble", "ensemble")))
+        out.append(f"{name}: share of the tuned base-stock → optimum gap closed (ratio of the paired means over "
+                   f"{len(base['returns']):,} fresh episodes ± s.e.): {cells}")
+    return out
 
 
 def paired_lines(results: Path) -> list[str]:
@@ -373,26 +405,65 @@ def on_fresh_seeds(ref: dict, domain: str) -> bool:
     return ref["seeds"][0] == FRESH_SEED and len(ref["returns"]) == EPISODES[domain]
 
 
+def paper_base_stock(domain: str) -> dict:
+    """The paper table's tuned base-stock on its fresh seeds: the parameters every anchored run starts from."""
+    return json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
+                       "baseline-base-stock.json").read_text())
+
+
+def oracle_file(domain: str, results: Path) -> dict:
+    """The domain's oracle on the fresh seeds, ``oracle-DOMAIN.json``: computed (and written) where
+    missing or where it holds another oracle than the domain's (its ``oracle_label``)."""
+    from aactool.baseline import oracle
+    from aactool.domains import resolve
+    dom = resolve(domain)
+    path = results / f"oracle-{domain}.json"
+    if path.exists() and json.loads(path.read_text()).get("oracle_label") == dom.oracle_label:
+        return json.loads(path.read_text())
+    results.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(oracle(dom, episodes=EPISODES[domain], seed=FRESH_SEED), indent=1) + "\n")
+    return json.loads(path.read_text())
+
+
+def newsvendor_bound_file(results: Path) -> dict:
+    """Newsvendor's perfect-information bound on the fresh seeds, ``bound-newsvendor.json``
+    (computed once): above the optimum, out of every policy's reach."""
+    path = results / "bound-newsvendor.json"
+    if not path.exists():
+        import numpy as np
+        from aac_orgym.oracle import newsvendor_bound
+        from aactool.domains import resolve
+        from aactool.evaluation import summarize
+        r = np.asarray([newsvendor_bound(resolve("newsvendor").env_kwargs, FRESH_SEED + e)
+                        for e in range(EPISODES["newsvendor"])])
+        results.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"domain": "newsvendor", "policy": "perfect-information bound",
+                                    "oracle_label": "perfect-information bound (demand known in advance)",
+                                    "env_kwargs": {}, "episodes": len(r), "seeds": [FRESH_SEED, FRESH_SEED + len(r) - 1],
+                                    **{k: v for k, v in summarize(r).items() if k != "episodes"},
+                                    "returns": [float(x) for x in r]}, indent=1) + "\n")
+    return json.loads(path.read_text())
+
+
 def reference(domain: str, results: Path) -> tuple[dict, dict | None]:
-    """The tuned heuristic's and the bound's returns on the fresh seeds (each computed once); the
-    lot-sizing template has no bound (None)."""
+    """The tuned heuristic's and the oracle's returns on the fresh seeds (each computed once); the
+    lot-sizing template has no oracle (None)."""
     if domain == "lot-sizing":
-        base, bound = lot_sizing_reference(results), None
+        base, orc = lot_sizing_reference(results), None
     else:
-        base = json.loads((ROOT / "benchmarks" / "results" / "paper" / f"{domain}-aac-500k" /
-                           "baseline-base-stock.json").read_text())
-        path = results / f"oracle-{domain}.json"
-        if not path.exists():
-            from aactool.baseline import oracle
-            from aactool.domains import resolve
-            results.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(oracle(resolve(domain), episodes=EPISODES[domain], seed=FRESH_SEED),
-                                       indent=1) + "\n")
-        bound = json.loads(path.read_text())
-    for what, ref in ((base["heuristic"], base), ("bound", bound)):
+        base, orc = paper_base_stock(domain), oracle_file(domain, results)
+    for what, ref in ((base["heuristic"], base), ("oracle", orc)):
         if ref is not None and not on_fresh_seeds(ref, domain):
             raise SystemExit(f"{domain}: the {what} returns are not on the {EPISODES[domain]} fresh seeds from 2**31")
-    return base, bound
+    return base, orc
+
+
+def share_cell(returns: list[float], base: dict, orc: dict | None) -> str:
+    """A policy's share of the base-stock → oracle gap closed, ± its s.e. ("–" without an oracle)."""
+    if orc is None:
+        return "– (no oracle)"
+    s = gap_share(returns, base["returns"], orc["returns"])
+    return "– (no gap)" if s["share"] is None else f"{s['share']:+.1%} ± {s['se']:.1%}"
 
 
 def run_name(domain: str, config: str, seed: int, steps: str) -> str:
@@ -418,12 +489,11 @@ def anchor_row(domain: str, config: str, seed: int, steps: str, runs: Path, resu
                  else "stopped after 3 epochs (levers.md)" if name in STOPPED else "not trained here")
         return [name, where] + [""] * 8
     ev = read_eval(ev_path)
-    base, bound = refs
+    base, orc = refs
     cells = [name, "packaged"]
-    gap = None if bound is None else (sum(bound["returns"]) - sum(base["returns"])) / len(base["returns"])
     for key, (m, se) in against_heuristic(ev, base).items():
         cells += [f"{ev[key]['mean'] * sc:.2f}", f"{m * sc:+.2f} ± {se * sc:.2f}",
-                  "– (no bound)" if gap is None else f"{m / gap:+.1%}"]
+                  share_cell(ev[key]["returns"], base, orc)]
     anchor = anchor_returns(domain, config, results, base, results / name)
     if anchor is None:
         cells.append("–")
@@ -491,7 +561,7 @@ def bar(rows, results: Path, refs) -> list[str]:
 
 def main_paper(args) -> None:
     if args.paired or args.pair:
-        print("\n".join((paired_lines(Path(args.results)) if args.paired else [])
+        print("\n".join((paired_lines(Path(args.results)) + share_lines(Path(args.results)) if args.paired else [])
                         + [pair_line(a, b, Path(args.results)) for a, b in args.pair]))
         return
     readme = Path(args.readme).read_text()
@@ -499,7 +569,7 @@ def main_paper(args) -> None:
     if len(changed) != len(ROWS):
         raise SystemExit(f"found {len(changed)} of the {len(ROWS)} rows to fill in {args.readme}: "
                          "its Paper results table changed shape; update ROWS in this script")
-    print("\n".join(changed))
+    print("\n".join(changed + share_lines(Path(args.results))))
     if args.write and new != readme:
         Path(args.readme).write_text(new)
 
@@ -537,16 +607,35 @@ def main_anchor(args) -> None:
     # the lot-sizing reference costs a tuning (about a minute): made once a lot-sizing row is packaged
     refs = {d: reference(d, results) for d in EPISODES
             if d != "lot-sizing" or any((results / run_name(*r) / "eval.json").exists() for r in rows if r[0] == d)}
-    print("| run | status | best | best − tuned heuristic | gap closed | ensemble | ensemble − tuned heuristic "
-          "| gap closed | best − its anchor | ensemble ONNX in upstream or-gym |")
+    print("| run | status | best | best − tuned heuristic | gap closed (share) | ensemble | ensemble − tuned "
+          "heuristic | gap closed (share) | best − its anchor | ensemble ONNX in upstream or-gym |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for d, c, s, n in rows:
         print("| " + " | ".join(anchor_row(d, c, s, n, runs, results, refs.get(d))) + " |")
-    for d, (base, bound) in refs.items():
-        print(f"\n{d} (×{ANCHOR_SCALE[d]:g}): tuned {base['heuristic']} {base['mean'] * ANCHOR_SCALE[d]:.2f}"
-              + ("" if bound is None else f", bound {bound['mean'] * ANCHOR_SCALE[d]:.2f}")
-              + f" over the same {EPISODES[d]} fresh episodes")
+    print("\ngap closed: (policy − tuned base-stock) / (oracle − tuned base-stock), the ratio of the paired means "
+          "± its delta-method s.e.; newsvendor's oracle is the optimum (the best policy's expected return), "
+          "inventory's the perfect-information bound (no policy reaches it)")
+    for d, (base, orc) in refs.items():
+        print("\n" + reference_line(d, base, orc, results))
     print("\n" + "\n".join(bar(rows, results, refs)))
+
+
+def reference_line(domain: str, base: dict, orc: dict | None, results: Path) -> str:
+    """The references' means on the fresh episodes; Newsvendor's bound beside its optimum, and what
+    share of the base-stock → optimum gap the fractile rule alone closes."""
+    sc = ANCHOR_SCALE[domain]
+    what = "" if orc is None else "optimum" if orc["oracle_label"].startswith("optimum") else "perfect-information bound"
+    line = (f"{domain} (×{sc:g}): tuned {base['heuristic']} {base['mean'] * sc:.2f}"
+            + ("" if orc is None else f", {what} {orc['mean'] * sc:.2f}"))
+    if domain == "newsvendor":
+        bound = newsvendor_bound_file(results)
+        line += (f", perfect-information bound {bound['mean'] * sc:.2f} (the optimum closes "
+                 f"{share_cell(orc['returns'], base, bound)} of the gap from base-stock to it)")
+        if (results / "newsvendor-fractile.json").exists():
+            rule = json.loads((results / "newsvendor-fractile.json").read_text())
+            line += (f"; the fractile rule alone {rule['mean'] * sc:.2f}, closing "
+                     f"{share_cell(rule['returns'], base, orc)} of the base-stock → optimum gap")
+    return line + f" over the same {EPISODES[domain]} fresh episodes"
 
 
 def main():

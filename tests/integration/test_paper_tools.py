@@ -364,7 +364,7 @@ def test_tables_anchor_pairs_lot_sizing_rows_against_the_tuned_s_S_and_has_no_ga
     rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in r.stdout.splitlines() if "lot-sizing-" in line}
     se = 0.5 / math.sqrt(100) * math.sqrt(100 / 99)  # differences ±0.5 around the shift: sample s.e.
     anchored = rows["lot-sizing-anchored-100k-s0"]
-    assert anchored[3] == f"+2.00 ± {se:.2f}" and anchored[4] == "– (no bound)"
+    assert anchored[3] == f"+2.00 ± {se:.2f}" and anchored[4] == "– (no oracle)"
     assert anchored[8] == f"+2.00 ± {se:.2f}"  # best − its anchor: the same (s,S)
     none = rows["lot-sizing-none-100k-s0"]
     assert none[3] == f"-1.00 ± {se:.2f}" and none[8] == "–"
@@ -374,6 +374,32 @@ def test_tables_anchor_pairs_lot_sizing_rows_against_the_tuned_s_S_and_has_no_ga
     r = subprocess.run(table, capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and "lot-sizing-anchored-100k-s0: anchored at (s,S) {" in r.stderr
     assert "not the reference's {'s': 40.5, 'S': 150.25}" in r.stderr
+
+
+def test_tables_anchor_measures_the_share_of_the_gap_to_newsvendors_optimum(tmp_path):
+    """Newsvendor's oracle file holds the optimum (labelled): one that holds the old bound, or says
+    nothing, is computed again; a row's "gap closed" is (policy − base-stock) / (optimum − base-stock),
+    the ratio of the paired means, with the delta-method s.e."""
+    tables = bench("tables")
+    committed = json.loads((BENCH / "results" / "anchor" / "oracle-newsvendor.json").read_text())
+    assert committed["oracle_label"].startswith("optimum") and committed["seeds"][0] == 2**31
+    bound = json.loads((BENCH / "results" / "anchor" / "bound-newsvendor.json").read_text())
+    assert bound["mean"] > committed["mean"] and bound["oracle_label"].startswith("perfect-information bound")
+    base, orc = tables.reference("newsvendor", BENCH / "results" / "anchor")
+    rets = [b + 0.25 * (o - b) + (100.0 if i % 2 else -100.0)
+            for i, (b, o) in enumerate(zip(base["returns"], orc["returns"]))]
+    d = [r - b for r, b in zip(rets, base["returns"])]
+    g = [o - b for o, b in zip(orc["returns"], base["returns"])]
+    share = sum(d) / sum(g)
+    assert share == pytest.approx(0.25, abs=0.01)
+    se = math.sqrt(sum((x - share * y) ** 2 for x, y in zip(d, g)) / 999 / 1000) / (sum(g) / 1000)
+    assert tables.share_cell(rets, base, orc) == f"{share:+.1%} ± {se:.1%}" and se > 0
+    stale = tmp_path / "res"
+    stale.mkdir()
+    (stale / "oracle-newsvendor.json").write_text(json.dumps({**bound, "oracle_label": None}))
+    again = tables.oracle_file("newsvendor", stale)
+    assert again["oracle_label"] == committed["oracle_label"]
+    assert again["returns"] == pytest.approx(committed["returns"], rel=1e-12)
 
 
 def test_tables_anchor_says_whether_the_bar_is_met_seed_by_seed(tmp_path):
