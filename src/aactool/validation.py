@@ -133,10 +133,11 @@ def validate(run=None, episodes: int = DEFAULT_EPISODES, pop=None, seed: int = V
     return {**res, "seconds": round(time.monotonic() - t0, 3)}
 
 
-def gap(res: dict[str, Any]) -> dict[str, Any] | None:
+def gap(res: dict[str, Any], reference: Path | None = None) -> dict[str, Any] | None:
     """The rows' shares of the gap to the domain's oracle closed, on the validation episodes: from
-    the run's tuned base-stock (``RUN/baseline-base-stock.json``; the anchor alone then has a share
-    too), else from the anchor alone. None where the domain has no oracle (or its oracle fails)."""
+    the tuned base-stock in ``reference`` (``aac eval --baseline FILE``), else the run's
+    (``RUN/baseline-base-stock.json``; the anchor alone then has a share too), else from the anchor
+    alone. None where the domain has no oracle (or its oracle fails)."""
     import warnings
 
     from .baseline import REFERENCE_FILE, gap_shares, load_reference
@@ -149,8 +150,8 @@ def gap(res: dict[str, Any]) -> dict[str, Any] | None:
     kwargs = ckpt.read_config(run).get("env_kwargs") or {}
     policies = {rows[n]["label"]: rows[n]["returns"] for n in ("best", "ensemble")}
     ref, base = {"heuristic": res["anchor"], "params": res["params"], "label": f"anchor {res['anchor']}"}, None
-    if (run / REFERENCE_FILE).exists():
-        ref = load_reference(run / REFERENCE_FILE, dom.name)
+    if reference is not None or (run / REFERENCE_FILE).exists():
+        ref = load_reference(run / REFERENCE_FILE if reference is None else reference, dom.name)
         policies["anchor alone"] = rows["anchor"]["returns"]
     else:
         base = rows["anchor"]["returns"]

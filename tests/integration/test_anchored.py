@@ -387,6 +387,14 @@ def test_aac_eval_shows_the_validation_table_computing_it_when_missing(runs, tmp
     r = _aac(["eval", str(run), "--episodes", "2", "--validation-episodes", "8"], tmp_path)
     assert r.returncode == 0 and "share of the tuned base-stock (z=-1.5) → optimum gap closed: best member (" in r.stdout
     assert "anchor alone " in r.stdout.splitlines()[-2], r.stdout
+    # --baseline FILE: the eval's line and the validation's both measure from it
+    (tmp_path / "other.json").write_text(json.dumps({"domain": "newsvendor", "heuristic": "base-stock",
+                                                     "params": {"z": -1.0}}))
+    r = _aac(["eval", str(run), "--episodes", "2", "--baseline", str(tmp_path / "other.json")], tmp_path)
+    assert r.returncode == 0 and r.stdout.count("share of the tuned base-stock (z=-1) → optimum gap closed") == 2
+    (tmp_path / "bad.json").write_text(json.dumps({"domain": "inventory", "heuristic": "base-stock", "params": {}}))
+    r = _aac(["eval", str(run), "--episodes", "2", "--baseline", str(tmp_path / "bad.json")], tmp_path)
+    assert r.returncode == 2 and "is for domain 'inventory', not 'newsvendor'" in r.stderr, r.stderr
     r = _aac(["eval", str(runs["plain"]), "--episodes", "2", "--json"], tmp_path)
     assert r.returncode == 0 and "validation" not in json.loads(r.stdout)
 

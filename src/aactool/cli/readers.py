@@ -108,8 +108,10 @@ def cmd_eval(run, member, ensemble, top, k, misleading_k, episodes, seed, json_o
         if group is None:
             run_dir = Path(res["run"])
             if ckpt.read_config(run_dir).get("anchor", "none") != "none":
-                from ..validation import load_or_validate
+                from ..validation import gap, load_or_validate
                 res["validation"] = load_or_validate(run_dir, validation_episodes)
+                if reference is not None:  # measured from the same base-stock as the line above it (not saved)
+                    res["validation"]["gap"] = gap(res["validation"], reference)
             res["gap"], note = eval_gap(res, reference)
     if group is not None:
         if json_out:
