@@ -31,7 +31,7 @@ TINY = {
 def test_the_calendar_is_the_exported_policys_last_input_feature(tmp_path):
     ort = pytest.importorskip("onnxruntime")
     run = aactool.train({**TINY, "run_dir": str(tmp_path / "run")}).path
-    export_policy(tmp_path / "policy.onnx", run=run)
+    export_policy(tmp_path / "policy.onnx", run=run, member="ensemble")  # the learned policy, not the validated choice
     card = json.loads((tmp_path / "policy.json").read_text())
     assert card["env_kwargs"] == {"observe_periods_left": True}
     assert card["observation"]["dim"] == 11 and card["observation"]["high"][-1] == 40.0
