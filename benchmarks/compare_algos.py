@@ -21,7 +21,7 @@ import numpy as np
 
 import aactool
 from aactool import rundir
-from aactool.config import parse_set_flags
+from aactool.config_layers import parse_set_flags
 from aactool.domains import resolve
 from aactool.envs import make_wrapped
 from aactool.evaluation import EnvGrid, run_episodes

@@ -16,7 +16,8 @@ import json
 from pathlib import Path
 
 from aactool.compare import locate
-from aactool.config import gamma_of, load_yaml
+from aactool.config import gamma_of
+from aactool.config_layers import load_yaml
 from aactool.report import range_edges_of_run
 from aactool.rundir import read_metrics
 

@@ -18,7 +18,7 @@ import numpy as np
 
 import aactool
 from aactool import rundir
-from aactool.config import parse_assignments
+from aactool.config_layers import parse_assignments
 from aactool.evaluation import evaluate
 
 

@@ -115,7 +115,7 @@ def run_grid(jobs: Sequence[Job], address: str | None, storage: Path, cpus_per_t
     init(address)
     from ray import tune
 
-    from .config import absolute_paths
+    from .config_layers import absolute_paths
     # Tune runs each trial in a working directory of its own: a relative path would land there
     jobs = [Job(j.name, [absolute_paths(layer) for layer in j.layers], Path(j.run_dir).resolve()) for j in jobs]
     for job in jobs:

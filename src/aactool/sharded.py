@@ -155,7 +155,7 @@ class RayMembers:
         import ray
 
         from .cluster import check_gpus
-        from .config import absolute_paths
+        from .config_layers import absolute_paths
         from .population import actor_layout
         M = self.M = int(cfg.population)
         S = int(cfg.ray.get("shards", 1))

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from aactool.api import build_config
-from aactool.config import (RunConfig, load_yaml, parse_assignments, parse_set_flags,
-                            resolve_config, validate_mapping)
+from aactool.config import RunConfig, resolve_config, validate_mapping
+from aactool.config_layers import load_yaml, parse_assignments, parse_set_flags
 from aactool.errors import AacError, ConfigError
 
 DOMAIN = {"k_max": 5, "epoch_steps": 500, "batch_size": 128, "eval_episodes": 3, "reward_scale": 1.0,

@@ -28,5 +28,5 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show full traceback
 
 
 def env_kwargs(items: Optional[List[str]]) -> dict[str, Any]:
-    from ..config import parse_assignments
+    from ..config_layers import parse_assignments
     return parse_assignments(items, "--env-kwargs")

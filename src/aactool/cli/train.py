@@ -61,7 +61,7 @@ def train(
     unless --anchor says otherwise; --anchor none trains the paper's algorithm. An anchored run
     ends with its validation against the anchor (best member, ensemble, anchor alone, paired)."""
     from .. import api
-    from ..config import load_yaml, parse_set_flags
+    from ..config_layers import load_yaml, parse_set_flags
     from .. import rundir as ckpt
 
     from ..callbacks import make_tracker
