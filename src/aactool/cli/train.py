@@ -15,6 +15,16 @@ from .app import env_kwargs as env_kwargs_of
 
 
 # ----------------------------------------------------------------------------- train
+_ANCHOR_HELP = ("A heuristic of the domain (e.g. base-stock) whose action every member learns a bounded correction "
+                "of, or none: the paper's AAC (and its baselines with --algo). Default: the domain's default rule "
+                "(newsvendor: fractile; inventory: base-stock-horizon, with --env-kwargs observe_periods_left=true), "
+                "else none. The run's anchor, anchor_params and anchor_scale fields.")
+_ANCHOR_PARAMS_HELP = ("The anchored heuristic's parameters from an `aac baseline --out FILE` JSON, its heuristic the "
+                       "anchor unless --anchor names one (default: tuned by CMA-ES when the run starts).")
+_VALIDATION_HELP = ("An anchored run ends by playing its best member, its ensemble and its anchor alone on the same "
+                    "fresh validation episodes (paired; RUN/validation.json): this many (default 100; 0: none).")
+
+
 @app.command()
 def train(
     domain: Optional[str] = typer.Option(None, "--domain", "-d", help=field_help("domain")),
@@ -40,20 +50,9 @@ def train(
     shards: Optional[int] = typer.Option(None, "--shards", help="Split ONE run's population over this many Ray actors (each its own learner, device and buffer replica); needs --ray."),
     threads: Optional[int] = typer.Option(None, "--threads", help=field_help("threads")),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help=field_help("init_from")),
-    anchor: Optional[str] = typer.Option(None, "--anchor", help="A heuristic of the domain (e.g. base-stock) whose "
-                                         "action every member learns a bounded correction of, or none: the paper's "
-                                         "AAC (and its baselines with --algo). Default: the domain's default rule "
-                                         "(newsvendor: fractile; inventory: base-stock-horizon, with --env-kwargs "
-                                         "observe_periods_left=true), else none. The run's anchor, anchor_params and "
-                                         "anchor_scale fields."),
-    anchor_params: Optional[Path] = typer.Option(None, "--anchor-params", help="The anchored heuristic's parameters "
-                                                 "from an `aac baseline --out FILE` JSON, its heuristic the anchor "
-                                                 "unless --anchor names one (default: tuned by CMA-ES when the run "
-                                                 "starts)."),
-    validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help="An anchored run ends by "
-                                                      "playing its best member, its ensemble and its anchor alone on "
-                                                      "the same fresh validation episodes (paired; RUN/validation.json): "
-                                                      "this many (default 100; 0: none)."),
+    anchor: Optional[str] = typer.Option(None, "--anchor", help=_ANCHOR_HELP),
+    anchor_params: Optional[Path] = typer.Option(None, "--anchor-params", help=_ANCHOR_PARAMS_HELP),
+    validation_episodes: Optional[int] = typer.Option(None, "--validation-episodes", help=_VALIDATION_HELP),
 ):
     """Train a population with AAC (or a baseline preset) and write a run directory.
 
@@ -64,43 +63,13 @@ def train(
     from ..config_layers import load_yaml, parse_set_flags
     from .. import rundir as ckpt
 
-    from ..callbacks import make_tracker
-
-    if validation_episodes is not None and validation_episodes < 0:
-        raise UsageError(f"--validation-episodes must be >= 0, got {validation_episodes}", "e.g. --validation-episodes 100")
-    trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
-    for name in trackers:
-        make_tracker(name)  # an unknown name or a missing package fails before any work
-    if shards is not None and shards > 1 and (ray is None or seeds != 1):
-        raise UsageError(f"--shards {shards} splits one run over Ray actors; it needs --ray and a single seed",
-                         "add --ray local (or --ray auto / HOST:PORT) and drop --seeds")
-    if trackers and ray is not None and shards is None:
-        raise UsageError("--track does not apply to Ray trials", "drop --track; Tune logs each trial's metrics "
-                         "under its storage path (ray.storage_path)")
+    trackers = _checked_trackers(track, tensorboard, ray, shards, seeds, validation_episodes)
     if resume is not None:
-        if (any(v is not None for v in (domain, population, algo, config, seed, device, precision,
-                                        k_schedule, run_dir, runs_root, threads, init_from,
-                                        anchor, anchor_params)) or set_ or env_kwargs
-                or seeds != 1 or (ray is not None and shards is None)):
-            raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
-                             "(but --steps N, to train to N steps in all, --time-budget D, to train on for D from now, "
-                             "and --shards S --ray ADDR, to re-shard it)",
-                             "drop the other flags, or start a new run")
-        path = ckpt.resolve_run(resume)
-        if ckpt.is_seed_group(path) and (steps is not None or time_budget is not None):
-            flag = f"--steps {steps}" if steps is not None else f"--time-budget {time_budget}"
-            raise UsageError(f"{flag.split()[0]} with --resume {path}: a seed group's runs are extended one by one",
-                             f"run `aac train --resume {path}/seed-N {flag}` for each seed")
-        if ckpt.is_seed_group(path):
-            if shards is not None or ray is not None:
-                raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
-                                 f"resume the group without them, or one run with `--resume {path}/seed-N`")
-            _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers, validation_episodes)
-            return
-        with _callbacks(quiet, trackers) as cb:
-            run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps,
-                             time_budget=time_budget, validation_episodes=validation_episodes)
-        _print_done(run)
+        others = any(v is not None for v in (domain, population, algo, config, seed, device, precision, k_schedule,
+                                             run_dir, runs_root, threads, init_from, anchor, anchor_params))
+        _resume(api, ckpt, resume, others or bool(set_) or bool(env_kwargs) or seeds != 1
+                or (ray is not None and shards is None), steps, time_budget, shards, ray, quiet, trackers,
+                validation_episodes)
         return
     if seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
@@ -115,6 +84,52 @@ def train(
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers,
                        anchor_params, validation_episodes)
+
+
+def _checked_trackers(track, tensorboard: bool, ray: str | None, shards: int | None, seeds: int,
+                      validation_episodes: int | None) -> list[str]:
+    """The trackers ``--track``/``--tensorboard`` name, once the flags that go together are checked
+    (an unknown tracker or a missing package fails before any work)."""
+    from ..callbacks import make_tracker
+
+    if validation_episodes is not None and validation_episodes < 0:
+        raise UsageError(f"--validation-episodes must be >= 0, got {validation_episodes}", "e.g. --validation-episodes 100")
+    trackers = list(dict.fromkeys([*(track or []), *(["tensorboard"] if tensorboard else [])]))
+    for name in trackers:
+        make_tracker(name)  # an unknown name or a missing package fails before any work
+    if shards is not None and shards > 1 and (ray is None or seeds != 1):
+        raise UsageError(f"--shards {shards} splits one run over Ray actors; it needs --ray and a single seed",
+                         "add --ray local (or --ray auto / HOST:PORT) and drop --seeds")
+    if trackers and ray is not None and shards is None:
+        raise UsageError("--track does not apply to Ray trials", "drop --track; Tune logs each trial's metrics "
+                         "under its storage path (ray.storage_path)")
+    return trackers
+
+
+def _resume(api, ckpt, resume: Path, other_flags: bool, steps: int | None, time_budget: str | None,
+            shards: int | None, ray: str | None, quiet: bool, trackers, validation_episodes: int | None) -> None:
+    """``--resume RUN``: the run (or each run of a seed group) goes on with its own config;
+    ``other_flags`` says whether flags other than those a resume takes were given."""
+    if other_flags:
+        raise UsageError("--resume continues a run with its own config; other flags are not allowed with it "
+                         "(but --steps N, to train to N steps in all, --time-budget D, to train on for D from now, "
+                         "and --shards S --ray ADDR, to re-shard it)",
+                         "drop the other flags, or start a new run")
+    path = ckpt.resolve_run(resume)
+    if ckpt.is_seed_group(path) and (steps is not None or time_budget is not None):
+        flag = f"--steps {steps}" if steps is not None else f"--time-budget {time_budget}"
+        raise UsageError(f"{flag.split()[0]} with --resume {path}: a seed group's runs are extended one by one",
+                         f"run `aac train --resume {path}/seed-N {flag}` for each seed")
+    if ckpt.is_seed_group(path):
+        if shards is not None or ray is not None:
+            raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
+                             f"resume the group without them, or one run with `--resume {path}/seed-N`")
+        _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers, validation_episodes)
+        return
+    with _callbacks(quiet, trackers) as cb:
+        run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps,
+                         time_budget=time_budget, validation_episodes=validation_episodes)
+    _print_done(run)
 
 
 def _warn_if_busy(threads: int | None) -> None:
