@@ -95,13 +95,7 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
             env = grid.envs[g][e]
             env.set_k(int(ks[g]))
             env.set_observed_k(None if observed_ks is None else observed_ks[g])
-            try:
-                o, _ = env.reset(seed=int(seeds[g, e]))
-            except AacError:  # already says what is wrong (e.g. a video's frames cannot render)
-                raise
-            except Exception as exc:
-                raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised on reset: "
-                               f"{type(exc).__name__}: {exc}", "fix the environment") from exc
+            o = _reset(env, int(seeds[g, e]), domain, g, e)
             if obs is None:
                 first = o
                 obs = np.zeros((G, E, len(first)), dtype=np.float32)
@@ -139,6 +133,18 @@ def run_episodes(grid: EnvGrid, policy: Policy, ks: Sequence[int], seeds: np.nda
                 if term or trunc:
                     alive[g, e] = False
     return EpisodeStats(returns)
+
+
+def _reset(env, seed: int, domain: str, g: int, e: int):
+    """Env (g, e)'s first state on this seed; a fault names the env and what it raised."""
+    try:
+        o, _ = env.reset(seed=seed)
+    except AacError:  # already says what is wrong (e.g. a video's frames cannot render)
+        raise
+    except Exception as exc:
+        raise EnvFault(f"domain {domain!r}: evaluation env (policy {g}, episode {e}) raised on reset: "
+                       f"{type(exc).__name__}: {exc}", "fix the environment") from exc
+    return o
 
 
 def episode_seeds(rng: np.random.Generator, groups: int, episodes: int, common: bool = True) -> np.ndarray:
