@@ -1,0 +1,50 @@
+"""House rules on the package's sizes, so a module, class or function that grew past them is
+split when it grows, not later: config.py at most 600 lines, every class at most 260 lines and
+every function at most 60 (from its ``def`` line to its last, the signature included) in src/aactool."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[2] / "src" / "aactool"
+MAX_CONFIG_LINES = 600
+MAX_CLASS_LINES = 260
+MAX_FUNCTION_LINES = 60
+
+# (module relative to src/aactool, function): why it may be longer for now
+LONG_FUNCTIONS = {
+    ("cli/readers.py", "cmd_eval"): "`aac eval`'s command, being split into its printing helpers",
+}
+
+
+def _definitions():
+    for path in sorted(SRC.rglob("*.py")):
+        rel = path.relative_to(SRC).as_posix()
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                yield rel, node, node.end_lineno - node.lineno + 1
+
+
+def test_config_module_stays_small():
+    lines = len((SRC / "config.py").read_text().splitlines())
+    assert lines <= MAX_CONFIG_LINES, f"src/aactool/config.py has {lines} lines (at most {MAX_CONFIG_LINES})"
+
+
+def test_no_class_over_the_limit():
+    long = [f"{rel}: class {node.name} ({n} lines)" for rel, node, n in _definitions()
+            if isinstance(node, ast.ClassDef) and n > MAX_CLASS_LINES]
+    assert long == [], f"classes over {MAX_CLASS_LINES} lines: {long}"
+
+
+def test_no_function_over_the_limit():
+    long = [f"{rel}: {node.name} ({n} lines)" for rel, node, n in _definitions()
+            if not isinstance(node, ast.ClassDef) and n > MAX_FUNCTION_LINES
+            and (rel, node.name) not in LONG_FUNCTIONS]
+    assert long == [], f"functions over {MAX_FUNCTION_LINES} lines: {long}"
+
+
+def test_every_exemption_is_still_needed():
+    """An exempted function that was split (or renamed) leaves the list, so the limit holds for it again."""
+    sizes = {(rel, node.name): n for rel, node, n in _definitions() if not isinstance(node, ast.ClassDef)}
+    stale = [key for key in LONG_FUNCTIONS if sizes.get(key, 0) <= MAX_FUNCTION_LINES]
+    assert stale == [], f"no longer over {MAX_FUNCTION_LINES} lines, drop from LONG_FUNCTIONS: {stale}"
