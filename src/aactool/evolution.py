@@ -79,7 +79,7 @@ def inherit(state, pairs: list[tuple[int, int]], space: Mapping[str, HParamRange
             fixed: Mapping[str, float] | None = None) -> None:
     """After selection copied member ``src`` onto ``dst`` for each pair: ``dst`` takes ``src``'s
     lineage and a perturbed copy of its hparams, and is healthy again (a
-    :class:`~aactool.checkpoint.TrainerState`'s ``hparams``, ``lineage``, ``diverged``)."""
+    :class:`~aactool.rundir.TrainerState`'s ``hparams``, ``lineage``, ``diverged``)."""
     for d, s in pairs:
         state.hparams[d] = perturb_hparams(state.hparams[s], space, rng, fixed)
         state.lineage[d] = state.lineage[s]

@@ -83,7 +83,7 @@ class Shard(LocalMembers):
         self.learner.load_member_state(list(rows), state)
 
 
-# -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
+# -- the driver's views of the shards (what rundir/state.py and the Trainer's loop use) ---------
 class _Fleet:
     """The shard actors, their member ranges, and fault translation."""
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.domains import resolve
 from aactool.errors import DomainError
 from aactool.evaluation import select

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.api import build_config
 from aactool.baseline import evaluate_heuristic
 from aactool.domains import resolve

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.errors import UsageError
 from aactool.evaluation import k_of_action, select
 from aactool.export import build_policy, export_policy, load

@@ -14,7 +14,7 @@ import torch
 
 pytest.importorskip("ray.tune")
 
-from aactool import checkpoint as ckpt  # noqa: E402
+from aactool import rundir as ckpt  # noqa: E402
 from aactool.api import build_config  # noqa: E402
 from aactool.trainer import Trainer, write_config  # noqa: E402
 

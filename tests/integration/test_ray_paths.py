@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("ray.tune")
 
-from aactool import checkpoint as ckpt  # noqa: E402
+from aactool import rundir as ckpt  # noqa: E402
 
 pytestmark = pytest.mark.slow
 AAC = str(Path(sys.executable).parent / "aac")

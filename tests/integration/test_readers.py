@@ -18,7 +18,7 @@ import aactool
 from aactool.cli import main
 from aactool.domains import resolve
 from aactool.errors import DomainError
-from aactool.checkpoint import load_population
+from aactool.rundir import load_population
 from aactool.evaluation import Group, evaluate_groups, group_policy, select
 from aactool.export import build_policy
 

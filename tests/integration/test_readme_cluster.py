@@ -16,7 +16,7 @@ import torch
 
 pytest.importorskip("ray.tune")
 
-from aactool import checkpoint as ckpt  # noqa: E402
+from aactool import rundir as ckpt  # noqa: E402
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]

@@ -14,7 +14,7 @@ import torch
 from tiny_cli import faulty_env, tiny_train
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.api import build_config
 from aactool.errors import ConfigError, EnvFault
 from aactool.trainer import Callbacks, Trainer, write_config
@@ -339,7 +339,7 @@ def test_a_reshard_that_cannot_start_keeps_the_old_layout(tmp_path, monkeypatch)
 
 def test_full_disk_is_clear_and_keeps_old_file(tmp_path, monkeypatch):
     import errno
-    from aactool.checkpoint import DiskError, atomic_torch_save
+    from aactool.rundir import DiskError, atomic_torch_save
     target = tmp_path / "checkpoint.pt"
     atomic_torch_save(target, {"format_version": 1, "v": 1})
 

@@ -41,7 +41,7 @@ def test_report_is_self_contained_with_every_section(report):
 
 
 def test_report_counts_the_members_at_each_end_of_the_runs_own_ranges(report):
-    from aactool.checkpoint import load_population
+    from aactool.rundir import load_population
     hp = load_population(report.parent).hparams
     text = report.read_text()
     # TINY's c range is [1, 2]: the table's c row counts the final members at each end
@@ -115,7 +115,7 @@ def test_aac_train_ends_with_the_same_notes_on_the_final_population(tmp_path, mo
     hp = [{"a": 1, "c": 5, "k": 1, "g": -3.0, "h": 1.75}] * 3 + [{"a": 2, "c": 6, "k": 2, "g": -2.0, "h": 1.0}]
     (tmp_path / "config.yaml").write_text("k_max: 4\n")
     (tmp_path / "metrics.jsonl").write_text(json.dumps({"epoch": 3, "fitness/best": -1.5, "hparams": hp}) + "\n")
-    run = SimpleNamespace(path=tmp_path, metrics=lambda: aactool.checkpoint.read_metrics(tmp_path))
+    run = SimpleNamespace(path=tmp_path, metrics=lambda: aactool.rundir.read_metrics(tmp_path))
     monkeypatch.setattr(aactool.plots, "run_plots", lambda path: [])
     with console.capture() as cap:
         _print_done(run)

@@ -15,7 +15,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 import aactool  # noqa: E402
-from aactool import checkpoint as ckpt  # noqa: E402
+from aactool import rundir as ckpt  # noqa: E402
 from aactool.api import build_config  # noqa: E402
 from aactool.runner import make_trainer  # noqa: E402
 from aactool.sharded import ShardFault, _slices  # noqa: E402

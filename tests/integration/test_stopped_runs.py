@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.errors import AacWarning
 
 TINY = {"population": 3, "warmup_steps": 60, "hidden": 32, "eval_episodes": 1, "batch_size": 32,

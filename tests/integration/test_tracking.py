@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.callbacks import CallbackList, epoch_scalars, flat_config
 from aactool.errors import UsageError
 

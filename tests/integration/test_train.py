@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.api import build_config
 from aactool.errors import RunDirError
 from aactool.trainer import Callbacks, Trainer, write_config
@@ -156,7 +156,7 @@ def test_kill_during_save_leaves_loadable_checkpoint(tmp_path):
     target = tmp_path / "ck.pt"
     code = textwrap.dedent(f"""
         import torch
-        from aactool.checkpoint import atomic_torch_save, FORMAT_VERSION
+        from aactool.rundir import atomic_torch_save, FORMAT_VERSION
         i = 0
         while True:
             atomic_torch_save(__import__('pathlib').Path({str(target)!r}),

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import aactool
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.domains import resolve
 from aactool.errors import DomainError
 

@@ -162,7 +162,7 @@ def test_precision_auto_is_resolved_from_the_cpu_and_recorded(monkeypatch, tmp_p
     """``precision: auto`` means bf16 only where the CPU has bf16 matmul units; the resolved
     config (what config.yaml records) holds the concrete choice, as does a learner's own."""
     from aactool import hardware
-    from aactool.checkpoint import write_config
+    from aactool.rundir import write_config
     from aactool.learner import LearnerConfig, PopulationLearner
     monkeypatch.setattr(hardware, "cpu_flags", lambda: dict(flags))
     cfg = resolve({"precision": "auto", "device": "cpu"})

@@ -14,7 +14,7 @@ from aactool.domains import Domain
 from aactool.errors import UsageError
 from aactool.export import EnsemblePolicy, load, save, script
 from aactool.population import MLPLayout
-from aactool.checkpoint import TrainedPopulation as Population
+from aactool.rundir import TrainedPopulation as Population
 from aactool.evaluation import Group, evaluate_groups, group_policy, parse_k_range, select
 
 # actor: input [k, t] -> hidden 2 (identity, ReLU) -> hidden 2 (identity, ReLU) -> [mu, log_std]

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from aactool import checkpoint as ckpt
+from aactool import rundir as ckpt
 from aactool.config_layers import absolute_paths
 from aactool.errors import AacError
 

@@ -67,12 +67,6 @@ def test_the_readers_do_not_load_the_trainer_state_module():
     assert callable(rundir.trainer_state) and rundir.TrainerState().epoch == 0  # served when asked for
 
 
-def test_the_old_module_name_serves_every_name():
-    from aactool import checkpoint
-    for name in rundir.__all__:
-        assert getattr(checkpoint, name) is getattr(rundir, name), name
-
-
 def test_check_started_reads_the_run_json_it_is_given(tmp_path, monkeypatch):
     _old_format_run(tmp_path / "r", with_final=False)
     info = {"format_version": 1, "status": "failed"}
