@@ -1,7 +1,7 @@
 """Package a finished run into a results folder, each number beside the ``aac`` command that made it.
 
     python benchmarks/package.py run NAME... [--runs runs/paper] [--out benchmarks/results/paper]
-        [--episodes N] [--sweep-episodes N] [--eval-only] [--aac PATH]
+        [--episodes N] [--sweep-episodes N] [--onnx | --eval-only] [--aac PATH]
     python benchmarks/package.py add-returns NAME... [--runs R] [--out O] [--aac PATH]
     python benchmarks/package.py recover NAME [--runs R] [--results O]
     python benchmarks/package.py check NAME --before SWEEP.json [--results O]
@@ -16,12 +16,18 @@ environment (``--aac``: another one):
   with the max, the per-episode returns, the commit of this checkout and ``commands``, the
   ``aac`` commands that made each number, so any of them can be run again (for a run whose
   final population ``recover`` rebuilt from the export, ``recovered_from``);
-* unless ``--eval-only``: ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action,
-  the model card names the tuned k), ``report.html`` (``aac report``) and, for AAC runs,
-  ``sweep-k.json`` and ``sweep-k.png`` (``aac sweep-k`` over k 1-10 on the same fresh seeds).
+* unless ``--eval-only``: ``report.html`` (``aac report``) and, for AAC runs, ``sweep-k.json`` and
+  ``sweep-k.png`` (``aac sweep-k`` over k 1-10 on the same fresh seeds);
+* with ``--onnx``, for the headline rows only (one per domain and algorithm, the policies the docs
+  play): ``policy.onnx`` + ``policy.json`` (``aac ensemble``: (obs, k) -> action, the model card
+  names the tuned k). Every other row keeps the ``aac ensemble`` command in eval.json's
+  ``commands.export``, which makes the same file from the run (benchmarks/results/README.md), so
+  the committed results stay small; a committed policy.onnx is listed in
+  benchmarks/results/ONNX.md with its size and sha256.
 
-The export comes first and ``eval.json`` last: a folder with an eval.json is complete, and one cut
-off after the export can be rebuilt by ``recover``. Checkpoints are never copied.
+With ``--onnx`` the export comes first and ``eval.json`` last: a folder with an eval.json is
+complete, and one cut off after the export can be rebuilt by ``recover``. Checkpoints are never
+copied.
 
 ``add-returns`` runs a packaged run's own eval commands again and adds their per-episode returns
 to an eval.json packaged without them, checked on the recorded means (nothing is written when
@@ -113,7 +119,7 @@ def commit() -> str:
 
 
 def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, sweep_episodes: int = 100,
-            eval_only: bool = False, aac: Path | None = None) -> Path:
+            eval_only: bool = False, aac: Path | None = None, onnx: bool = False) -> Path:
     """``out_root/NAME`` for the finished run ``runs/NAME`` (see the module's docstring)."""
     aac = aac or default_aac()
     run = runs / name
@@ -128,7 +134,7 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, 
     domain, algo = info.get("domain"), info.get("algo")
     episodes = episodes or (1000 if domain == "newsvendor" else 100)
     export = ["ensemble", str(run), "--out", str(out / "policy.onnx")]
-    if not eval_only:
+    if onnx and not eval_only:
         # first: with the export (and config, metrics) here, a packaging cut off later loses
         # nothing that `recover` cannot rebuild, even with the run directory gone
         run_aac(aac, *export)
@@ -342,6 +348,8 @@ def main():
     p.add_argument("--episodes", type=int, default=None, help="default 1,000 on newsvendor, else 100")
     p.add_argument("--sweep-episodes", type=int, default=100, help="per policy and k in the sweep and the report")
     p.add_argument("--eval-only", action="store_true", help="eval.json only: no export, sweep over k or report")
+    p.add_argument("--onnx", action="store_true", help="also export policy.onnx + policy.json (aac ensemble): "
+                   "for the headline rows only, one per domain and algorithm")
     a = sub.add_parser("add-returns", help="add per-episode returns to packaged eval.json files")
     a.add_argument("names", nargs="+")
     for q in (p, a):
@@ -360,8 +368,11 @@ def main():
     out = Path(args.out)
     aac = Path(args.aac).resolve() if getattr(args, "aac", None) else None
     if args.command == "run":
+        if args.onnx and args.eval_only:
+            ap.error("--onnx exports the policy, --eval-only packages eval.json alone: give one of them")
         for name in args.names:
-            print(package(Path(args.runs), name, out, args.episodes, args.sweep_episodes, args.eval_only, aac))
+            print(package(Path(args.runs), name, out, args.episodes, args.sweep_episodes, args.eval_only, aac,
+                          onnx=args.onnx))
     elif args.command == "add-returns":
         for name in args.names:
             filled = add_returns_recovered(Path(args.runs), out, name, aac)

@@ -31,7 +31,7 @@ def bench(name: str):
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     """A tiny finished newsvendor AAC run under the name of the headline run, packaged by
-    ``package.py run`` with this environment's `aac`."""
+    ``package.py run --onnx`` (a headline row's packaging) with this environment's `aac`."""
     aac = shutil.which("aac") or str(Path(sys.executable).parent / "aac")
     if not Path(aac).exists():
         pytest.skip("no `aac` on PATH")
@@ -47,10 +47,36 @@ def finished_run(tmp_path_factory):
                    "warmup_steps": 40, "hidden": 16, "batch_size": 8, "eval_episodes": 1, "k_max": 2,
                    "device": "cpu", "run_dir": str(runs / name), "runs_root": str(runs)})  # not ./runs/latest
     r = subprocess.run([sys.executable, str(BENCH / "package.py"), "run", name, "--runs", str(runs), "--out", str(out),
-                        "--episodes", "3", "--sweep-episodes", "2", "--aac", aac], capture_output=True, text=True,
-                       timeout=600)
+                        "--episodes", "3", "--sweep-episodes", "2", "--onnx", "--aac", aac], capture_output=True,
+                       text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     return runs, out, name, aac
+
+
+def test_package_run_exports_the_onnx_only_with_onnx(tmp_path, monkeypatch):
+    """A row is packaged without policy.onnx unless --onnx says it is a headline row; its eval.json
+    names the `aac ensemble` command that makes the file from the run either way."""
+    package = bench("package")
+    run = tmp_path / "runs" / "r"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"status": "finished", "domain": "newsvendor", "algo": "sac"}))
+    (run / "config.yaml").write_text("seed: 0\n")
+    (run / "metrics.jsonl").write_text(json.dumps({"epoch": 1, "steps": 10}) + "\n")
+    calls = []
+    res = {"mean": 1.0, "std": 0.0, "max": 1.0, "episodes": 1, "k": 1, "returns": [1.0]}
+    monkeypatch.setattr(package, "run_aac", lambda aac, *args: calls.append(args[0]) or "")
+    monkeypatch.setattr(package, "run_json", lambda aac, *args: res)
+    monkeypatch.setattr(package, "commit", lambda: "0" * 40)
+    for onnx in (False, True):
+        calls.clear()
+        package.package(tmp_path / "runs", "r", tmp_path / f"out-{onnx}", aac=Path("aac"), onnx=onnx)
+        ev = json.loads((tmp_path / f"out-{onnx}" / "r" / "eval.json").read_text())
+        assert ("ensemble" in calls) is onnx and "report" in calls
+        assert ev["commands"]["export"].startswith(f"aac ensemble {run}") and ev["commands"]["export"].endswith(
+            "r/policy.onnx")
+    r = subprocess.run([sys.executable, str(BENCH / "package.py"), "run", "r", "--onnx", "--eval-only"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "give one of them" in r.stderr
 
 
 def test_package_run_packages_a_finished_run(finished_run):

@@ -1,10 +1,16 @@
-"""House rules on the package's sizes, so a module, class or function that grew past them is
-split when it grows, not later: config.py at most 600 lines, every class at most 260 lines and
-every function at most 60 (from its ``def`` line to its last, the signature included) in src/aactool."""
+"""House rules. The package's sizes, so a module, class or function that grew past them is split
+when it grows, not later: config.py at most 600 lines, every class at most 260 lines and every
+function at most 60 (from its ``def`` line to its last, the signature included) in src/aactool.
+And the committed results stay light: a policy.onnx only where benchmarks/results/ONNX.md lists it."""
 from __future__ import annotations
 
 import ast
+import hashlib
+import re
+import subprocess
 from pathlib import Path
+
+import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "aactool"
 MAX_CONFIG_LINES = 600
@@ -48,3 +54,26 @@ def test_every_exemption_is_still_needed():
     sizes = {(rel, node.name): n for rel, node, n in _definitions() if not isinstance(node, ast.ClassDef)}
     stale = [key for key in LONG_FUNCTIONS if sizes.get(key, 0) <= MAX_FUNCTION_LINES]
     assert stale == [], f"no longer over {MAX_FUNCTION_LINES} lines, drop from LONG_FUNCTIONS: {stale}"
+
+
+RESULTS = SRC.parents[1] / "benchmarks" / "results"
+ONNX_ROW = re.compile(r"^\| `(?P<file>[^`]+/policy\.onnx)` \| (?P<bytes>\d+) \| `(?P<sha256>[0-9a-f]{64})` \|$")
+
+
+def test_every_committed_onnx_is_in_the_manifest():
+    """ONNX is committed for headline rows only (benchmarks/results/README.md), each listed in
+    benchmarks/results/ONNX.md with its size and sha256: another one tracked fails here."""
+    r = subprocess.run(["git", "-C", str(RESULTS), "ls-files", "--", "*policy.onnx"], capture_output=True, text=True)
+    if r.returncode:
+        pytest.skip("not a git checkout")
+    tracked = set(r.stdout.split())  # relative to benchmarks/results, as the rows name them
+    rows = {m["file"]: (int(m["bytes"]), m["sha256"]) for line in (RESULTS / "ONNX.md").read_text().splitlines()
+            if (m := ONNX_ROW.match(line))}
+    assert sorted(tracked - set(rows)) == [], ("policy.onnx tracked but not in benchmarks/results/ONNX.md: package "
+                                               "non-headline rows without --onnx, or add the file's row")
+    assert sorted(set(rows) - tracked) == [], "rows of benchmarks/results/ONNX.md for files git does not track"
+    for name, (size, digest) in rows.items():
+        path = RESULTS / name
+        if path.exists():  # a checkout without the file's content (a sparse one) checks the list alone
+            data = path.read_bytes()
+            assert (len(data), hashlib.sha256(data).hexdigest()) == (size, digest), f"{name} differs from its row"
