@@ -83,7 +83,7 @@ class Shard(LocalMembers):
         self.learner.load_member_state(list(rows), state)
 
 
-# -- the driver's views of the shards (what checkpoint.py and the Trainer's loop use) ---------
+# -- the driver's views of the shards (what rundir/state.py and the Trainer's loop use) ---------
 class _Fleet:
     """The shard actors, their member ranges, and fault translation."""
 
@@ -155,7 +155,7 @@ class RayMembers:
         import ray
 
         from .cluster import check_gpus
-        from .config import absolute_paths
+        from .config_layers import absolute_paths
         from .population import actor_layout
         M = self.M = int(cfg.population)
         S = int(cfg.ray.get("shards", 1))

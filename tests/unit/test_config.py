@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from aactool.api import build_config
-from aactool.config import (RunConfig, load_yaml, parse_assignments, parse_set_flags,
-                            resolve_config, validate_mapping)
+from aactool.config import RunConfig, resolve_config, validate_mapping
+from aactool.config_layers import load_yaml, parse_assignments, parse_set_flags
 from aactool.errors import AacError, ConfigError
 
 DOMAIN = {"k_max": 5, "epoch_steps": 500, "batch_size": 128, "eval_episodes": 3, "reward_scale": 1.0,
@@ -162,7 +162,7 @@ def test_precision_auto_is_resolved_from_the_cpu_and_recorded(monkeypatch, tmp_p
     """``precision: auto`` means bf16 only where the CPU has bf16 matmul units; the resolved
     config (what config.yaml records) holds the concrete choice, as does a learner's own."""
     from aactool import hardware
-    from aactool.checkpoint import write_config
+    from aactool.rundir import write_config
     from aactool.learner import LearnerConfig, PopulationLearner
     monkeypatch.setattr(hardware, "cpu_flags", lambda: dict(flags))
     cfg = resolve({"precision": "auto", "device": "cpu"})

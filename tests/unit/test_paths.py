@@ -5,8 +5,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from aactool import checkpoint as ckpt
-from aactool.config import absolute_paths
+from aactool import rundir as ckpt
+from aactool.config_layers import absolute_paths
 from aactool.errors import AacError
 
 
