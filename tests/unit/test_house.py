@@ -18,9 +18,7 @@ MAX_CLASS_LINES = 260
 MAX_FUNCTION_LINES = 60
 
 # (module relative to src/aactool, function): why it may be longer for now
-LONG_FUNCTIONS = {
-    ("cli/readers.py", "cmd_eval"): "`aac eval`'s command, being split into its printing helpers",
-}
+LONG_FUNCTIONS: dict[tuple[str, str], str] = {}  # (file, function): why it may be longer
 
 
 def _definitions():
