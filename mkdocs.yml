@@ -75,6 +75,7 @@ nav:
       - Paper tables: results/paper.md
       - Ablations: results/ablations.md
       - Performance: results/performance.md
+      - SAC beside SB3: results/sac-reference.md
   - Development:
       - Architecture: development/architecture.md
       - Performance log: development/performance-log.md
