@@ -97,9 +97,12 @@ class LearnerConfig:
     critic_lr: float = 3e-4
     """Critic learning rate (Adam)."""
     alpha_lr: float = 1e-4
-    """Temperature learning rate (Adam, betas 0.5, 0.999)."""
+    """Temperature learning rate (Adam, betas alpha_beta1, 0.999)."""
     init_alpha: float = 0.1
     """Initial SAC temperature."""
+    alpha_beta1: float = 0.5
+    """The temperature's Adam beta1 (beta2 0.999): 0.5, the published code's; 0.9, Adam's default
+    (Stable-Baselines3's)."""
     sr_anchor: SrAnchor = "step"
     """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
     log_std_bound: LogStdBound = "clamp"
@@ -386,8 +389,9 @@ def validate_mapping(raw: Mapping[str, Any]) -> dict[str, Any]:
             raise ConfigError("config field 'reward_scale' must be non-zero, got 0", "use e.g. 1.0")
         if key == "elite_fraction" and not 0 < value <= 0.5:
             raise ConfigError(f"config field 'elite_fraction' must be in (0, 0.5], got {value}", "the paper uses 0.2")
-        if key in ("loss_ratio_start", "loss_ratio_end") and not 0 < value < 1:
-            raise ConfigError(f"config field {key!r} must be in (0, 1), got {value}", "GRAC uses 0.7 -> 0.9")
+        if key in ("loss_ratio_start", "loss_ratio_end", "alpha_beta1") and not 0 < value < 1:
+            raise ConfigError(f"config field {key!r} must be in (0, 1), got {value}",
+                              "GRAC uses 0.7 -> 0.9" if key != "alpha_beta1" else "e.g. 0.5 (the paper) or 0.9 (Adam's)")
         if key == "time_budget" and value is not None:
             parse_duration(value)
         if key == "correction_penalty" and not (math.isfinite(value) and value >= 0):

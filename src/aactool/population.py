@@ -270,7 +270,7 @@ class BatchedAdam:
 
 
 ALPHA_BETAS = (0.5, 0.999)
-"""Adam betas of the temperature (the published code's)."""
+"""Adam betas of the temperature by default (the published code's; beta1 is ``alpha_beta1``)."""
 
 
 class Population:
@@ -306,7 +306,7 @@ class Population:
         self.log_alpha = torch.full((population, 1), math.log(cfg.init_alpha), device=self.device)
         self.actor_opt = BatchedAdam(self.actor, cfg.actor_lr)
         self.critic_opt = BatchedAdam(self.critic, cfg.critic_lr)
-        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=ALPHA_BETAS)
+        self.alpha_opt = BatchedAdam(self.log_alpha, cfg.alpha_lr, betas=(cfg.alpha_beta1, ALPHA_BETAS[1]))
         self.target = self.critic.clone() if cfg.target_tau is not None else None
         self.critic_updates = torch.zeros(population, dtype=torch.long, device=self.device)
         self.anchor: torch.Tensor | None = None

@@ -229,3 +229,14 @@ def test_exponent_floats_are_numbers_on_the_command_line_and_in_yaml(tmp_path):
     path.write_text("actor_lr: 1e-4\nsearch_space: {c: {max: 4}}\n")
     assert load_yaml(path)["actor_lr"] == 1e-4
     assert build_config([{"domain": "gym:Pendulum-v1", **load_yaml(path)}])[0].actor_lr == 1e-4
+
+
+def test_the_temperatures_adam_beta1_is_a_setting():
+    """alpha_beta1 reaches the temperature's optimizer (0.5, the published code's, by default) and
+    anything outside (0, 1) is named in one line."""
+    from aactool.config import LearnerConfig
+    from aactool.learner import PopulationLearner
+    assert PopulationLearner(2, 3, 1, LearnerConfig(hidden=8), seed=0).alpha_opt.beta1 == 0.5
+    assert PopulationLearner(2, 3, 1, LearnerConfig(hidden=8, alpha_beta1=0.9), seed=0).alpha_opt.beta1 == 0.9
+    with pytest.raises(ConfigError, match="alpha_beta1.*must be in \\(0, 1\\)"):
+        validate_mapping({"alpha_beta1": 1.0})
