@@ -20,7 +20,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -156,6 +156,40 @@ def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
     params = check_params(domain, name, data["params"], where=f"--anchor-params {path}: params")
     return {"params": params, "source": {"how": "file", "file": str(path.resolve()),
                                          **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
+
+
+def resolve(cfg, domain: Domain, params_file: str | Path | None = None,
+            tune: Callable[..., Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """A run's anchoring, in one call, before its run directory exists: its anchor settings
+    checked against the domain (:func:`check_config`), then the config layer that fixes an
+    anchored run's heuristic parameters (from ``params_file``, an ``aac baseline --out`` JSON,
+    else tuned now by ``tune``: :func:`aactool.baseline.tune`, ``aac baseline``'s CMA-ES on its own
+    tuning seeds, which the layer above passes in) and, with ``obs_scaling: measured``, the
+    features' statistics (``obs_stats``), measured at those parameters. Empty where the run is not
+    anchored, or already has them."""
+    check_config(cfg, domain)
+    layer = _params_layer(cfg, domain, params_file, tune)
+    if cfg.obs_scaling == "measured" and not cfg.obs_stats:  # measured once, at the anchor's parameters
+        layer["obs_stats"] = measure_obs(domain, cfg.env_kwargs, cfg.anchor, layer.get("anchor_params", cfg.anchor_params))
+    return layer
+
+
+def _params_layer(cfg, domain: Domain, path: str | Path | None, tune) -> dict[str, Any]:
+    if cfg.anchor == "none":
+        if path is not None:
+            raise ConfigError("--anchor-params needs --anchor NAME", "add --anchor base-stock (or the heuristic "
+                              "the file holds)")
+        return {}
+    if path is not None:
+        got = params_file(path, domain, cfg.anchor)
+    elif cfg.anchor_params:
+        return {}
+    else:  # aac baseline's defaults: 200 CMA-ES candidates, each on the same 30 tuning episodes
+        rec = tune(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
+        got = {"params": dict(rec["params"]), "source": {"how": "tuned", **{
+            k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds")}}}  # no wall time: the
+    # same command again (a seed group continued) tunes to the same record, which its plan check compares
+    return {"anchor_params": got["params"], "anchor_source": got["source"]}
 
 
 @dataclass(frozen=True)
@@ -301,8 +335,12 @@ def measure_obs(domain: Domain, env_kwargs: Mapping[str, Any], anchor: str = "no
             "states": len(rows), "seed": MEASURE_SEED, "policy": anchor if iface.anchored else "uniform random"}
 
 
-def from_spec(domain: Domain, env, spec: Mapping[str, Any] | None) -> Interface | None:
-    """:func:`build` from what :meth:`Interface.spec` wrote (a run's final.pt)."""
+def from_spec(domain: Domain, env, spec) -> Interface | None:
+    """The interface of an unwrapped env, the one builder the envs of training, evaluation and
+    export use: :func:`build` from what :meth:`Interface.spec` (a run's final.pt) or
+    :func:`interface_of` wrote, or from a RunConfig itself (its :func:`interface_of`)."""
+    if spec is not None and not isinstance(spec, Mapping):
+        spec = interface_of(spec)
     if not spec:
         return None
     return build(domain, env, spec.get("anchor", "none"), spec.get("params") or {}, spec.get("scale"),

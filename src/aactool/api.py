@@ -12,7 +12,7 @@ from typing import Any, Mapping
 from . import rundir as ckpt
 from .config import RunConfig
 from .errors import RunDirError
-from .runner import anchor_layer, build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
+from .runner import build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
 
 
 class Run:
@@ -147,10 +147,12 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None, validation_epis
         # only what the caller changed: RunConfig's own defaults must not mask domain defaults/presets
         defaults = RunConfig().to_dict()
         config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
+    from . import anchor
+    from .baseline import tune
     cfg, domain = build_config([dict(config)])
-    anchor = anchor_layer(cfg, domain)  # an anchored run's heuristic parameters, tuned if not given
-    if anchor:
-        cfg, _ = build_config([dict(config), anchor])
+    layer = anchor.resolve(cfg, domain, tune=tune)  # checked; an anchored run's parameters, tuned if not given
+    if layer:
+        cfg, _ = build_config([dict(config), layer])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     ckpt.make_run_dir(run_dir)
     return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks, validation_episodes=validation_episodes)

@@ -187,9 +187,10 @@ class PersistenceWrapper(gym.Wrapper):
 
 
 def make_wrapped(domain, env_kwargs: dict | None, k_max: int, k: int = 1,
-                 reward_scale: float = 1.0, interface: dict | None = None) -> PersistenceWrapper:
+                 reward_scale: float = 1.0, interface=None) -> PersistenceWrapper:
     """Build one member's env: the domain's env inside the persistence wrapper. ``interface``:
-    an anchor / observation-scaling spec (:meth:`aactool.anchor.Interface.spec`), or None."""
+    an anchor / observation-scaling spec (:meth:`aactool.anchor.Interface.spec`), or the
+    RunConfig that has it, or None (:func:`aactool.anchor.from_spec` builds it)."""
     env = domain.make(**(env_kwargs or {}))
     try:
         check_spaces(env, f"domain {domain.name!r}")

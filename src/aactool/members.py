@@ -25,9 +25,7 @@ from .streams import CounterDraws, MemberStreams, init_generators
 
 def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
     """One member's env, as training and fitness evaluation use it."""
-    from .anchor import interface_of
-    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale,
-                        interface=interface_of(cfg))
+    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=cfg)
 
 
 def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:

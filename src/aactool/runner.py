@@ -18,7 +18,8 @@ def domain_defaults(domain: Domain) -> dict[str, Any]:
 
 
 def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
-    """Resolve the domain named by the layers, then merge domain defaults <- preset <- layers."""
+    """Resolve the domain named by the layers, then merge domain defaults <- preset <- layers. A run's
+    anchor settings are checked, and its anchor's parameters fixed, by :func:`aactool.anchor.resolve`."""
     from .config import validate_mapping
     merged: dict[str, Any] = {}
     for layer in layers:
@@ -30,43 +31,7 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
     domain = resolve(name)
     algo = merged.get("algo", "aac")
     preset = preset_for(algo, domain, int(merged.get("seed", 0)), paper=bool(merged.get("paper", False)))
-    cfg = resolve_config(layers, domain_defaults(domain), preset)
-    from .anchor import check_config
-    check_config(cfg, domain)
-    return cfg, domain
-
-
-def anchor_layer(cfg: RunConfig, domain: Domain, params_file: str | Path | None = None) -> dict[str, Any]:
-    """The config layer that fixes an anchored run's heuristic parameters before it starts: from
-    ``params_file`` (an ``aac baseline --out`` JSON), else tuned now by ``aac baseline``'s CMA-ES
-    (on its own tuning seeds); empty where the run is not anchored or already has them. With
-    ``obs_scaling: measured`` it also holds the features' statistics (``obs_stats``), measured now."""
-    layer = _anchor_params(cfg, domain, params_file)
-    if cfg.obs_scaling == "measured" and not cfg.obs_stats:  # measured once, at the anchor's parameters
-        from .anchor import measure_obs
-        layer["obs_stats"] = measure_obs(domain, cfg.env_kwargs, cfg.anchor, layer.get("anchor_params", cfg.anchor_params))
-    return layer
-
-
-def _anchor_params(cfg: RunConfig, domain: Domain, params_file: str | Path | None) -> dict[str, Any]:
-    from .anchor import params_file as read_params
-    from .baseline import tune
-    from .errors import ConfigError
-    if cfg.anchor == "none":
-        if params_file is not None:
-            raise ConfigError("--anchor-params needs --anchor NAME", "add --anchor base-stock (or the heuristic "
-                              "the file holds)")
-        return {}
-    if params_file is not None:
-        got = read_params(params_file, domain, cfg.anchor)
-    elif cfg.anchor_params:
-        return {}
-    else:  # aac baseline's defaults: 200 CMA-ES candidates, each on the same 30 tuning episodes
-        rec = tune(domain, cfg.anchor, cfg.env_kwargs, seed=cfg.seed)
-        got = {"params": dict(rec["params"]), "source": {"how": "tuned", **{
-            k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds")}}}  # no wall time: the
-    # same command again (a seed group continued) tunes to the same record, which its plan check compares
-    return {"anchor_params": got["params"], "anchor_source": got["source"]}
+    return resolve_config(layers, domain_defaults(domain), preset), domain
 
 
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,

@@ -156,18 +156,15 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
                        anchor_params: Path | None = None, validation_episodes: int | None = None) -> None:
     """A new run (or seed group, sequential or on Ray) from merged config layers."""
     layers, flags = _default_anchor(layers, flags, anchor_params)
+    from ..anchor import interface_of, resolve
+    from ..envs import make_wrapped
     cfg, dom = api.build_config(layers)
-    if cfg.anchor != "none" and not cfg.anchor_params and anchor_params is None:
-        console.print(f"tuning the {escape(cfg.anchor)} anchor by CMA-ES, as `aac baseline` does "
-                      "(--anchor-params FILE skips this)")
-    anchor = api.anchor_layer(cfg, dom, anchor_params)
+    anchor = resolve(cfg, dom, anchor_params, tune=_tune_saying)
     if anchor:  # before the flags, so a seed group's runs (which replace the last layer) keep it
         layers = [*layers[:-1], anchor, layers[-1]]
         cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
-    from ..anchor import interface_of
-    from ..envs import make_wrapped
-    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max, interface=interface_of(cfg))
+    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max, interface=cfg)
     env.close()
     if cfg.init_from:  # a source whose members do not fit fails before a run directory exists
         learned = int(cfg.k_schedule == "learned")
@@ -186,6 +183,14 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes))
+
+
+def _tune_saying(domain, name: str, *args, **kwargs):
+    """:func:`aactool.baseline.tune`, said first: the anchor's parameters are tuned now."""
+    from ..baseline import tune
+    console.print(f"tuning the {escape(name)} anchor by CMA-ES, as `aac baseline` does "
+                  "(--anchor-params FILE skips this)")
+    return tune(domain, name, *args, **kwargs)
 
 
 def _default_anchor(layers, flags, anchor_params: Path | None):

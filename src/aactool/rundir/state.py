@@ -210,7 +210,7 @@ def trained_interface(t) -> dict[str, Any]:
     spec = getattr(t, "_interface_spec", None)
     if spec is None:
         from ..envs import make_wrapped
-        env = make_wrapped(t.domain, t.cfg.env_kwargs, t.cfg.k_max, interface=interface_of(t.cfg))
+        env = make_wrapped(t.domain, t.cfg.env_kwargs, t.cfg.k_max, interface=t.cfg)
         try:
             spec = t._interface_spec = env.interface.spec()
         finally:
