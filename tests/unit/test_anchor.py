@@ -156,6 +156,29 @@ def test_a_domain_without_heuristics_is_refused():
         anchor.check_config(_Cfg(anchor="base-stock"), Domain("bare", "", Shelf))
 
 
+def test_resolve_checks_then_fixes_the_anchor_in_one_call(tmp_path):
+    """anchor.resolve: the settings checked, then the parameters from a file or the tuner handed in,
+    then (obs_scaling measured) the statistics at those parameters."""
+    assert anchor.resolve(_Cfg(), SHELF) == {}
+    assert anchor.resolve(_Cfg(anchor="order-up-to", anchor_params={"S": 30.0}), SHELF) == {}
+    with pytest.raises(ConfigError, match="anchor is none"):  # checked before anything is tuned
+        anchor.resolve(_Cfg(anchor_params={"S": 3.0}), SHELF, tune=lambda *a, **k: pytest.fail("tuned"))
+    with pytest.raises(ConfigError, match="--anchor-params needs --anchor NAME"):
+        anchor.resolve(_Cfg(), SHELF, tmp_path / "p.json")
+    asked = []
+
+    def tune(domain, name, env_kwargs, seed=0):
+        asked.append((domain.name, name, seed))
+        return {"params": {"S": 20.0}, "tuned_mean": -1.0, "trials": 2, "tune_episodes": 3, "tune_seeds": [7]}
+    got = anchor.resolve(_Cfg(anchor="order-up-to", obs_scaling="measured", seed=4), SHELF, tune=tune)
+    assert asked == [("shelf", "order-up-to", 4)]
+    assert got["anchor_params"] == {"S": 20.0} and got["anchor_source"]["how"] == "tuned"
+    assert got["obs_stats"] == anchor.measure_obs(SHELF, {}, "order-up-to", {"S": 20.0})
+    (tmp_path / "p.json").write_text(json.dumps({"domain": "shelf", "heuristic": "order-up-to", "params": {"S": 5}}))
+    got = anchor.resolve(_Cfg(anchor="order-up-to"), SHELF, tmp_path / "p.json")
+    assert got["anchor_params"] == {"S": 5.0} and got["anchor_source"]["how"] == "file"
+
+
 def test_params_file_checks_domain_heuristic_and_values(tmp_path):
     good = {"domain": "shelf", "heuristic": "order-up-to", "params": {"S": 12.0}, "mean": 1.0}
     (tmp_path / "ok.json").write_text(json.dumps(good))
