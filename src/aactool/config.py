@@ -150,7 +150,7 @@ class RunConfig(LearnerConfig):
     """aac | sac | k-sac | sr-sac | rand-sac (the baselines are presets of the same engine)."""
     paper: bool = False
     """true: the paper's Appendix-D values where aactool's measured defaults differ (the SAC
-    presets' alpha_lr 1e-4, not 3e-4: docs/results/sac-reference.md)."""
+    presets' alpha_lr 1e-4, not 3e-4, and target_delay 2, not 1: docs/results/sac-reference.md)."""
     total_steps: int = 500_000
     """Transitions collected by the whole population (the paper's step accounting)."""
     population: int | None = None

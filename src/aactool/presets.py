@@ -14,12 +14,13 @@ SAC_GAMMA = 0.99
 SAC_G = math.log(1.0 - SAC_GAMMA)  # gamma = 1 - exp(g)
 
 # Literature SAC (Appendix D): one agent, 1 critic + 1 actor update per step, tau 0.005 target
-# critics updated every 2 critic steps, gamma 0.99, H = -|A|, k = 1 (still in the state). The
-# temperature's learning rate is 3e-4 (Stable-Baselines3's, the actor's), not the paper table's
-# 1e-4: from alpha_0 = 0.1 at 1e-4, one alpha update per step, the temperature takes ~3x as many
-# steps to fall, and SAC on DMC wastes its first 8-15k samples (docs/results/sac-reference.md).
+# critics, gamma 0.99, H = -|A|, k = 1 (still in the state). Two values are Stable-Baselines3's,
+# not the paper table's, by measurement on DMC (docs/results/sac-reference.md): the temperature
+# learns at 3e-4, not 1e-4 (from alpha_0 = 0.1 at 1e-4 it takes ~3x as many steps to fall, and
+# SAC wastes its first 8-15k samples), and the target critics move every critic update, not
+# every 2nd (a target half as fast left SAC behind SB3 on walker-walk by 20k samples).
 _SAC = {
-    "population": 1, "evolve": False, "target_tau": 0.005, "target_delay": 2, "warmup_steps": 1000,
+    "population": 1, "evolve": False, "target_tau": 0.005, "target_delay": 1, "warmup_steps": 1000,
     "alpha_lr": 3e-4, "fixed_hparams": {"a": 1, "c": 1, "k": 1, "g": SAC_G, "h": 1.0},
 }
 
@@ -35,7 +36,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "rand-sac": {**_SAC, "fixed_hparams": {}},
 }
 # `paper: true`: the paper's own values where the defaults above differ from its Appendix D
-PAPER_VALUES: dict[str, dict[str, Any]] = {algo: {"alpha_lr": 1e-4} for algo in ("sac", "k-sac", "sr-sac", "rand-sac")}
+PAPER_VALUES: dict[str, dict[str, Any]] = {algo: {"alpha_lr": 1e-4, "target_delay": 2}
+                                           for algo in ("sac", "k-sac", "sr-sac", "rand-sac")}
 TAU_RANGE = (0.0025, 0.01)  # Rand-SAC draws tau log-uniformly around the literature 0.005
 
 ALGOS = ("aac", "sac", "k-sac", "sr-sac", "rand-sac")

@@ -29,11 +29,13 @@ def test_sac_preset_matches_appendix_d():
 @pytest.mark.parametrize("algo", ["sac", "k-sac", "sr-sac", "rand-sac"])
 def test_sac_presets_learn_alpha_at_the_actors_rate_unless_paper(algo):
     """The SAC baselines' temperature learns at 3e-4 (the paper's 1e-4 wastes DMC's first ~10k
-    samples: docs/results/sac-reference.md); `paper: true` restores the paper's table, a user's
-    alpha_lr still wins over both, and AAC's members keep the paper's 1e-4."""
-    assert cfg_for(algo).alpha_lr == 3e-4
-    assert cfg_for(algo, paper=True).alpha_lr == 1e-4
+    samples) and their targets move every update (the paper's every 2nd trails SB3:
+    docs/results/sac-reference.md); `paper: true` restores the paper's table, a user's setting
+    still wins over both, and AAC's members keep the paper's 1e-4."""
+    assert (cfg_for(algo).alpha_lr, cfg_for(algo).target_delay) == (3e-4, 1)
+    assert (cfg_for(algo, paper=True).alpha_lr, cfg_for(algo, paper=True).target_delay) == (1e-4, 2)
     assert cfg_for(algo, paper=True, alpha_lr=2e-4).alpha_lr == 2e-4
+    assert cfg_for(algo, target_delay=3).target_delay == 3
     assert cfg_for("aac").alpha_lr == cfg_for("aac", paper=True).alpha_lr == 1e-4
 
 

@@ -98,7 +98,7 @@ def test_set_and_env_kwargs_parsing():
 
 
 def test_preset_sac_resolves_to_literature_values():
-    cfg, _ = build_config([{"domain": "gym:Pendulum-v1", "algo": "sac"}])
+    cfg, _ = build_config([{"domain": "gym:Pendulum-v1", "algo": "sac", "paper": True}])
     assert cfg.population == 1 and not cfg.evolve and cfg.target_tau == 0.005 and cfg.target_delay == 2
     assert cfg.warmup_steps == 1000 and cfg.fixed_hparams["k"] == 1 and cfg.fixed_hparams["c"] == 1
     assert abs((1 - __import__("math").exp(cfg.fixed_hparams["g"])) - 0.99) < 1e-12
