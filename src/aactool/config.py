@@ -132,7 +132,7 @@ class LearnerConfig:
     """cpu | cuda (or cuda:N); a run config also takes auto."""
     precision: Precision = "fp32"
     """fp32, bf16 (matmuls on bf16 working copies of the weights; fp32 masters and Adam), or
-    auto: bf16 where the device has bf16 matmul units (AMX, avx512_bf16, a bf16 GPU), else fp32."""
+    auto: fp32 (bf16 learned worse than fp32 on DMC; docs/guides/precision.md)."""
     cuda_graphs: bool = True
     """On CUDA: capture the planned training step as a CUDA graph per plan and replay it (false: eager)."""
 
@@ -217,9 +217,9 @@ class RunConfig(LearnerConfig):
     device: str = "auto"
     """auto | cpu | cuda (or cuda:N)."""
     precision: Precision = "auto"
-    """auto (bf16 where the device has bf16 matmul units: AMX, avx512_bf16, a bf16 GPU; else
-    fp32; config.yaml records which), fp32, or bf16 (matmuls on bf16 working copies of the
-    weights; fp32 masters and Adam)."""
+    """auto (fp32: bf16 learned worse than fp32 on DMC, docs/guides/precision.md; config.yaml
+    records it), fp32, or bf16 (matmuls on bf16 working copies of the weights; fp32 masters and
+    Adam; ~2x faster where the CPU has AMX or avx512_bf16)."""
     threads: int | None = None
     """Torch threads for the run (null: the cores torch sees). A resume uses the same count,
     which bit-exact resume needs (GEMMs split their sums by thread)."""

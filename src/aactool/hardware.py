@@ -1,6 +1,6 @@
-"""What this machine computes on: the device a run's ``device: auto`` means, whether its
-bf16 matmuls are fast enough for ``precision: auto`` to mean bf16, and the CPU's handling of
-float32 denormals."""
+"""What this machine computes on: the device a run's ``device: auto`` means, what
+``precision: auto`` means (fp32), whether its bf16 matmuls are fast (a warning where bf16 is
+emulated), and the CPU's handling of float32 denormals."""
 from __future__ import annotations
 
 import warnings
@@ -35,13 +35,11 @@ def cpu_flags() -> dict[str, bool]:
 
 
 def auto_precision(device: str) -> str:
-    """``bf16`` where the device has bf16 matmul units (a CUDA GPU that supports bf16, a CPU
-    with AMX or avx512_bf16), else ``fp32``."""
-    dev = resolve_device(device)
-    if dev.type == "cuda":
-        return "bf16" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else "fp32"
-    if dev.type == "cpu":
-        return "bf16" if any(cpu_flags().values()) else "fp32"
+    """What ``precision: auto`` trains in: ``fp32``, on every device. bf16 working copies are
+    2.3x faster on a CPU with avx512_bf16, but on dmc:cheetah-run SAC in bf16 reached 62.7 +- 3.1
+    at 30k samples against fp32's 116.3 +- 26.0 (3 seeds, docs/guides/precision.md): not as
+    well as fp32 within seed noise, so bf16 is asked for, not chosen."""
+    resolve_device(device)  # a device that cannot be had is named here, as before
     return "fp32"
 
 

@@ -155,11 +155,12 @@ def test_choices_come_from_one_literal_for_config_and_learner():
     assert field_help("population").startswith("Population size M")
 
 
-@pytest.mark.parametrize("flags, want", [({"amx_bf16": True, "avx512_bf16": True}, "bf16"),
-                                         ({"amx_bf16": False, "avx512_bf16": True}, "bf16"),
+@pytest.mark.parametrize("flags, want", [({"amx_bf16": True, "avx512_bf16": True}, "fp32"),
+                                         ({"amx_bf16": False, "avx512_bf16": True}, "fp32"),
                                          ({"amx_bf16": False, "avx512_bf16": False}, "fp32")])
 def test_precision_auto_is_resolved_from_the_cpu_and_recorded(monkeypatch, tmp_path, flags, want):
-    """``precision: auto`` means bf16 only where the CPU has bf16 matmul units; the resolved
+    """``precision: auto`` means fp32 whatever the CPU's bf16 units (bf16 learned worse on DMC:
+    docs/guides/precision.md); the resolved
     config (what config.yaml records) holds the concrete choice, as does a learner's own."""
     from aactool import hardware
     from aactool.rundir import write_config
