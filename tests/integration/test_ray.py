@@ -72,7 +72,7 @@ def test_seed_grid_on_ray_matches_sequential_runs_and_reads_as_a_group(tmp_path)
 
 def test_killed_trial_worker_resumes_mid_epoch_and_ends_identical(tmp_path):
     group = tmp_path / "grid"
-    steps = 3 * 100  # 5 epochs of 20 steps
+    steps = 3 * 400  # 20 epochs of 20 steps: on a fast CPU 5 epochs ended before the kill landed
     proc = subprocess.Popen(_cmd(group, steps, 1, {"checkpoint_seconds": 0.2}), cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     run = group / "seed-0"
