@@ -49,7 +49,7 @@ class TimeBudget:
 
     def __init__(self, seconds: float | None):
         self.seconds = seconds
-        self.before = 0.0  # the run's wall time before this session (from its checkpoint)
+        self.before = 0.0  # the run's wall time before this process (from its checkpoint)
         self.since = 0.0  # the run's wall time when this budget began (a later slice's: its start)
         self.start = time.monotonic()
 

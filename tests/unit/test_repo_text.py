@@ -22,7 +22,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 NARRATION = [re.compile(p, re.IGNORECASE) for p in (
-    r"\bsessions? \d+",                       # "session 23", "sessions 13-17", "sessions 23 and 25"
+    r"\bsessions? \d+",                       # "session N", "sessions N-M", "sessions N and M"
     r"\bthis session\b",
     r"\bmachine (was|is) (replaced|kept|new)\b",
     r"\bkept machine\b",
@@ -34,15 +34,9 @@ NARRATION = [re.compile(p, re.IGNORECASE) for p in (
 ABSOLUTE_PATH = re.compile(r"(?<![\w.~-])/(work|root|home|tmp)/[\w.-]+/")
 ARTIFACT_DIRS = ("benchmarks/results/", "docs/", "examples/")
 
-# Not scanned for narration:
-# * this file, whose patterns and synthetic examples are the narration it looks for;
-# * files that other changes are rewording at the same time (trainer.py and schedules.py say
-#   "this session" for a process's share of a resumed run). Remove a name from this list once
-#   its file is clean.
+# Not scanned for narration: this file, whose patterns and synthetic examples are the narration
+# it looks for.
 NARRATION_SKIP_GLOBS = ("tests/unit/test_repo_text.py",)
-NARRATION_SKIP_FILES = frozenset({
-    "src/aactool/trainer.py", "src/aactool/schedules.py",
-})
 
 
 def narration(text: str) -> list[tuple[int, str]]:
@@ -77,7 +71,7 @@ def tracked_text() -> dict[str, str]:
 
 
 def skipped_for_narration(name: str) -> bool:
-    return name in NARRATION_SKIP_FILES or any(fnmatch.fnmatchcase(name, g) for g in NARRATION_SKIP_GLOBS)
+    return any(fnmatch.fnmatchcase(name, g) for g in NARRATION_SKIP_GLOBS)
 
 
 def _report(hits: dict[str, list[tuple[int, str]]]) -> str:
@@ -97,16 +91,16 @@ def test_no_absolute_machine_paths_in_artifacts():
 
 
 @pytest.mark.parametrize("line", [
-    "## Session 23: a new machine",
-    "runs started in session 9 on runs/paper-code are lost",
-    "The machine was replaced at the start of sessions 23 and 25.",
-    "the Xeons of sessions 13-17, 2 threads",
-    "resumed in this session from its checkpoint",
+    "## Session 1",
+    "a run started in session 2",
+    "The machine was replaced before sessions 3 and 4.",
+    "the CPUs of sessions 5-6",
+    "resumed in this session",
     "resumed on the kept machine",
-    "the machine is new, so runs/ is empty",
-    "The issue asks to find out why.",
-    "above the issue's aim of 450",
-    "Issue 42's table", "(issue #24)",
+    "the machine is new",
+    "The issue asks for it.",
+    "the issue's aim",
+    "Issue 7's table", "(issue #8)",
 ])
 def test_scanner_finds_narration(line):
     assert narration(f"intro\n{line}\n") == [(2, line)]
