@@ -66,6 +66,7 @@ SrAnchor = Literal["step", "none"]
 LogStdBound = Literal["clamp", "tanh"]
 WeightInit = Literal["linear", "orthogonal"]
 AlphaGrad = Literal["log-alpha", "alpha"]
+ActorBatch = Literal["fresh", "shared"]
 Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
@@ -103,6 +104,10 @@ class LearnerConfig:
     alpha_beta1: float = 0.5
     """The temperature's Adam beta1 (beta2 0.999): 0.5, the published code's; 0.9, Adam's default
     (Stable-Baselines3's)."""
+    actor_batch: ActorBatch = "fresh"
+    """Which replay batch the actor+alpha update j of a step uses: fresh (its own draw, the
+    paper: each update on a fresh batch), or shared (the batch of the step's critic update j, as
+    Stable-Baselines3's SAC does; a fresh one where a member makes more actor than critic updates)."""
     sr_anchor: SrAnchor = "step"
     """'step': self-regularizer anchored at the start of each step; 'none': the published code."""
     log_std_bound: LogStdBound = "clamp"

@@ -214,7 +214,8 @@ class PopulationLearner(SACUpdates):
             pairs = plan.pair_slots()
             members = torch.tensor([plan.order[j] for _, j in pairs], dtype=torch.long, device=self.device)
             rounds = torch.tensor([r for r, _ in pairs], dtype=torch.long, device=self.device)
-            got = self._bases[key] = (draws.base(members, _KINDS[phase][0], rounds),
+            index_kind = _KINDS[_CRITIC if self.cfg.actor_batch == "shared" else phase][0]
+            got = self._bases[key] = (draws.base(members, index_kind, rounds),
                                       draws.base(members, _KINDS[phase][1], rounds))
         return got
 

@@ -409,3 +409,29 @@ def test_correction_penalty_matches_its_reference_and_pulls_the_mean_action_to_z
         pulled = eng.actor_mean(eng.actor, obs).pow(2).mean()
         free = plain.actor_mean(plain.actor, obs).pow(2).mean()
     assert pulled < free
+
+
+@pytest.mark.parametrize("actor_batch", ["fresh", "shared"])
+def test_actor_batch_shared_reuses_each_critic_batch(actor_batch):
+    """actor_batch shared: actor update j of a step reads the very transitions of critic update
+    j (Stable-Baselines3's one batch per SAC update); fresh: its own draw."""
+    from aactool.replay import BatchSource, ReplayBuffer
+    from aactool.streams import CounterDraws
+    buf = ReplayBuffer(300, OBS, ACT, K)
+    g = torch.Generator().manual_seed(0)
+    buf.add(torch.randn(300, OBS, generator=g), torch.rand(300, ACT, generator=g), torch.rand(300, K, generator=g),
+            torch.ones(300), torch.zeros(300), torch.randn(300, OBS, generator=g))
+    seen = []
+
+    class Spy:  # the buffer, recording which indices each round gathers
+        size = buf.size
+
+        def gather(self, idx):
+            seen.append(idx.clone())
+            return buf.gather(idx)
+
+    L = PopulationLearner(3, OBS, ACT, LearnerConfig(hidden=H, actor_batch=actor_batch), seed=0)
+    L.train_step(BatchSource(Spy(), B), [1, 1, 1], [1, 1, 1], CounterDraws(0, range(3)), step=7)
+    critic_idx, actor_idx = seen
+    assert critic_idx.shape == actor_idx.shape == (3, B)
+    assert torch.equal(critic_idx, actor_idx) == (actor_batch == "shared")
