@@ -186,14 +186,35 @@ class PersistenceWrapper(gym.Wrapper):
         return self._augment(obs), rewards, bool(terminated), bool(truncated), info
 
 
-def make_wrapped(domain, env_kwargs: dict | None, k_max: int, k: int = 1,
-                 reward_scale: float = 1.0, interface=None) -> PersistenceWrapper:
-    """Build one member's env: the domain's env inside the persistence wrapper. ``interface``:
-    an anchor / observation-scaling spec (:meth:`aactool.anchor.Interface.spec`), or the
-    RunConfig that has it, or None (:func:`aactool.anchor.from_spec` builds it)."""
+def domain_env(domain, env_kwargs: dict | None) -> gym.Env:
+    """The domain's env (``env_kwargs`` over its defaults) with its spaces checked (closed where
+    they are refused): what the wrappers below, and a run's anchoring, build on."""
     env = domain.make(**(env_kwargs or {}))
     try:
         check_spaces(env, f"domain {domain.name!r}")
+    except Exception:
+        env.close()
+        raise
+    return env
+
+
+def wrap_env(domain, env_kwargs: dict | None, k_max: int, k: int = 1, reward_scale: float = 1.0,
+             interface=None) -> PersistenceWrapper:
+    """One env of a run: the domain's env inside the persistence wrapper, with the run's
+    ``interface`` as it is (an :class:`aactool.anchor.Interface`, built once for all the run's
+    envs: :func:`aactool.runner.anchoring`, :func:`aactool.runner.run_interface`), or None: raw
+    observations, rescaled actions."""
+    return PersistenceWrapper(domain_env(domain, env_kwargs), k_max=k_max, k=k, reward_scale=reward_scale,
+                              interface=interface)
+
+
+def make_wrapped(domain, env_kwargs: dict | None, k_max: int, k: int = 1,
+                 reward_scale: float = 1.0, interface=None) -> PersistenceWrapper:
+    """Build one env: the domain's env inside the persistence wrapper. ``interface``:
+    an anchor / observation-scaling spec (:meth:`aactool.anchor.Interface.spec`), or the
+    RunConfig that has it, or None (:func:`aactool.anchor.from_spec` builds it on this env)."""
+    env = domain_env(domain, env_kwargs)
+    try:
         iface = None
         if interface:
             from .anchor import from_spec
