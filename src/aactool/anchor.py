@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .domains import Domain, Heuristic, check_env_kwargs
+from .domains import Domain, Heuristic
 from .rollouts import rollouts
 from .errors import ConfigError
 
@@ -77,7 +77,8 @@ def check_params(domain: Domain, name: str, params: Mapping[str, Any], where: st
 
 
 def check_config(cfg, domain: Domain) -> None:
-    """The run's anchor settings against its domain (before any run directory exists)."""
+    """The run's anchor settings against its domain (before any run directory exists). The env
+    kwargs its heuristic needs are the domain's to check, before this (:func:`aactool.runner.anchoring`)."""
     if cfg.obs_stats and cfg.obs_scaling != "measured":
         raise ConfigError(f"obs_stats is set but obs_scaling is {cfg.obs_scaling}",
                           "set obs_scaling=measured, or drop obs_stats")
@@ -86,7 +87,7 @@ def check_config(cfg, domain: Domain) -> None:
             raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
                               "add --anchor NAME (e.g. --anchor base-stock), or drop them")
         return
-    check_env_kwargs(domain, cfg.anchor, _heuristic(domain, cfg.anchor), cfg.env_kwargs, error=ConfigError)
+    _heuristic(domain, cfg.anchor)
     if cfg.anchor_params:
         check_params(domain, cfg.anchor, cfg.anchor_params)
     if cfg.anchor_scale is not None and not cfg.anchor_scale > 0:
@@ -158,20 +159,31 @@ def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
                                          **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
 
 
-def resolve(cfg, domain: Domain, params_file: str | Path | None = None,
-            tune: Callable[..., Mapping[str, Any]] | None = None) -> dict[str, Any]:
+_SETTINGS = ("anchor", "anchor_params", "anchor_scale", "obs_scaling", "obs_stats")
+"""The config fields that decide a run's interface (:func:`interface_of`)."""
+
+
+def settle(cfg, domain: Domain, env, params_file: str | Path | None = None,
+           tune: Callable[..., Mapping[str, Any]] | None = None) -> tuple[dict[str, Any], Interface | None]:
     """A run's anchoring, in one call, before its run directory exists: its anchor settings
     checked against the domain (:func:`check_config`), then the config layer that fixes an
     anchored run's heuristic parameters (from ``params_file``, an ``aac baseline --out`` JSON,
     else tuned now by ``tune``: :func:`aactool.baseline.tune`, ``aac baseline``'s CMA-ES on its own
     tuning seeds, which the layer above passes in) and, with ``obs_scaling: measured``, the
-    features' statistics (``obs_stats``), measured at those parameters. Empty where the run is not
-    anchored, or already has them."""
+    features' statistics (``obs_stats``), measured at those parameters; then the interface that
+    all the run's envs share. ``env``: one unwrapped env of the run, made by the layer above once
+    the domain's own checks passed (:func:`aactool.runner.anchoring`), to build and measure on;
+    None where the run is plain. The layer is empty where the run is not anchored, or already
+    has them; the interface None where the run is plain."""
     check_config(cfg, domain)
     layer = _params_layer(cfg, domain, params_file, tune)
-    if cfg.obs_scaling == "measured" and not cfg.obs_stats:  # measured once, at the anchor's parameters
-        layer["obs_stats"] = measure_obs(domain, cfg.env_kwargs, cfg.anchor, layer.get("anchor_params", cfg.anchor_params))
-    return layer
+    spec = interface_of({**{k: getattr(cfg, k) for k in _SETTINGS}, **layer})
+    if cfg.obs_scaling != "measured" or cfg.obs_stats:
+        return layer, from_spec(domain, env, spec)
+    # measured once, at the anchor's parameters, on the features that the bounds' interface gives
+    bounds = from_spec(domain, env, {**spec, "obs_scaling": "bounds"})
+    layer["obs_stats"], iface = measure_obs(bounds, env)
+    return layer, iface
 
 
 def _params_layer(cfg, domain: Domain, path: str | Path | None, tune) -> dict[str, Any]:
@@ -190,6 +202,10 @@ def _params_layer(cfg, domain: Domain, path: str | Path | None, tune) -> dict[st
             k: rec[k] for k in ("tuned_mean", "trials", "tune_episodes", "tune_seeds")}}}  # no wall time: the
     # same command again (a seed group continued) tunes to the same record, which its plan check compares
     return {"anchor_params": got["params"], "anchor_source": got["source"]}
+
+
+_UNFIT_STATS = ("obs_stats: every center must be finite and every half-width > 0",
+                "leave obs_stats empty: aac train measures them")
 
 
 @dataclass(frozen=True)
@@ -300,8 +316,7 @@ def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float]
         raise ConfigError(f"obs_scaling measured needs obs_stats with {n} centers and half-widths (one per "
                           f"feature), got {dict(stats or {})!r:.80}", "leave obs_stats empty: aac train measures them")
     if not all(math.isfinite(c) for c in center) or not all(math.isfinite(v) and v > 0 for v in half):
-        raise ConfigError("obs_stats: every center must be finite and every half-width > 0",
-                          "leave obs_stats empty: aac train measures them")
+        raise ConfigError(*_UNFIT_STATS)
     return dataclasses.replace(iface, stats=(tuple(float(c) for c in center), tuple(float(v) for v in half)))
 
 
@@ -309,36 +324,39 @@ MEASURE_EPISODES = 50
 MEASURE_SEED = 2**30  # apart from the evaluation seeds (12345..., 2**31...) and the tuning seeds
 
 
-def measure_obs(domain: Domain, env_kwargs: Mapping[str, Any], anchor: str = "none",
-                params: Mapping[str, float] | None = None, episodes: int = MEASURE_EPISODES) -> dict[str, Any]:
-    """``obs_scaling: measured``'s statistics: every feature's mean and std (a std of ~0 becomes 1)
-    over the states of ``episodes`` seeded episodes played by the anchored heuristic (with its
-    proposal as the last features), or by uniformly random actions where there is no anchor."""
-    env = domain.make(**dict(env_kwargs))
-    try:
-        iface = build(domain, env, anchor, params, None, "bounds")
-        low, high = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
-        rng, rows = np.random.default_rng(MEASURE_SEED), []
+def measure_obs(iface: Interface, env, episodes: int = MEASURE_EPISODES) -> tuple[dict[str, Any], Interface]:
+    """``obs_scaling: measured``'s statistics, and the interface they give. ``iface``: the run's
+    interface with ``obs_scaling: bounds``, built on ``env`` (an unwrapped env of the run; its owner
+    closes it). Every feature's mean and std (a std of ~0 becomes 1) over the states of
+    ``episodes`` seeded episodes of ``env`` played by the anchored heuristic (with its proposal as
+    the last features), or by uniformly random actions where there is no anchor; and ``iface``
+    standardized by them."""
+    low, high = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
+    rng, rows = np.random.default_rng(MEASURE_SEED), []
 
-        def policy(raw):
-            x = np.asarray(raw, np.float64).reshape(-1)
-            return iface.proposal(x) if iface.anchored else rng.uniform(low, high)
-        for _, raw, action, _ in rollouts(env, policy, MEASURE_SEED + np.arange(episodes)):
-            x = np.asarray(raw, np.float64).reshape(-1)
-            rows.append(np.concatenate([x, action.reshape(-1)]) if iface.anchored else x)
-    finally:
-        env.close()
+    def policy(raw):
+        x = np.asarray(raw, np.float64).reshape(-1)
+        return iface.proposal(x) if iface.anchored else rng.uniform(low, high)
+    for _, raw, action, _ in rollouts(env, policy, MEASURE_SEED + np.arange(episodes)):
+        x = np.asarray(raw, np.float64).reshape(-1)
+        rows.append(np.concatenate([x, action.reshape(-1)]) if iface.anchored else x)
     X = np.stack(rows)
     center, std = X.mean(axis=0), X.std(axis=0)
     half = np.where(std > 1e-6 * np.maximum(1.0, np.abs(center)), std, 1.0)
-    return {"center": [float(v) for v in center], "half": [float(v) for v in half], "episodes": episodes,
-            "states": len(rows), "seed": MEASURE_SEED, "policy": anchor if iface.anchored else "uniform random"}
+    stats = {"center": [float(v) for v in center], "half": [float(v) for v in half], "episodes": episodes,
+             "states": len(rows), "seed": MEASURE_SEED,
+             "policy": iface.anchor if iface.anchored else "uniform random"}
+    if not (np.all(np.isfinite(center)) and np.all(np.isfinite(half))):  # as :func:`build` refuses them
+        raise ConfigError(*_UNFIT_STATS)
+    pair = (tuple(stats["center"]), tuple(stats["half"]))
+    return stats, dataclasses.replace(iface, obs_scaling="measured", stats=pair)
 
 
 def from_spec(domain: Domain, env, spec) -> Interface | None:
-    """The interface of an unwrapped env, the one builder the envs of training, evaluation and
-    export use: :func:`build` from what :meth:`Interface.spec` (a run's final.pt) or
-    :func:`interface_of` wrote, or from a RunConfig itself (its :func:`interface_of`)."""
+    """The interface of an unwrapped env, the one builder that training (once for all a run's
+    envs: :func:`settle`, :func:`aactool.runner.run_interface`), evaluation and export use:
+    :func:`build` from what :meth:`Interface.spec` (a run's final.pt) or :func:`interface_of`
+    wrote, or from a RunConfig itself (its :func:`interface_of`)."""
     if spec is not None and not isinstance(spec, Mapping):
         spec = interface_of(spec)
     if not spec:

@@ -12,7 +12,7 @@ from typing import Any, Mapping
 from . import rundir as ckpt
 from .config import RunConfig
 from .errors import RunDirError
-from .runner import build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
+from .runner import anchoring, build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
 
 
 class Run:
@@ -147,10 +147,9 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None, validation_epis
         # only what the caller changed: RunConfig's own defaults must not mask domain defaults/presets
         defaults = RunConfig().to_dict()
         config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
-    from . import anchor
     from .baseline import tune
     cfg, domain = build_config([dict(config)])
-    layer = anchor.resolve(cfg, domain, tune=tune)  # checked; an anchored run's parameters, tuned if not given
+    layer, _ = anchoring(cfg, domain, tune=tune)  # checked; an anchored run's parameters, tuned if not given
     if layer:
         cfg, _ = build_config([dict(config), layer])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)

@@ -6,9 +6,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import rundir as ckpt
+from .anchor import settle
 from .config import RunConfig, resolve_config
-from .domains import Domain, resolve
-from .errors import RunDirError
+from .domains import Domain, check_env_kwargs, resolve
+from .envs import domain_env
+from .errors import ConfigError, RunDirError
 from .presets import preset_for
 
 
@@ -19,19 +21,44 @@ def domain_defaults(domain: Domain) -> dict[str, Any]:
 
 def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
     """Resolve the domain named by the layers, then merge domain defaults <- preset <- layers. A run's
-    anchor settings are checked, and its anchor's parameters fixed, by :func:`aactool.anchor.resolve`."""
+    anchor settings are checked, and its anchor's parameters fixed, by :func:`anchoring`."""
     from .config import validate_mapping
     merged: dict[str, Any] = {}
     for layer in layers:
         merged.update(validate_mapping(layer))
     name = merged.get("domain")
     if not name:
-        from .errors import ConfigError
         raise ConfigError("no domain given", "pass --domain NAME (see `aac domains`) or set domain: in the config")
     domain = resolve(name)
     algo = merged.get("algo", "aac")
     preset = preset_for(algo, domain, int(merged.get("seed", 0)), paper=bool(merged.get("paper", False)))
     return resolve_config(layers, domain_defaults(domain), preset), domain
+
+
+def _one_env(cfg: RunConfig, domain: Domain):
+    """One unwrapped env of the run, for :mod:`aactool.anchor` to build its interface on; None
+    where the run is plain (no anchor, raw observations) and needs none."""
+    if cfg.anchor == "none" and cfg.obs_scaling == "none":
+        return None
+    return domain_env(domain, cfg.env_kwargs)
+
+
+def anchoring(cfg: RunConfig, domain: Domain, params_file: str | Path | None = None,
+              tune=None) -> tuple[dict[str, Any], Any]:
+    """A new run's anchoring, before its run directory exists. The domain's part first: the env
+    kwargs the anchored heuristic needs (:attr:`~aactool.domains.Heuristic.env_kwargs`), then one
+    env of the run; then :func:`aactool.anchor.settle`, in one call, on that env: the config layer
+    that fixes the anchor (``params_file``, ``tune``: as there) and the
+    :class:`~aactool.anchor.Interface` that all the run's envs share (None where it is plain)."""
+    heuristic = domain.heuristics.get(cfg.anchor) if cfg.anchor != "none" else None
+    if heuristic is not None:  # a name the domain does not declare is for aactool.anchor to refuse
+        check_env_kwargs(domain, cfg.anchor, heuristic, cfg.env_kwargs, error=ConfigError)
+    env = _one_env(cfg, domain)
+    try:
+        return settle(cfg, domain, env, params_file, tune)
+    finally:
+        if env is not None:
+            env.close()
 
 
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,

@@ -156,27 +156,49 @@ def test_a_domain_without_heuristics_is_refused():
         anchor.check_config(_Cfg(anchor="base-stock"), Domain("bare", "", Shelf))
 
 
-def test_resolve_checks_then_fixes_the_anchor_in_one_call(tmp_path):
-    """anchor.resolve: the settings checked, then the parameters from a file or the tuner handed in,
-    then (obs_scaling measured) the statistics at those parameters."""
-    assert anchor.resolve(_Cfg(), SHELF) == {}
-    assert anchor.resolve(_Cfg(anchor="order-up-to", anchor_params={"S": 30.0}), SHELF) == {}
+def _same(a, b) -> bool:
+    """Two interfaces field by field (arrays by value)."""
+    import dataclasses
+    return all(np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+               for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)))
+
+
+def _measured(spec, episodes=anchor.MEASURE_EPISODES):
+    """measure_obs on a fresh Shelf, through the bounds' interface of ``spec``."""
+    env = Shelf()
+    return anchor.measure_obs(anchor.from_spec(SHELF, env, {**spec, "obs_scaling": "bounds"}), env, episodes)
+
+
+def test_settle_checks_then_fixes_the_anchor_and_builds_the_interface_in_one_call(tmp_path):
+    """anchor.settle: the settings checked, then the parameters from a file or the tuner handed in,
+    then (obs_scaling measured) the statistics at those parameters; and the interface all the
+    run's envs share, built on the env handed in, as the config with that layer gives it."""
+    assert anchor.settle(_Cfg(), SHELF, None) == ({}, None)
+    layer, iface = anchor.settle(_Cfg(anchor="order-up-to", anchor_params={"S": 30.0}), SHELF, Shelf())
+    assert layer == {} and iface.spec() == anchor.from_spec(SHELF, Shelf(), {**SPEC, "scale": None}).spec()
     with pytest.raises(ConfigError, match="anchor is none"):  # checked before anything is tuned
-        anchor.resolve(_Cfg(anchor_params={"S": 3.0}), SHELF, tune=lambda *a, **k: pytest.fail("tuned"))
+        anchor.settle(_Cfg(anchor_params={"S": 3.0}), SHELF, None, tune=lambda *a, **k: pytest.fail("tuned"))
     with pytest.raises(ConfigError, match="--anchor-params needs --anchor NAME"):
-        anchor.resolve(_Cfg(), SHELF, tmp_path / "p.json")
+        anchor.settle(_Cfg(), SHELF, None, tmp_path / "p.json")
     asked = []
 
     def tune(domain, name, env_kwargs, seed=0):
         asked.append((domain.name, name, seed))
         return {"params": {"S": 20.0}, "tuned_mean": -1.0, "trials": 2, "tune_episodes": 3, "tune_seeds": [7]}
-    got = anchor.resolve(_Cfg(anchor="order-up-to", obs_scaling="measured", seed=4), SHELF, tune=tune)
+    cfg = _Cfg(anchor="order-up-to", obs_scaling="measured", seed=4)
+    got, iface = anchor.settle(cfg, SHELF, Shelf(), tune=tune)
     assert asked == [("shelf", "order-up-to", 4)]
     assert got["anchor_params"] == {"S": 20.0} and got["anchor_source"]["how"] == "tuned"
-    assert got["obs_stats"] == anchor.measure_obs(SHELF, {}, "order-up-to", {"S": 20.0})
+    stats, measured = _measured({**SPEC, "params": {"S": 20.0}})
+    assert got["obs_stats"] == stats and _same(iface, measured)
+    # the interface is the one the config with this layer gives every env of the run
+    again = anchor.from_spec(SHELF, Shelf(), {**SPEC, "params": {"S": 20.0}, "obs_scaling": "measured",
+                                              "stats": {k: stats[k] for k in ("center", "half")}})
+    assert _same(iface, again)
     (tmp_path / "p.json").write_text(json.dumps({"domain": "shelf", "heuristic": "order-up-to", "params": {"S": 5}}))
-    got = anchor.resolve(_Cfg(anchor="order-up-to"), SHELF, tmp_path / "p.json")
+    got, iface = anchor.settle(_Cfg(anchor="order-up-to"), SHELF, Shelf(), tmp_path / "p.json")
     assert got["anchor_params"] == {"S": 5.0} and got["anchor_source"]["how"] == "file"
+    assert iface.params == (("S", 5.0),)
 
 
 def test_params_file_checks_domain_heuristic_and_values(tmp_path):
@@ -223,10 +245,11 @@ def test_a_bad_declared_residual_scale_is_one_line(scale, text):
 
 
 def test_measured_scaling_standardizes_the_features_the_heuristic_visits():
-    stats = anchor.measure_obs(SHELF, {}, "order-up-to", {"S": 30.0}, episodes=8)
+    stats, measured = _measured(SPEC, episodes=8)
     assert stats["policy"] == "order-up-to" and stats["episodes"] == 8 and len(stats["center"]) == 3
     env = Shelf()
     iface = anchor.build(SHELF, env, "order-up-to", {"S": 30.0}, obs_scaling="measured", stats=stats)
+    assert _same(measured, iface)  # the interface the measurement gives is the one its statistics build
     feats = []  # the same seeded episodes, played by the heuristic again
     for i in range(8):
         raw, _ = env.reset(seed=anchor.MEASURE_SEED + i)
@@ -247,7 +270,7 @@ def test_measured_scaling_standardizes_the_features_the_heuristic_visits():
     got = mod.features(torch.as_tensor(raw)).numpy()
     for i in range(16):
         np.testing.assert_allclose(got[i], iface.observe(raw[i]), rtol=1e-6)
-    assert anchor.measure_obs(SHELF, {}, "none", episodes=2)["policy"] == "uniform random"
+    assert _measured({"anchor": "none"}, episodes=2)[0]["policy"] == "uniform random"
 
 
 @pytest.mark.parametrize("stats,text", [
@@ -284,6 +307,7 @@ def test_a_heuristic_that_needs_env_kwargs_is_refused_without_them_and_checked_w
     from aactool.domains import check_env_kwargs
     from aactool.checks import check_domain
     from aactool.errors import UsageError
+    from aactool.runner import anchoring
 
     def needs_flag(p, obs):
         if len(obs) != 3:
@@ -315,8 +339,8 @@ def test_a_heuristic_that_needs_env_kwargs_is_refused_without_them_and_checked_w
                                          "--env-kwargs flag=true"):
         evaluate_heuristic(dom, "h", {"S": 30.0}, episodes=2)
     with pytest.raises(ConfigError, match="needs the env kwargs flag=true"):
-        anchor.check_config(_Cfg(anchor="h"), dom)
-    anchor.check_config(_Cfg(anchor="h", env_kwargs={"flag": True}), dom)
+        anchoring(_Cfg(anchor="h", anchor_params={"S": 30.0}), dom)
+    assert anchoring(_Cfg(anchor="h", anchor_params={"S": 30.0}, env_kwargs={"flag": True}), dom)[1].raw_dim == 3
     check_env_kwargs(dataclasses.replace(dom, env_kwargs={"flag": True}), "h", h, {})
     assert len(evaluate_heuristic(dom, "h", {"S": 30.0}, {"flag": True}, episodes=2)["returns"]) == 2
     got = [(ok, msg) for ok, msg in check_domain(dom) if msg.startswith("heuristic h")]

@@ -156,15 +156,15 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
                        anchor_params: Path | None = None, validation_episodes: int | None = None) -> None:
     """A new run (or seed group, sequential or on Ray) from merged config layers."""
     layers, flags = _default_anchor(layers, flags, anchor_params)
-    from ..anchor import interface_of, resolve
-    from ..envs import make_wrapped
+    from ..anchor import interface_of
+    from ..envs import wrap_env
     cfg, dom = api.build_config(layers)
-    anchor = resolve(cfg, dom, anchor_params, tune=_tune_saying)
+    anchor, interface = api.anchoring(cfg, dom, anchor_params, tune=_tune_saying)
     if anchor:  # before the flags, so a seed group's runs (which replace the last layer) keep it
         layers = [*layers[:-1], anchor, layers[-1]]
         cfg, dom = api.build_config(layers)
     # build the env once now so a bad kwarg or space fails before a run directory exists
-    env = make_wrapped(dom, cfg.env_kwargs, cfg.k_max, interface=cfg)
+    env = wrap_env(dom, cfg.env_kwargs, cfg.k_max, interface=interface)
     env.close()
     if cfg.init_from:  # a source whose members do not fit fails before a run directory exists
         learned = int(cfg.k_schedule == "learned")
