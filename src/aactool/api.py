@@ -12,7 +12,7 @@ from typing import Any, Mapping
 from . import rundir as ckpt
 from .config import RunConfig
 from .errors import RunDirError
-from .runner import anchoring, build_config, domain_defaults, run_trainer  # noqa: F401  (re-exported)
+from .runner import anchoring, build_config, domain_defaults, run_interface, run_trainer  # noqa: F401  (re-exported)
 
 
 class Run:
@@ -91,8 +91,10 @@ class Run:
                    **({"address": ray_address} if ray_address is not None else {})}
             cfg.ray = ray
             cfg = finalize(cfg)  # the runner writes it to config.yaml once it runs: later resumes keep it
+        from .domains import resolve
+        interface = run_interface(cfg, resolve(cfg.domain))  # the one its envs share
         return _run_trainer(cfg, self.path, resume=True, callbacks=callbacks, new_budget=time_budget is not None,
-                            validation_episodes=validation_episodes)
+                            validation_episodes=validation_episodes, interface=interface)
 
     def validation(self, episodes: int | None = None) -> dict[str, Any]:
         """An anchored run's best member, ensemble and anchor alone on the same fresh validation
@@ -102,9 +104,9 @@ class Run:
 
 
 def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,
-                 validation_episodes: int | None = None) -> "Run":
+                 validation_episodes: int | None = None, interface=None) -> "Run":
     return Run(run_trainer(cfg, run_dir, resume, callbacks, new_budget=new_budget,
-                           validation_episodes=validation_episodes))
+                           validation_episodes=validation_episodes, interface=interface))
 
 
 class Policy:
@@ -149,12 +151,14 @@ def train(config: Mapping[str, Any] | RunConfig, callbacks=None, validation_epis
         config = {k: v for k, v in config.to_dict().items() if v != defaults[k] or k == "domain"}
     from .baseline import tune
     cfg, domain = build_config([dict(config)])
-    layer, _ = anchoring(cfg, domain, tune=tune)  # checked; an anchored run's parameters, tuned if not given
+    # checked; an anchored run's parameters, tuned if not given; the interface its envs share
+    layer, interface = anchoring(cfg, domain, tune=tune)
     if layer:
         cfg, _ = build_config([dict(config), layer])
     run_dir = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
     ckpt.make_run_dir(run_dir)
-    return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks, validation_episodes=validation_episodes)
+    return _run_trainer(cfg, run_dir, resume=False, callbacks=callbacks, validation_episodes=validation_episodes,
+                        interface=interface)
 
 
 def load_run(path: str | Path | None = None, runs_root: str | Path = "runs") -> Run:

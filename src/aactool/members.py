@@ -13,8 +13,8 @@ import torch
 from .collect import Collector
 from .config import RunConfig
 from .domains import Domain
-from .envs import PersistenceWrapper, make_wrapped
-from .errors import ConfigError
+from .envs import PersistenceWrapper, wrap_env
+from .errors import ConfigError, UsageError
 from .evaluation import EnvGrid, action_of_k, run_episodes
 from .hardware import (main_thread_flushes, resolve_device, restore_denormals, warn_if_bf16_emulated,
                        warn_if_denormals_kept)
@@ -23,9 +23,16 @@ from .replay import BatchSource, ReplayBuffer
 from .streams import CounterDraws, MemberStreams, init_generators
 
 
-def member_env(domain: Domain, cfg: RunConfig) -> PersistenceWrapper:
-    """One member's env, as training and fitness evaluation use it."""
-    return make_wrapped(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=cfg)
+def member_env(domain: Domain, cfg: RunConfig, interface=None) -> PersistenceWrapper:
+    """One member's env, as training and fitness evaluation use it, with the run's ``interface``
+    (an :class:`~aactool.anchor.Interface` built once for all its envs:
+    :func:`aactool.runner.run_interface`; None where the run is plain)."""
+    given = ("none", "none") if interface is None else (interface.anchor, interface.obs_scaling)
+    if given != (cfg.anchor, cfg.obs_scaling):
+        raise UsageError(f"the run has anchor {cfg.anchor} and obs_scaling {cfg.obs_scaling}, but its envs were "
+                         f"given the interface of anchor {given[0]} and obs_scaling {given[1]}",
+                         "pass the run's own: interface=aactool.runner.run_interface(cfg, domain)")
+    return wrap_env(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=interface)
 
 
 def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:
@@ -76,12 +83,13 @@ class Members(Protocol):
 
 
 class LocalMembers:
-    def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int):
+    def __init__(self, cfg: RunConfig, domain: Domain, lo: int, hi: int, interface=None):
         self._flushed_before = main_thread_flushes()  # given back at close
         device = resolve_device(cfg.device)
         warn_if_denormals_kept(device)  # the process that trains these members
         warn_if_bf16_emulated(device, cfg.precision)
         self.cfg, self.domain, self.lo, self.m = cfg, domain, lo, hi - lo
+        self.interface = interface  # the one all the run's envs share (aactool.anchor.Interface), or None
         self.learned_k = cfg.k_schedule == "learned"
         self.collector = Collector(self.make_env, self.m, domain.name, cfg.k_max, self.learned_k, first_member=lo)
         # learned persistence: the policy has one more action dimension, which chooses k
@@ -103,7 +111,7 @@ class LocalMembers:
         self.grid: EnvGrid | None = None
 
     def make_env(self) -> PersistenceWrapper:
-        return member_env(self.domain, self.cfg)
+        return member_env(self.domain, self.cfg, self.interface)
 
     # -- acting --------------------------------------------------------------------------
     def reset_all(self) -> None:

@@ -70,7 +70,7 @@ def _trial(config: dict[str, Any]) -> None:
     import torch
     from ray import tune
 
-    from .runner import build_config, run_trainer
+    from .runner import build_config, run_interface, run_trainer
     from .trainer import Callbacks
 
     torch.set_num_threads(max(1, int(config["threads"])))
@@ -79,7 +79,7 @@ def _trial(config: dict[str, Any]) -> None:
     if restored is not None:
         with restored.as_directory() as d:
             run_dir = Path(json.loads((Path(d) / POINTER).read_text())["run_dir"])
-    cfg, _ = build_config(config["layers"])
+    cfg, domain = build_config(config["layers"])
     cfg.run_dir = str(run_dir)
     if (run_dir / ckpt.CHECKPOINT).exists() and (run_dir / ckpt.CONFIG).exists():
         # a run trained on by `aac train --resume RUN --steps N` keeps its own length
@@ -101,7 +101,8 @@ def _trial(config: dict[str, Any]) -> None:
     resume = (run_dir / ckpt.CHECKPOINT).exists()
     ckpt.clear_unstarted(run_dir)  # killed before its first checkpoint: nothing to resume, start it afresh
     try:
-        run_trainer(cfg, run_dir, resume=resume, callbacks=[_Attempt(run_dir, attempt), Callbacks(on_epoch=report)])
+        run_trainer(cfg, run_dir, resume=resume, callbacks=[_Attempt(run_dir, attempt), Callbacks(on_epoch=report)],
+                    interface=run_interface(cfg, domain))
     except AacError as exc:  # permanent (bad config, a crashing env, divergence): no retry, the message ends it
         tune.report({**_report_metrics(None, run_dir), "error": f"{type(exc).__name__}: {exc}"})
 

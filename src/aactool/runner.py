@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import rundir as ckpt
-from .anchor import settle
+from .anchor import from_spec, settle
 from .config import RunConfig, resolve_config
 from .domains import Domain, check_env_kwargs, resolve
 from .envs import domain_env
@@ -61,8 +61,21 @@ def anchoring(cfg: RunConfig, domain: Domain, params_file: str | Path | None = N
             env.close()
 
 
+def run_interface(cfg: RunConfig, domain: Domain):
+    """The :class:`~aactool.anchor.Interface` that the envs of a run whose config is settled (a
+    resume, a Ray trial, a seed of a group) share, built on one env of the run; None where the
+    run is plain."""
+    env = _one_env(cfg, domain)
+    if env is None:
+        return None
+    try:
+        return from_spec(domain, env, cfg)
+    finally:
+        env.close()
+
+
 def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,
-                validation_episodes: int | None = None) -> Path:
+                validation_episodes: int | None = None, interface=None) -> Path:
     """Start (or resume) the run in ``run_dir``; returns the run directory. ``new_budget``: the
     resumed run's time budget is a new slice, counted from now. An anchored run then plays its
     best member, ensemble and anchor alone on the same fresh validation episodes
@@ -72,7 +85,8 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new
     The trainer (its envs, buffer and learner) is built before config.yaml and run.json are
     written, so a config this machine cannot hold fails with the directory left free for the
     corrected command, and a resume that re-shards keeps its old layout if the new one cannot
-    start."""
+    start. ``interface``: the one its envs share (:func:`anchoring` for a new run,
+    :func:`run_interface`; None where the run is plain)."""
     run_dir = Path(run_dir)
     if resume:
         info = ckpt.read_run_json(run_dir)
@@ -82,7 +96,7 @@ def run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new
         ckpt.check_not_training(run_dir, info)
     else:
         ckpt.check_free(run_dir)
-    trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks)
+    trainer = make_trainer(cfg, resolve(cfg.domain), run_dir, callbacks, interface)
     try:
         if not resume:
             ckpt.clear_unstarted(run_dir)  # a run that ended before its first checkpoint: replaced
@@ -115,12 +129,14 @@ def end_of_run_validation(run_dir: Path, episodes: int | None = None) -> dict[st
     return res
 
 
-def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None):
-    """The run's Trainer over its members: in this process, or (``ray.shards`` > 1) on Ray actors."""
+def make_trainer(cfg: RunConfig, domain: Domain, run_dir: Path, callbacks=None, interface=None):
+    """The run's Trainer over its members: in this process, or (``ray.shards`` > 1) on Ray actors;
+    ``interface``: the one the run's envs share (:func:`run_interface`; None where it is plain)."""
     from .trainer import Trainer
     if int(cfg.ray.get("shards", 1)) > 1:  # one population over several Ray actors
         from .cluster import init
         from .sharded import RayMembers
         init(cfg.ray.get("address"))
-        return Trainer(cfg, domain, run_dir, callbacks, members=RayMembers(cfg, domain, run_dir))
-    return Trainer(cfg, domain, run_dir, callbacks)
+        return Trainer(cfg, domain, run_dir, callbacks, members=RayMembers(cfg, domain, run_dir, interface),
+                       interface=interface)
+    return Trainer(cfg, domain, run_dir, callbacks, interface=interface)

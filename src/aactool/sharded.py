@@ -59,12 +59,12 @@ class Shard(LocalMembers):
     come from the driver, so every replica appends the same ones) and of member state that
     crosses shards."""
 
-    def __init__(self, cfg_dict: dict[str, Any], lo: int, hi: int, device: str, threads: int):
+    def __init__(self, cfg_dict: dict[str, Any], lo: int, hi: int, device: str, threads: int, interface=None):
         from .domains import resolve
 
         torch.set_num_threads(max(1, threads))
         cfg = RunConfig(**{**cfg_dict, "device": device})
-        super().__init__(cfg, resolve(cfg.domain), lo, hi)
+        super().__init__(cfg, resolve(cfg.domain), lo, hi, interface)
 
     def info(self) -> dict[str, Any]:
         return {"pid": os.getpid(), "obs_dim": self.obs_dim, "act_dim": self.act_dim}
@@ -151,7 +151,7 @@ class RayMembers:
     (:class:`Shard`), each a contiguous slice: what the Trainer asks of its members, fanned out
     to the shards and gathered back in member order."""
 
-    def __init__(self, cfg: RunConfig, domain, run_dir: Path):
+    def __init__(self, cfg: RunConfig, domain, run_dir: Path, interface=None):
         import ray
 
         from .cluster import check_gpus
@@ -163,14 +163,14 @@ class RayMembers:
         device = "cuda" if gpus > 0 else "cpu"
         slices = _slices(M, S)
         if device == "cpu" and cfg.ray.get("address") in (None, "", "local"):
-            env = member_env(domain, cfg)  # the dims, before any actor allocates a replica
+            env = member_env(domain, cfg, interface)  # the dims, before any actor allocates a replica
             obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0] + int(cfg.k_schedule == "learned")
             env.close()
             ReplayBuffer.check_fits(cfg.buffer_size, obs_dim, act_dim, cfg.k_max, replicas=S)
         check_gpus(cfg.ray.get("address"), gpus, "ray.gpus_per_shard")
         remote = ray.remote(num_cpus=cpus, num_gpus=gpus, max_restarts=0)(Shard)
         cfg_dict = absolute_paths(cfg.to_dict())  # an actor's working directory is not the user's
-        actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus))) for lo, hi in slices]
+        actors = [remote.remote(cfg_dict, lo, hi, device, max(1, int(cpus)), interface) for lo, hi in slices]
         try:
             infos = ray.get([a.info.remote() for a in actors])
         except Exception as exc:  # noqa: BLE001  (a shard could not start: no checkpoint to speak of)

@@ -37,10 +37,11 @@ class Trainer:
     ``callbacks``: a callback or a list of them (:mod:`aactool.callbacks`: trackers, progress)."""
 
     def __init__(self, cfg: RunConfig, domain: Domain, run_dir: Path, callbacks: Any = None,
-                 members: Members | None = None):
-        """``members``: where the members are held (:class:`~aactool.members.Members`; default
-        all of them in this process, :class:`~aactool.members.LocalMembers`)."""
-        self.cfg, self.domain, self.run_dir = cfg, domain, Path(run_dir)
+                 members: Members | None = None, interface=None):
+        """``members``: where the members are held (:class:`~aactool.members.Members`; default all of
+        them in this process, :class:`~aactool.members.LocalMembers`). ``interface``: the one all the
+        run's envs share (:func:`aactool.runner.run_interface`; None where the run is plain)."""
+        self.cfg, self.domain, self.run_dir, self.interface = cfg, domain, Path(run_dir), interface
         self._anchor_fitness: float | None = None  # the anchored heuristic on this epoch's episodes
         self.cb = callbacks if isinstance(callbacks, CallbackList) else CallbackList(callbacks)
         self.metric_sums = MetricSums()
@@ -51,7 +52,7 @@ class Trainer:
         # (env seeds, replay, noise, init): a member draws the same numbers wherever it is held
         self.rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(1)[0])
         self.learned_k = cfg.k_schedule == "learned"
-        self.members = members if members is not None else LocalMembers(cfg, domain, 0, M)
+        self.members = members if members is not None else LocalMembers(cfg, domain, 0, M, interface)
         self.obs_dim, self.act_dim = self.members.obs_dim, self.members.act_dim
         self.state = TrainerState(hparams=[sample_hparams(self.space, self.rng, self.fixed) for _ in range(M)],
                                   lineage=list(range(M)), diverged=[False] * M)

@@ -15,7 +15,7 @@ import torch
 
 import aactool
 from aactool import rundir as ckpt
-from aactool.api import build_config
+from aactool.api import build_config, run_interface
 from aactool.baseline import evaluate_heuristic
 from aactool.domains import resolve
 from aactool.errors import DomainError
@@ -96,7 +96,7 @@ def _trainer(run_dir: Path) -> Trainer:
     run_dir.mkdir(parents=True, exist_ok=True)
     write_config(run_dir, cfg)
     ckpt.write_run_json(run_dir, domain=cfg.domain, status="running")
-    return Trainer(cfg, domain, run_dir)
+    return Trainer(cfg, domain, run_dir, interface=run_interface(cfg, domain))
 
 
 def _metrics(run_dir: Path) -> list[dict]:

@@ -124,7 +124,11 @@ def _resume(api, ckpt, resume: Path, other_flags: bool, steps: int | None, time_
         if shards is not None or ray is not None:
             raise UsageError(f"{path} is a seed group; --shards and --ray re-shard one run",
                              f"resume the group without them, or one run with `--resume {path}/seed-N`")
-        _run_seed_group(api, ckpt, path, _group_configs(ckpt, path), quiet, trackers, validation_episodes)
+        configs = _group_configs(ckpt, path)
+        first = next(iter(configs.values()))  # the seeds differ in their seed alone: one interface
+        from ..domains import resolve
+        _run_seed_group(api, ckpt, path, configs, quiet, trackers, validation_episodes,
+                        api.run_interface(first, resolve(first.domain)))
         return
     with _callbacks(quiet, trackers) as cb:
         run = api.resume(path, callbacks=cb.callbacks, shards=shards, ray_address=ray, total_steps=steps,
@@ -179,10 +183,10 @@ def _train_from_layers(api, ckpt, layers, flags, seeds: int, ray: str | None, qu
         _check_same_plan(ckpt, group, configs)
         ckpt.write_seed_group(group, configs, domain=cfg.domain, algo=cfg.algo)
         ckpt.point_latest(group, cfg.runs_root)  # `aac eval` finds the group while it trains
-        _run_seed_group(api, ckpt, group, configs, quiet, trackers, validation_episodes)
+        _run_seed_group(api, ckpt, group, configs, quiet, trackers, validation_episodes, interface)
         return
     run_path = Path(cfg.run_dir) if cfg.run_dir else ckpt.new_run_dir(cfg.runs_root, cfg.domain)
-    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes))
+    _print_done(_train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes, interface))
 
 
 def _tune_saying(domain, name: str, *args, **kwargs):
@@ -244,10 +248,11 @@ def _group_configs(ckpt, group: Path) -> dict:
 
 
 def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers: list[str],
-                    validation_episodes: int | None = None) -> None:
+                    validation_episodes: int | None = None, interface=None) -> None:
     """The group's seed runs one after another: a finished one is skipped, one with a checkpoint
     resumes, the others start (so an interrupted group continues with `aac train --resume
-    GROUP`, or with the command that started it, as a Ray grid does)."""
+    GROUP`, or with the command that started it, as a Ray grid does), on ``interface``, the one
+    the envs of every seed share."""
     from ..errors import Interrupted
     for i, (name, cfg) in enumerate(configs.items()):
         run_path = Path(group) / name
@@ -261,7 +266,7 @@ def _run_seed_group(api, ckpt, group: Path, configs: dict, quiet: bool, trackers
                 _print_validation(run_path)
             else:  # not started, or stopped before its first checkpoint (killed in warm-up, say): afresh
                 ckpt.clear_unstarted(run_path)
-                _train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes)
+                _train_one(api, ckpt, cfg, run_path, quiet, trackers, validation_episodes, interface)
                 _print_validation(run_path)
         except Interrupted as exc:  # the group goes on from here, not only this seed
             raise Interrupted(exc.message, f"resume the group with `aac train --resume {group}`") from None
@@ -293,7 +298,7 @@ def _train_grid_on_ray(api, ckpt, cfg, layers, flags, seeds: int, address: str) 
 
 
 def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str],
-               validation_episodes: int | None = None):
+               validation_episodes: int | None = None, interface=None):
     ckpt.make_run_dir(run_path)
     cfg.run_dir = str(run_path)
     if not quiet:
@@ -305,7 +310,7 @@ def _train_one(api, ckpt, cfg, run_path: Path, quiet: bool, trackers: list[str],
         _warn_if_busy(cfg.threads)
     with _callbacks(quiet, trackers) as cb:
         return api._run_trainer(cfg, run_path, resume=False, callbacks=cb.callbacks,
-                                validation_episodes=validation_episodes)
+                                validation_episodes=validation_episodes, interface=interface)
 
 
 def _print_done(run) -> None:

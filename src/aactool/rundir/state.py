@@ -199,21 +199,8 @@ def save_final(t, epoch: int) -> None:
         "hparams": [dict(h) for h in s.hparams], "fitness": [float(f) for f in s.fitness],
         "epoch": epoch, "steps": s.steps,
         **({"eval_k": list(s.eval_k)} if s.eval_k else {}),
-        **({"interface": trained_interface(t)} if interface_of(cfg) else {}),
+        # the spec with its correction's scale resolved (what the plugin declared when the run
+        # trained), so a later plugin version cannot change how it is read
+        **({"interface": t.interface.spec()} if t.interface is not None else {}),
     }
     atomic_torch_save(Path(t.run_dir) / FINAL, final)
-
-
-def trained_interface(t) -> dict[str, Any]:
-    """The run's anchor / scaling spec with its correction's scale resolved (what the plugin
-    declared when the run trained), so a later plugin version cannot change how it is read."""
-    spec = getattr(t, "_interface_spec", None)
-    if spec is None:
-        from ..envs import make_wrapped
-        env = make_wrapped(t.domain, t.cfg.env_kwargs, t.cfg.k_max, interface=t.cfg)
-        try:
-            spec = t._interface_spec = env.interface.spec()
-        finally:
-            env.close()
-    return spec
-
