@@ -129,3 +129,20 @@ def test_replicas_that_would_not_fit_are_refused_before_any_actor_starts(tmp_pat
     cfg, domain = build_config([{**TINY, "buffer_size": 4 * 10**9, "ray": {"shards": 2}}])
     with pytest.raises(aactool.errors.ConfigError, match="2 shards on this machine hold 2 replay-buffer replicas"):
         make_trainer(cfg, domain, tmp_path)
+
+
+def test_an_anchored_sharded_run_hands_its_one_interface_to_the_shards(tmp_path):
+    """The interface that anchoring builds once reaches the shard actors: the sharded anchored
+    run (measured obs scaling) equals the single-process one, and final.pt records the same map."""
+    from aactool.domains import resolve
+    from aactool.errors import DomainError
+    try:
+        resolve("newsvendor")
+    except DomainError:
+        pytest.skip("aac-orgym is not installed")
+    tiny = {**TINY, "domain": "newsvendor", "population": 4, "total_steps": 4 * 40,
+            "anchor": "base-stock", "anchor_params": {"z": -1.0}, "obs_scaling": "measured"}
+    one = aactool.train({**tiny, "run_dir": str(tmp_path / "one")}, validation_episodes=0).path
+    two = aactool.train({**tiny, "run_dir": str(tmp_path / "two"), "ray": {"shards": 2}}, validation_episodes=0).path
+    _same_run(_metrics(one), _metrics(two))
+    assert ckpt.load_population(two).interface == ckpt.load_population(one).interface
