@@ -5,7 +5,8 @@ Without an anchor a member's action ``u`` in ``[-1, 1]`` is rescaled to the env'
 ``anchor_params``) it is a bounded correction of the heuristic's own action, taken at the state
 the decision is made in and held with it for the k periods of persistence:
 
-    action = clip(heuristic(obs; params) + scale * u, low, high)
+    action = clip(heuristic(obs; params) + scale * u, low, high)            (anchor_form additive)
+    action = clip(heuristic(obs; params) * (1 + scale * u), low, high)      (anchor_form relative)
 
 and the networks see the raw observation with the heuristic's proposed action appended. With
 ``obs_scaling: bounds`` every feature with finite declared bounds is mapped to ``[-1, 1]`` (the
@@ -32,6 +33,9 @@ from .errors import ConfigError
 
 DEFAULT_SCALE_FRACTION = 0.1
 """Without a declared residual_scale, the correction reaches a tenth of each action dimension's range."""
+DEFAULT_RELATIVE_SCALE = 1.0
+"""A relative correction's reach without anchor_scale: from nothing to twice the heuristic's action."""
+FORMS = ("additive", "relative")
 
 
 def _heuristic(domain: Domain, name: str) -> Heuristic:
@@ -86,13 +90,17 @@ def check_config(cfg, domain: Domain) -> None:
         if cfg.anchor_params or cfg.anchor_scale is not None:
             raise ConfigError("anchor_params / anchor_scale are set but anchor is none",
                               "add --anchor NAME (e.g. --anchor base-stock), or drop them")
+        if cfg.anchor_form != "additive":
+            raise ConfigError(f"anchor_form is {cfg.anchor_form} but anchor is none",
+                              "add --anchor NAME (e.g. --anchor fractile), or drop anchor_form")
         return
     _heuristic(domain, cfg.anchor)
     if cfg.anchor_params:
         check_params(domain, cfg.anchor, cfg.anchor_params)
     if cfg.anchor_scale is not None and not cfg.anchor_scale > 0:
         raise ConfigError(f"config field 'anchor_scale' must be > 0, got {cfg.anchor_scale}",
-                          "give the correction's reach in env units, e.g. --set anchor_scale=50")
+                          "give the correction's reach in env units (a fraction of the heuristic's action with "
+                          "anchor_form relative), e.g. --set anchor_scale=50")
 
 
 def default_layer(domain: Domain, layers: list[Mapping[str, Any]]) -> tuple[dict[str, Any], str | None]:
@@ -159,7 +167,7 @@ def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
                                          **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
 
 
-_SETTINGS = ("anchor", "anchor_params", "anchor_scale", "obs_scaling", "obs_stats")
+_SETTINGS = ("anchor", "anchor_params", "anchor_scale", "anchor_form", "obs_scaling", "obs_stats")
 """The config fields that decide a run's interface (:func:`interface_of`)."""
 
 
@@ -222,6 +230,7 @@ class Interface:
     scale: np.ndarray | None = None
     heuristic: Heuristic | None = None
     stats: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # measured: (center, half)
+    form: str = "additive"  # how u moves the heuristic's action: FORMS
 
     @property
     def anchored(self) -> bool:
@@ -272,13 +281,15 @@ class Interface:
         u = np.clip(np.asarray(u, dtype=np.float64).reshape(self.act_low.shape), -1.0, 1.0)
         if not self.anchored:
             return self.act_low + (u + 1.0) * 0.5 * (self.act_high - self.act_low)
-        return np.clip(self.proposal(np.asarray(raw, np.float64).reshape(-1)) + self.scale * u,
+        h = self.proposal(np.asarray(raw, np.float64).reshape(-1))
+        return np.clip(h * (1.0 + self.scale * u) if self.form == "relative" else h + self.scale * u,
                        self.act_low, self.act_high)
 
     def spec(self) -> dict[str, Any]:
         """What a reader needs to rebuild it (final.pt, the model card)."""
         return {"anchor": self.anchor, "params": dict(self.params), "obs_scaling": self.obs_scaling,
                 "scale": None if self.scale is None else [float(v) for v in self.scale],
+                **({"form": self.form} if self.form != "additive" else {}),
                 **({"stats": {"center": list(self.stats[0]), "half": list(self.stats[1])}} if self.stats else {})}
 
     def module(self) -> "InterfaceModule":
@@ -287,8 +298,10 @@ class Interface:
 
 def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float] | None = None,
           scale: float | None = None, obs_scaling: str = "none",
-          stats: Mapping[str, Any] | None = None) -> Interface | None:
+          stats: Mapping[str, Any] | None = None, form: str = "additive") -> Interface | None:
     """The interface of an unwrapped env (None where it is the plain rescale: no anchor, raw obs)."""
+    if form not in FORMS:
+        raise ConfigError(f"anchor_form {form!r}", f"choose one of {', '.join(FORMS)}")
     if anchor == "none" and obs_scaling == "none":
         return None
     act, obs = env.action_space, env.observation_space
@@ -297,7 +310,7 @@ def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float]
     if anchor != "none":
         h = _heuristic(domain, anchor)
         ps = tuple(check_params(domain, anchor, params or {}).items())
-        declared = scale if scale is not None else h.residual_scale
+        declared = scale if scale is not None else (DEFAULT_RELATIVE_SCALE if form == "relative" else h.residual_scale)
         if declared is None:
             sc = DEFAULT_SCALE_FRACTION * (high - low)
         else:
@@ -307,7 +320,7 @@ def build(domain: Domain, env, anchor: str = "none", params: Mapping[str, float]
                                   f"{low.size} action dimensions", "give one value, or one per action dimension")
             sc = np.broadcast_to(declared, low.shape).copy()
     iface = Interface(low, high, np.asarray(obs.low, np.float64).reshape(-1), np.asarray(obs.high, np.float64).reshape(-1),
-                      obs_scaling, anchor, ps, sc, h)
+                      obs_scaling, anchor, ps, sc, h, form=form)
     if obs_scaling != "measured":
         return iface
     center, half = ((stats or {}).get(k) for k in ("center", "half"))
@@ -362,7 +375,7 @@ def from_spec(domain: Domain, env, spec) -> Interface | None:
     if not spec:
         return None
     return build(domain, env, spec.get("anchor", "none"), spec.get("params") or {}, spec.get("scale"),
-                 spec.get("obs_scaling", "none"), spec.get("stats"))
+                 spec.get("obs_scaling", "none"), spec.get("stats"), spec.get("form", "additive"))
 
 
 class InterfaceModule(nn.Module):
@@ -379,6 +392,7 @@ class InterfaceModule(nn.Module):
         scale = iface.scale if iface.scale is not None else np.zeros_like(iface.act_low)
         self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float64))
         self.anchored: bool = iface.anchored
+        self.relative: bool = iface.form == "relative"
         self.raw_dim: int = iface.raw_dim
         self.params = dict(iface.params)
         self._policy = iface.heuristic.torch_policy if iface.anchored else None
@@ -397,7 +411,8 @@ class InterfaceModule(nn.Module):
         u = u.to(torch.float64).clamp(-1.0, 1.0)
         if not self.anchored:
             return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
-        a = self.proposal(raw) + self.scale * u
+        h = self.proposal(raw)
+        a = h * (1.0 + self.scale * u) if self.relative else h + self.scale * u
         return torch.minimum(torch.maximum(a, self.low), self.high)
 
 
@@ -411,6 +426,7 @@ def interface_of(cfg) -> dict[str, Any] | None:
     stats = get("obs_stats") or {}
     return {"anchor": get("anchor", "none"), "params": dict(get("anchor_params") or {}),
             "scale": get("anchor_scale"), "obs_scaling": get("obs_scaling", "none"),
+            **({"form": get("anchor_form")} if get("anchor_form", "additive") != "additive" else {}),
             **({"stats": {k: stats.get(k) for k in ("center", "half")}} if stats else {})}
 
 
@@ -436,6 +452,9 @@ def describe(cfg: Mapping[str, Any]) -> str | None:
                     f"episodes, tuning mean {src.get('tuned_mean', float('nan')):.4g})",
            "file": f"from {src.get('file')}"}.get(src.get("how"), "given in the config")
     scale = cfg.get("anchor_scale")
-    reach = ("± the heuristic's declared residual_scale (a tenth of each action's range where it declares none)"
-             if scale is None else f"± {scale:g} env units")
+    if cfg.get("anchor_form", "additive") == "relative":
+        reach = f"× (1 ± {DEFAULT_RELATIVE_SCALE if scale is None else scale:g}) of the heuristic's action"
+    else:
+        reach = ("± the heuristic's declared residual_scale (a tenth of each action's range where it declares none)"
+                 if scale is None else f"± {scale:g} env units")
     return f"{cfg['anchor']} ({params}), {how}; correction {reach}" + _scaling_words(cfg)

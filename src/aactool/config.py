@@ -67,6 +67,7 @@ LogStdBound = Literal["clamp", "tanh"]
 WeightInit = Literal["linear", "orthogonal"]
 AlphaGrad = Literal["log-alpha", "alpha"]
 ActorBatch = Literal["fresh", "shared"]
+AnchorForm = Literal["additive", "relative"]
 Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
@@ -177,15 +178,22 @@ class RunConfig(LearnerConfig):
     """Largest action persistence searched."""
     anchor: str = "none"
     """none, or the name of one of the domain's heuristics (e.g. base-stock): every member's
-    action is then clip(heuristic(obs; anchor_params) + anchor_scale * u, the env's bounds), u in
+    action is then clip(heuristic(obs; anchor_params) + anchor_scale * u, the env's bounds) (or
+    relative to it: anchor_form), u in
     [-1, 1] the squashed policy output, starting from u = 0, and the networks also see the
     heuristic's proposed action (aactool.anchor)."""
     anchor_params: dict[str, float] = field(default_factory=dict)
     """The anchored heuristic's parameters (empty: tuned by CMA-ES when the run starts, as
     `aac baseline` tunes them); `--anchor-params FILE` takes them from an `aac baseline` JSON."""
     anchor_scale: float | None = None
-    """How far (env units) the learned correction may move the heuristic's action; null: the
-    heuristic's own residual_scale, else a tenth of each action dimension's range."""
+    """How far the learned correction may move the heuristic's action: in env units (anchor_form
+    additive; null: the heuristic's own residual_scale, else a tenth of each action dimension's
+    range), or as a fraction of that action (relative; null: 1)."""
+    anchor_form: AnchorForm = "additive"
+    """How the learned correction u in [-1, 1] moves the heuristic's action h: additive,
+    h + anchor_scale * u (anchor_scale in env units); or relative, h * (1 + anchor_scale * u)
+    (anchor_scale a fraction of h, 1 when unset: u = -1 orders nothing, u = 1 twice the rule).
+    Either starts at u = 0, the heuristic itself."""
     anchor_source: dict[str, Any] = field(default_factory=dict)
     """Where anchor_params came from (the tuning record, or the baseline file); written by
     `aac train`, shown by `aac eval` and `aac report`."""

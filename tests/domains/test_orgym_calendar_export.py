@@ -28,9 +28,11 @@ TINY = {
 }
 
 
-def test_the_calendar_is_the_exported_policys_last_input_feature(tmp_path):
+@pytest.mark.parametrize("form", ["additive", "relative"])
+def test_the_calendar_is_the_exported_policys_last_input_feature(tmp_path, form):
+    """... and the ONNX holds the whole action, whichever form the correction takes."""
     ort = pytest.importorskip("onnxruntime")
-    run = aactool.train({**TINY, "run_dir": str(tmp_path / "run")}).path
+    run = aactool.train({**TINY, "anchor_form": form, "run_dir": str(tmp_path / "run")}).path
     export_policy(tmp_path / "policy.onnx", run=run, member="ensemble")  # the learned policy, not the validated choice
     card = json.loads((tmp_path / "policy.json").read_text())
     assert card["env_kwargs"] == {"observe_periods_left": True}
@@ -52,6 +54,7 @@ def test_the_calendar_is_the_exported_policys_last_input_feature(tmp_path):
     got = sess.run(None, dict(zip(names, (obs, k))))[0]
     policy, _ = build_policy(pop, select(pop, None, ensemble=True))
     iface = env.interface
+    assert iface.form == form
     for i in range(len(obs)):
         x = np.concatenate([[k[i]], iface.observe(obs[i].astype(np.float64))]).astype(np.float32)
         with torch.no_grad():

@@ -115,6 +115,38 @@ def test_the_torch_form_gives_what_the_numpy_interface_gives():
         np.testing.assert_allclose(acts[i], iface.act(raw[i], u[i]), rtol=1e-12)
 
 
+@pytest.mark.parametrize("u", [-1.0, -0.5, 0.0, 0.6, 1.0])
+def test_a_relative_correction_scales_the_heuristics_action(u):
+    """anchor_form relative: h * (1 + scale * u); by default (scale 1) u = -1 orders nothing,
+    which no additive reach short of h itself can; u = 0 is the heuristic, whatever the scale."""
+    for scale, reach in ((None, 1.0), (0.25, 0.25)):
+        w, env = _wrapped({**SPEC, "scale": scale, "form": "relative"})
+        w.reset(seed=3)
+        stock = float(env.state[0])
+        w.step(np.array([u], np.float32))
+        h = max(0.0, 30.0 - stock)
+        assert env.got[-1] == pytest.approx(min(40.0, h * (1 + reach * u)))
+    assert env.got[-1] != pytest.approx(min(40.0, max(0.0, h + 8.0 * u))) or u == 0.0  # not the additive form
+
+
+def test_the_relative_form_survives_the_spec_and_its_torch_form_matches():
+    env = Shelf()
+    iface = anchor.from_spec(SHELF, env, {**SPEC, "form": "relative", "obs_scaling": "bounds"})
+    assert iface.form == "relative" and iface.scale.tolist() == [1.0]
+    again = anchor.from_spec(SHELF, env, iface.spec())
+    assert again.form == "relative" and again.scale.tolist() == [1.0]
+    assert "form" not in anchor.build(SHELF, env, "order-up-to", {"S": 30.0}).spec()  # old specs read as additive
+    mod = iface.module()
+    rng = np.random.default_rng(1)
+    raw = rng.uniform([0, 0], [50, 10], size=(16, 2))
+    u = rng.uniform(-1.2, 1.2, size=(16, 1))
+    acts = mod.act(torch.as_tensor(raw), torch.as_tensor(u)).numpy()
+    for i in range(16):
+        np.testing.assert_allclose(acts[i], iface.act(raw[i], u[i]), rtol=1e-12)
+    with pytest.raises(ConfigError, match="anchor_form 'gate'"):
+        anchor.build(SHELF, env, "order-up-to", {"S": 30.0}, form="gate")
+
+
 def test_zero_action_mean_starts_every_member_at_a_zero_correction():
     pop = Population(3, 4, 2)
     pop.zero_action_mean()
@@ -130,7 +162,7 @@ def test_zero_action_mean_starts_every_member_at_a_zero_correction():
 
 class _Cfg:
     def __init__(self, **kw):
-        self.anchor, self.anchor_params, self.anchor_scale = "none", {}, None
+        self.anchor, self.anchor_params, self.anchor_scale, self.anchor_form = "none", {}, None, "additive"
         self.obs_scaling, self.obs_stats, self.env_kwargs = "none", {}, {}
         self.__dict__.update(kw)
 
@@ -143,6 +175,7 @@ class _Cfg:
     (_Cfg(anchor="order-up-to", anchor_params={"S": "x"}), "not a finite number"),
     (_Cfg(anchor="order-up-to", anchor_scale=-1.0), "must be > 0"),
     (_Cfg(anchor_params={"S": 3.0}), "anchor is none"),
+    (_Cfg(anchor_form="relative"), "anchor_form is relative but anchor is none"),
     (_Cfg(obs_scaling="bounds", obs_stats={"center": [0.0]}), "obs_scaling is bounds"),
 ])
 def test_bad_anchor_settings_are_one_line_with_the_fix(cfg, text):
