@@ -8,6 +8,17 @@ far below its median by a tail of low-demand episodes.
 
 Prints (and writes with --out) the quantiles of the return, the share of the mean lost to the
 worst 5% of episodes, and the mean, std and min by quintile of mean demand, ×1e-4.
+
+``--reach`` asks instead what a correction form lets an anchored policy reach at best, with no run:
+
+    python benchmarks/newsvendor_tail.py --reach additive:10 relative:1 relative:0.5 \
+        [--rule fractile] [--episodes 1000] [--out FILE.json]
+
+For each form (``additive:S``, the rule's order ± S units; ``relative:S``, the rule's order
+× (1 ± S)) it moves the exact optimum's schedule into that reach along the way
+(``aac_orgym.newsvendor_reach``) and prints the exact expected return against the rule's own and
+the optimum's, as the share of the rule → optimum gap it closes (summed over the episodes, and
+paired mean ± s.e. per episode), ×1e-4.
 """
 from __future__ import annotations
 
@@ -59,15 +70,61 @@ def breakdown(ret: np.ndarray, mu: np.ndarray, order: np.ndarray) -> dict:
             "by_mean_demand_quintile": quintiles, "scale": SCALE}
 
 
+def reach(forms: list[str], rule_name: str, episodes: int, seed: int) -> dict:
+    """What each correction form could reach at best (see the module's docstring)."""
+    import aactool.domains
+    from aac_orgym import newsvendor_optimum, newsvendor_reach
+    h = aactool.domains.resolve("newsvendor").heuristics[rule_name]
+    params = {k: 0.5 * (lo + hi) for k, (lo, hi) in h.bounds.items()}  # the untuned rule (z_shift 0)
+    rule = lambda obs: h.policy(params, obs)
+    parsed = []
+    for f in forms:
+        form, _, scale = f.partition(":")
+        parsed.append((form, float(scale)))
+    rows = []
+    for j in range(episodes):
+        e = seed + j
+        rows.append([newsvendor_optimum({}, e)[0], newsvendor_reach({}, e, rule, "additive", 0.0),
+                     *(newsvendor_reach({}, e, rule, form, sc) for form, sc in parsed)])
+    r = np.array(rows) * SCALE
+    gap = r[:, 0] - r[:, 1]
+    out = {"rule": rule_name, "params": params, "episodes": episodes, "seed": seed, "scale": SCALE,
+           "optimum": float(r[:, 0].mean()), "rule_mean": float(r[:, 1].mean()), "forms": []}
+    for i, (form, sc) in enumerate(parsed):
+        gain = r[:, 2 + i] - r[:, 1]
+        out["forms"].append({"form": form, "scale": sc, "mean": float(r[:, 2 + i].mean()),
+                             "gain": float(gain.mean()), "gain_se": float(gain.std(ddof=1) / np.sqrt(len(gain))),
+                             "share_of_gap": float(gain.sum() / gap.sum())})
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("run")
+    ap.add_argument("run", nargs="?")
+    ap.add_argument("--reach", nargs="+", metavar="FORM:SCALE", help="additive:10, relative:1, ...")
+    ap.add_argument("--rule", default="fractile", help="with --reach: the rule corrected")
     ap.add_argument("--aac", default="aac", help="this aac in place of the one on PATH")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=FRESH_SEED)
     ap.add_argument("--ensemble", action="store_true")
     ap.add_argument("--out")
     args = ap.parse_args()
+    if args.reach:
+        for f in args.reach:
+            form, sep, scale = f.partition(":")
+            if form not in ("additive", "relative") or not sep:
+                ap.error(f"--reach {f!r}: expected additive:S or relative:S, e.g. relative:1")
+        res = reach(args.reach, args.rule, args.episodes, args.seed)
+        res["command"] = " ".join(["python", "benchmarks/newsvendor_tail.py", *sys.argv[1:]])
+        print(f"{args.rule} {res['rule_mean']:.3f}, optimum {res['optimum']:.3f} (×1e-4, {args.episodes} episodes)")
+        for f in res["forms"]:
+            print(f"  {f['form']}:{f['scale']:g}: {f['mean']:.3f}, {f['gain']:+.3f} ± {f['gain_se']:.3f} over the rule, "
+                  f"{100 * f['share_of_gap']:.1f}% of the gap")
+        if args.out:
+            Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+        return
+    if not args.run:
+        ap.error("give a run directory, or --reach")
     with tempfile.TemporaryDirectory() as tmp:
         traj = Path(tmp) / "trajectory.csv"
         cmd = [args.aac, "eval", args.run, "--episodes", str(args.episodes), "--seed", str(args.seed),

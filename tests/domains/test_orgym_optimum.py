@@ -196,3 +196,28 @@ def test_saved_oracles_keep_their_labels(tmp_path):
     old = {k: v for k, v in res.items() if k != "oracle_label"}
     (tmp_path / "oracle.json").write_text(json.dumps(old))
     assert saved_baselines(tmp_path)[0]["label"] == "perfect-information bound"
+
+
+def test_a_relative_reach_gets_to_the_optimum_where_a_ten_unit_additive_one_cannot():
+    """The optimum orders nothing in the last lead-time periods of the episode, where the fractile
+    rule still orders its steady quantity: a correction of rule * (1 ± 1) reaches that, a ±10-unit
+    one does not; with no reach at all the schedule is the rule's own."""
+    from aac_orgym import newsvendor_reach
+    rule = lambda obs: newsvendor_fractile({"z_shift": 0.0}, obs)
+    seed = 2**31 + 1
+    best, _ = newsvendor_optimum({}, seed)
+    env = NewsvendorEnv()
+    obs, _ = env.reset(seed=seed)
+    played, done = [], False
+    while not done:
+        played.append(float(rule(obs)[0]))
+        obs, _, terminated, truncated, _ = env.step(np.array([played[-1]], np.float32))
+        done = terminated or truncated
+    own = newsvendor_expected_return({}, seed, played)
+    assert newsvendor_reach({}, seed, rule, "additive", 0.0) == pytest.approx(own)
+    assert min(played[-5:]) > 10  # what the optimum cuts to 0 is beyond a ±10 reach
+    relative = newsvendor_reach({}, seed, rule, "relative", 1.0)
+    assert relative == pytest.approx(best, rel=1e-6) and best > own
+    assert newsvendor_reach({}, seed, rule, "additive", 10.0) < relative
+    with pytest.raises(ValueError, match="form 'gate'"):
+        newsvendor_reach({}, seed, rule, "gate", 1.0)

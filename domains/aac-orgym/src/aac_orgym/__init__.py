@@ -26,12 +26,12 @@ from aactool.domains import Domain, DomainDefaults, Heuristic
 from .inventory_env import InvManagementEnv
 from .newsvendor_env import NewsvendorEnv
 from .oracle import (inventory_oracle, newsvendor_bound, newsvendor_expected_return, newsvendor_optimum,
-                     newsvendor_oracle)
+                     newsvendor_oracle, newsvendor_reach)
 
 __version__ = "0.1.0"
 
 __all__ = ["NewsvendorEnv", "InvManagementEnv", "newsvendor", "inventory", "OR_DEFAULTS", "newsvendor_optimum",
-           "newsvendor_bound", "newsvendor_expected_return", "NEWSVENDOR_ORACLE", "INVENTORY_ORACLE"]
+           "newsvendor_bound", "newsvendor_expected_return", "newsvendor_reach", "NEWSVENDOR_ORACLE", "INVENTORY_ORACLE"]
 
 OR_DEFAULTS = DomainDefaults(k_max=5, epoch_steps=500, batch_size=128, eval_episodes=10,
                              reward_scale=1.0, population=20, warmup_steps=10_000)

@@ -281,3 +281,29 @@ def inventory_plan(env_kwargs: Mapping[str, Any], seed: int) -> tuple[float, np.
     if res.status != 0:
         raise RuntimeError(f"the inventory LP did not solve: {res.message}")
     return float(-res.fun - (disc * env.k[0] * d).sum()), res.x[:nx].reshape(T, S)
+
+
+def newsvendor_reach(env_kwargs: Mapping[str, Any], seed: int, rule, form: str, scale: float) -> float:
+    """How much of the optimum a correction of ``rule`` can reach on episode ``seed``: the exact
+    expected return of the optimum's schedule (:func:`newsvendor_optimum`) moved into the reach of
+    an anchored policy's correction at each state along the way, ``rule(obs) ± scale``
+    (``form`` additive) or ``rule(obs) · (1 ± scale)`` (relative), then into the action bounds.
+    ``rule``: the heuristic at its parameters, ``obs -> order``. The rule sees the pipeline the
+    moved orders make, and orders do not depend on demand, so one pass gives the schedule; the
+    moved schedule is what a correction that goes as near the optimum as its reach allows plays
+    (a lower bound on the best such correction, which can also plan around its reach)."""
+    if form not in ("additive", "relative"):
+        raise ValueError(f"form {form!r}: additive or relative")
+    from .newsvendor_env import NewsvendorEnv
+    _, best = newsvendor_optimum(env_kwargs, seed)
+    env = NewsvendorEnv(**dict(env_kwargs))
+    obs, _ = env.reset(seed=int(seed))
+    orders = np.zeros(len(best))
+    for t, target in enumerate(best):
+        h = float(np.asarray(rule(obs), dtype=np.float64).reshape(-1)[0])
+        lo, hi = (h - scale, h + scale) if form == "additive" else (h * (1 - scale), h * (1 + scale))
+        orders[t] = float(np.clip(np.clip(target, lo, hi), env.action_space.low[0], env.action_space.high[0]))
+        obs, _, terminated, truncated, _ = env.step(np.array([orders[t]], np.float32))
+        if terminated or truncated:
+            break
+    return newsvendor_expected_return(env_kwargs, seed, orders)
