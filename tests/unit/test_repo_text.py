@@ -90,17 +90,13 @@ def test_no_absolute_machine_paths_in_artifacts():
     assert not hits, "absolute machine paths in committed artifacts (make them relative to the run):\n" + _report(hits)
 
 
-@pytest.mark.parametrize("line", [
-    "## Session 1",
-    "a run started in session 2",
-    "The machine was replaced before sessions 3 and 4.",
-    "the CPUs of sessions 5-6",
-    "resumed in this session",
-    "resumed on the kept machine",
-    "the machine is new",
-    "The issue asks for it.",
-    "the issue's aim",
-    "Issue 7's table", "(issue #8)",
+@pytest.mark.parametrize("line", [  # one bare phrase per pattern and form, not a sentence about any work
+    "Session 1", "session 2", "sessions 3 and 4", "sessions 5-6",
+    "this session",
+    "machine was replaced", "machine is new", "kept machine",
+    "the issue asks",
+    "the issue's",
+    "Issue 7", "issue #8",
 ])
 def test_scanner_finds_narration(line):
     assert narration(f"intro\n{line}\n") == [(2, line)]
