@@ -18,6 +18,7 @@ best policy (:func:`newsvendor_optimum`, with its order schedule; the perfect-in
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -94,11 +95,20 @@ def _erf(x, xp):
     return xp.where(x >= 0, 1 - erfc, erfc - 1)
 
 
-def _fractile(params, obs, xp, q_hat=None):
-    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L (+ 1)]`` with array module ``xp`` (it reads
-    the first six features: a calendar feature after the pipeline is ignored); returns
-    (orders ``[B, 1]``, the steady orders ``q_hat``, which depend on the episode's draws only)."""
-    p, c, h, k, mu = (obs[:, i:i + 1] for i in range(5))
+class _Scalars:
+    """The array-module calls the rule makes, on Python floats: one observation at a time (the
+    tuner's and ``aac baseline``'s rollouts) runs ~10x faster than on 1-element numpy arrays."""
+    sqrt, log, exp, abs = staticmethod(math.sqrt), staticmethod(math.log), staticmethod(math.exp), staticmethod(abs)
+
+    @staticmethod
+    def where(cond, a, b):
+        return a if cond else b
+
+
+def _fractile_of(p, c, h, k, mu, a, z_shift, xp, q_hat=None):
+    """The rule on columns ``p, c, h, k, mu`` (the episode's draws) and ``a`` (the order arriving
+    now), of array module ``xp`` (numpy, torch or :class:`_Scalars`); returns (orders, the steady
+    orders ``q_hat``, which depend on the draws only)."""
     sigma = xp.sqrt(xp.where(mu > 1e-9, mu, 1e-9))  # Poisson demand as Normal(mu, mu)
 
     def excess(a):  # E[(a - d)+]
@@ -108,14 +118,21 @@ def _fractile(params, obs, xp, q_hat=None):
     def order(a, q_next):
         r = (p + k - c * excess(a)) / (p + k + h + c * q_next)
         z = _ndtri(xp.where(r < 1e-9, 1e-9, xp.where(r > 1 - 1e-9, 1 - 1e-9, r)), xp)
-        q = mu + (z + params["z_shift"]) * sigma
+        q = mu + (z + z_shift) * sigma
         return xp.where((r > 1e-9) & (q > 0), q, 0 * q)
 
     if q_hat is None:
         q_hat = mu
         for _ in range(30):  # the steady order (it arrives against the one placed five periods on)
             q_hat = 0.5 * (q_hat + order(q_hat, q_hat))
-    return order(obs[:, 5:6], q_hat), q_hat
+    return order(a, q_hat), q_hat
+
+
+def _fractile(params, obs, xp, q_hat=None):
+    """:func:`newsvendor_fractile` on a batch ``obs [B, 5 + L (+ 1)]`` with array module ``xp`` (it reads
+    the first six features: a calendar feature after the pipeline is ignored); returns
+    (orders ``[B, 1]``, the steady orders ``q_hat``)."""
+    return _fractile_of(*(obs[:, i:i + 1] for i in range(6)), params["z_shift"], xp, q_hat)
 
 
 def newsvendor_fractile(params, obs):
@@ -126,18 +143,18 @@ def newsvendor_fractile(params, obs):
     ordering now dear), ``q̂`` the order placed when this one arrives (its leftover is charged on
     that order; the rule's own steady order). Demand Poisson(mu) as Normal(mu, mu); ``z_shift``
     moves the order by that many standard deviations (0: the rule as derived)."""
-    x = np.asarray(obs, dtype=np.float64).reshape(1, -1)
-    key = (*x[0, :5].tolist(), float(params["z_shift"]))  # an episode's draws: its steady order is fixed
+    x = [float(v) for v in np.asarray(obs, dtype=np.float64).reshape(-1)[:6]]
+    key = (*x[:5], float(params["z_shift"]))  # an episode's draws: its steady order is fixed
     cached = _STEADY.get(key)
-    order, q_hat = _fractile(params, x, np, cached)
+    order, q_hat = _fractile_of(*x, key[5], _Scalars, cached)
     if cached is None:
         if len(_STEADY) > 4096:
             _STEADY.clear()
         _STEADY[key] = q_hat
-    return order[0]
+    return np.array([order])
 
 
-_STEADY: dict[tuple, np.ndarray] = {}
+_STEADY: dict[tuple, float] = {}
 
 
 def newsvendor_fractile_torch(params, obs):
