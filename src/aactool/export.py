@@ -232,11 +232,36 @@ def _onnx_bytes(policy: EnsemblePolicy, card: dict[str, Any]) -> bytes:
             model = onnx.load(path)
     finally:
         quiet.setLevel(level)
+    _drop_source_locations(model)
     onnx.helper.set_model_props(model, {"model_card": json.dumps(card), "producer": "aactool"})
     onnx.checker.check_model(model)
     data = model.SerializeToString()
     _check_runs_in_onnxruntime(data, policy)
     return data
+
+
+SOURCE_LOCATION_KEYS = ("pkg.torch.onnx.stack_trace",)
+"""Node metadata torch's exporter writes that names the files of the exporting checkout (absolute
+paths of this machine): dropped, so an exported policy carries no path of where it was made."""
+
+
+def _drop_source_locations(model) -> None:
+    """Remove the exporter's source locations (:data:`SOURCE_LOCATION_KEYS`, node doc strings) from
+    every node of ``model``: its graph, the subgraphs of control-flow nodes, its functions. The
+    computation is untouched."""
+    def graphs(g):
+        yield g
+        for node in g.node:
+            for attr in node.attribute:
+                for sub in ([attr.g] if attr.HasField("g") else []) + list(attr.graphs):
+                    yield from graphs(sub)
+
+    nodes = [n for g in graphs(model.graph) for n in g.node] + [n for f in model.functions for n in f.node]
+    for node in nodes:
+        node.doc_string = ""
+        kept = [p for p in node.metadata_props if p.key not in SOURCE_LOCATION_KEYS]
+        del node.metadata_props[:]
+        node.metadata_props.extend(kept)
 
 
 def _check_runs_in_onnxruntime(data: bytes, policy: EnsemblePolicy) -> None:

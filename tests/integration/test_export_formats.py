@@ -88,6 +88,20 @@ def test_format_and_suffix_must_agree(runs, tmp_path):
         export_policy(tmp_path / "p.bin", run=runs["fixed"], format="tflite")
 
 
+def test_the_onnx_names_no_file_of_the_checkout_that_exported_it(runs, tmp_path):
+    """torch's exporter records each node's Python stack (absolute paths of this machine's
+    checkout); a committed policy.onnx must not carry them."""
+    import onnx
+    out = tmp_path / "policy.onnx"
+    export_policy(out, run=runs["learned"])
+    data = out.read_bytes()
+    src = str(Path(aactool.__file__).resolve().parent)
+    assert src.encode() not in data and b"export.py" not in data
+    model = onnx.load_from_string(data)
+    assert [p.key for n in model.graph.node for p in n.metadata_props if "stack_trace" in p.key] == []
+    assert "model_card" in {p.key for p in model.metadata_props}
+
+
 def test_cli_ensemble_defaults_to_onnx(runs, tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
