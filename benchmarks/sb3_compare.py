@@ -24,6 +24,11 @@ benchmark can be run in parts; the table (OUT/README.md's figures, OUT/table.jso
 curves (OUT/curves.png) are made from all rows present. Prints, per task and sample count:
 the mean +- s.e. over seeds of each learner, the ratio ours/SB3, and whether ours is at least
 SB3's mean minus 2 s.e. of the difference.
+
+To trim a grid that is running, ``touch OUT/STOP``: the running jobs finish and write their rows,
+no new job starts, and the run says which were left (run again to do them; a STOP left from
+before is removed at the start). Ctrl-C or SIGTERM stops the running jobs too: no worker outlives
+the run, and their rows are not written.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ import multiprocessing as mp
 import os
 import platform
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -133,6 +139,39 @@ def job(spec: dict) -> dict:
     tmp_path.write_text(json.dumps(row, indent=1))
     os.replace(tmp_path, path)
     return row
+
+
+def run_jobs(specs: list[dict], jobs: int, stop: Path, fn=None, executor=None) -> list[dict]:
+    """Run ``fn`` (default :func:`job`) on each spec, ``jobs`` at a time, starting a job only while
+    ``stop`` does not exist; returns the specs not started. Nothing waits in a queue (a worker
+    whose parent was killed finds no other job to start), and on an exception, Ctrl-C included, the
+    running workers are terminated before it propagates."""
+    fn = fn or job
+    ex = executor or cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+    pending, running = list(specs), {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs and not stop.exists():
+                s = pending.pop(0)
+                running[ex.submit(fn, s)] = s
+            if not running:
+                break
+            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for f in done:
+                s, r = running.pop(f), f.result()
+                means = " ".join(f"{pt['samples'] // 1000}k:{np.mean(pt['returns']):.1f}" for pt in r["curve"])
+                print(f"done {s['label']} {s['task']} s{s['seed']} in {r['wall_seconds']:.0f} s: {means}", flush=True)
+    except BaseException:
+        for proc in list((getattr(ex, "_processes", None) or {}).values()):
+            proc.terminate()
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+    return pending
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def cpu_name() -> str:
@@ -266,13 +305,16 @@ def main(argv=None) -> int:
     if not a.table_only and specs:
         print(f"{len(specs)} jobs, {a.jobs} at a time: " + ", ".join(f"{s['label']}/{s['task']}/s{s['seed']}" for s in specs),
               flush=True)
-        with cf.ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as ex:
-            futs = {ex.submit(job, s): s for s in specs}
-            for f in cf.as_completed(futs):
-                s = futs[f]
-                r = f.result()
-                means = " ".join(f"{pt['samples'] // 1000}k:{np.mean(pt['returns']):.1f}" for pt in r["curve"])
-                print(f"done {s['label']} {s['task']} s{s['seed']} in {r['wall_seconds']:.0f} s: {means}", flush=True)
+        stop = a.out / "STOP"
+        if stop.exists():
+            print(f"removed {stop}, left from an earlier run", flush=True)
+            stop.unlink()
+        print(f"touch {stop}: the running jobs finish, no new one starts", flush=True)
+        signal.signal(signal.SIGTERM, _sigterm)
+        left = run_jobs(specs, a.jobs, stop)
+        if left:
+            print(f"stopped by {stop}: {len(left)} jobs not started: "
+                  + ", ".join(f"{s['label']}/{s['task']}/s{s['seed']}" for s in left), flush=True)
     rows = [json.loads(f.read_text()) for f in sorted((a.out / "rows").glob("*.json"))]
     if not rows:
         print("no rows", file=sys.stderr)

@@ -9,6 +9,7 @@ import re
 import shlex
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -78,14 +79,16 @@ def _check_group(cwd: Path, words: list[str], out: str) -> None:
 def test_every_cluster_command_of_the_readme_runs_as_written(tmp_path):
     cwd = tmp_path / "empty"
     cwd.mkdir()
-    port, ran, skipped = _free_port(), [], []
+    port, ran, skipped, seconds = _free_port(), [], [], []
     try:
         for line in readme_commands():
             if "--device cuda" in line and not torch.cuda.is_available():
                 skipped.append(line)
                 continue
             cmd = _as_run_here(line, port)
+            t0 = time.monotonic()
             r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=600)
+            seconds.append(round(time.monotonic() - t0, 1))
             assert r.returncode == 0, f"{line}\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
             words = shlex.split(line.replace("/shared/", "shared/"))
             if words[:2] == ["aac", "train"] and "--seeds" in words:
@@ -105,4 +108,4 @@ def test_every_cluster_command_of_the_readme_runs_as_written(tmp_path):
     finally:
         subprocess.run([str(BIN / "ray"), "stop", "--force"], capture_output=True, timeout=120)
     assert len(ran) >= 10, ran
-    print(f"ran {len(ran)} README commands; needs CUDA, skipped here: {skipped}")
+    print(f"ran {len(ran)} README commands (seconds each: {seconds}); needs CUDA, skipped here: {skipped}")

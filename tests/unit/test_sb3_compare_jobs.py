@@ -1,0 +1,76 @@
+"""benchmarks/sb3_compare.py's job runner: at most ``jobs`` at a time, nothing queued behind them,
+and a STOP file trims the grid: running jobs finish, no new one starts."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import importlib.util
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def sb3_compare():
+    spec = importlib.util.spec_from_file_location("sb3_compare_under_test", ROOT / "benchmarks" / "sb3_compare.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    yield mod
+    sys.modules.pop(spec.name, None)
+
+
+def _specs(n):
+    return [{"label": "ours-fp32", "task": "cheetah-run", "seed": s} for s in range(n)]
+
+
+class Recorder:
+    def __init__(self, stop: Path | None = None, stop_after: int = 0):
+        self.lock, self.started, self.live, self.most, self.finished = threading.Lock(), [], 0, 0, 0
+        self.stop, self.stop_after = stop, stop_after
+
+    def __call__(self, spec):
+        with self.lock:
+            self.started.append(spec["seed"])
+            self.live += 1
+            self.most = max(self.most, self.live)
+        time.sleep(0.05)
+        with self.lock:
+            self.live -= 1
+            self.finished += 1
+            if self.stop is not None and self.finished == self.stop_after:
+                self.stop.touch()
+        return {"curve": [{"samples": 10_000, "returns": [1.0]}], "wall_seconds": 0.05}
+
+
+def test_runs_every_job_at_most_jobs_at_a_time(sb3_compare, tmp_path):
+    rec = Recorder()
+    left = sb3_compare.run_jobs(_specs(5), 2, tmp_path / "STOP", fn=rec, executor=cf.ThreadPoolExecutor(8))
+    assert left == [] and sorted(rec.started) == [0, 1, 2, 3, 4] and rec.most == 2
+
+
+def test_a_stop_file_lets_the_running_jobs_finish_and_starts_no_more(sb3_compare, tmp_path, capsys):
+    stop = tmp_path / "STOP"
+    rec = Recorder(stop, stop_after=1)  # the first job to finish touches STOP; its partner is running
+    left = sb3_compare.run_jobs(_specs(6), 2, stop, fn=rec, executor=cf.ThreadPoolExecutor(8))
+    assert sorted(rec.started) == [0, 1], rec.started
+    assert [s["seed"] for s in left] == [2, 3, 4, 5]
+    assert capsys.readouterr().out.count("done ours-fp32 cheetah-run") == 2
+
+
+def test_an_exception_propagates_and_starts_nothing_after_it(sb3_compare, tmp_path):
+    started = []
+
+    def boom(spec):
+        started.append(spec["seed"])
+        if spec["seed"] == 0:
+            raise RuntimeError("job 0 failed")
+        time.sleep(0.05)
+        return {"curve": [], "wall_seconds": 0.0}
+    with pytest.raises(RuntimeError, match="job 0 failed"):
+        sb3_compare.run_jobs(_specs(4), 1, tmp_path / "STOP", fn=boom, executor=cf.ThreadPoolExecutor(4))
+    assert started == [0]
