@@ -60,7 +60,7 @@ def throughput(device: str, quick: bool) -> dict:
 
 def train_and_eval(device: str, quick: bool) -> dict:
     aac = [sys.executable, "-m", "aactool.cli"]
-    budget = "40s" if quick else "4m"
+    budget = "20s" if quick else "4m"
     small = ["--population", "4", "--set", "warmup_steps=400", "--set", "epoch_steps=20", "--set", "hidden=64",
              "--set", "eval_episodes=2"] if quick else []
     with tempfile.TemporaryDirectory() as tmp:
@@ -86,7 +86,7 @@ def train_and_eval(device: str, quick: bool) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cuda")
-    ap.add_argument("--quick", action="store_true", help="newsvendor only, 3 steps, a 40 s run (a smoke test)")
+    ap.add_argument("--quick", action="store_true", help="newsvendor only, 3 steps, a 20 s run (a smoke test)")
     ap.add_argument("--out", default="gpu_check.json")
     args = ap.parse_args()
     if args.device.startswith("cuda") and not torch.cuda.is_available():

@@ -156,9 +156,11 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, 
         if algo == "aac":
             result["commands"]["sweep_k"] = shown(sweep)
             run_aac(aac, *sweep, "--json")
-            for f in ("sweep-k.json", "sweep-k.png"):
-                if (run / f).exists():
-                    shutil.copy2(run / f, out / f)
+            if (run / "sweep-k.png").exists():
+                shutil.copy2(run / "sweep-k.png", out / "sweep-k.png")
+            if (run / "sweep-k.json").exists():  # named by the run's name: a package holds no machine path
+                sw = json.loads((run / "sweep-k.json").read_text())
+                (out / "sweep-k.json").write_text(json.dumps({**sw, "run": name}, indent=2, allow_nan=False))
         run_aac(aac, *report)
     (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")  # last: the folder is complete
     return out

@@ -93,6 +93,8 @@ def test_package_run_packages_a_finished_run(finished_run):
     assert ev["eval_seeds"] == 2**31 and len(ev["commit"]) == 40
     sweep = json.loads((res / "sweep-k.json").read_text())
     assert sweep["k_range"] == list(range(1, 11)) and sweep["seeds"][0] == 2**31
+    assert sweep["run"] == name  # the run's name, no machine path (the run's own sweep-k.json has its path)
+    assert json.loads((runs / name / "sweep-k.json").read_text())["run"].endswith(f"/{name}")  # the path, there
     # every number can be made again with the command beside it
     cmd = ev["commands"]["ensemble"].split()
     assert cmd[0] == "aac"
