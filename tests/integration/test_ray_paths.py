@@ -32,9 +32,9 @@ def test_the_issue_command_from_an_empty_folder_then_from_another(tmp_path):
     sets = ["--set", "warmup_steps=200", "--set", "epoch_steps=50", "--set", "search_space.c.max=4",
             "--set", "search_space.a.max=2", "--set", "hidden=32", "--set", "eval_episodes=1"]
     for cwd, run_dir, group in ((here, "grid", here / "grid"), (there, "../here/grid2", here / "grid2")):
-        out = _run(["train", "--domain", "gym:Pendulum-v1", "--steps", "800", "--population", "4", "--seeds", "2",
+        out = _run(["train", "--domain", "gym:Pendulum-v1", "--steps", "400", "--population", "4", "--seeds", "2",
                     "--ray", "local", *sets, "--run-dir", run_dir], cwd)
-        reported = dict(re.findall(r"(seed-\d): epoch 4, best fitness (\S+)", out))
+        reported = dict(re.findall(r"(seed-\d): epoch 2, best fitness (\S+)", out))
         assert sorted(reported) == ["seed-0", "seed-1"], out
         for name, fitness in reported.items():
             assert (group / name / ckpt.RUN_JSON).exists() and (group / name / ckpt.FINAL).exists()

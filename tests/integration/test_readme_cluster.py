@@ -1,5 +1,6 @@
 """The cluster guide (docs/guides/cluster.md), every command as written, from an empty
-folder: the steps shrunk by ``--set``, ``/shared/`` made a relative ``shared/`` (what a user
+folder: the steps shrunk by ``--set``, a seed grid shrunk to two seeds (``--seeds 2``: two trials
+show a grid as well as five, each trial costs a worker's start), ``/shared/`` made a relative ``shared/`` (what a user
 types is relative more often than not), ``HEAD:6379`` a head started here by the section's own
 ``ray start --head``. After each command, what it promised is on disk where the user asked."""
 from __future__ import annotations
@@ -41,9 +42,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+SEEDS_HERE = 2
+
+
+def _words(line: str) -> list[str]:
+    """The line's words with ``/shared/`` relative and a seed grid of at most SEEDS_HERE seeds."""
+    words = shlex.split(line.replace("/shared/", "shared/"))
+    if "--seeds" in words:
+        i = words.index("--seeds") + 1
+        words[i] = str(min(int(words[i]), SEEDS_HERE))
+    return words
+
+
 def _as_run_here(line: str, port: int) -> list[str]:
     """The README line as this test runs it (see the module docstring)."""
-    words = shlex.split(line.replace("/shared/", "shared/").replace("HEAD:6379", f"127.0.0.1:{port}"))
+    words = [w.replace("HEAD:6379", f"127.0.0.1:{port}") for w in _words(line)]
     if words[:3] == ["ray", "start", "--head"]:
         return [str(BIN / "ray"), *words[1:], "--port", str(port), "--num-cpus", "2", "--include-dashboard",
                 "false", "--disable-usage-stats"]
@@ -90,7 +103,7 @@ def test_every_cluster_command_of_the_readme_runs_as_written(tmp_path):
             r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=600)
             seconds.append(round(time.monotonic() - t0, 1))
             assert r.returncode == 0, f"{line}\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
-            words = shlex.split(line.replace("/shared/", "shared/"))
+            words = _words(line)
             if words[:2] == ["aac", "train"] and "--seeds" in words:
                 _check_group(cwd, words, r.stdout)
             elif words[:2] == ["aac", "eval"]:
