@@ -70,34 +70,26 @@ PINNED_BEFORE_PATH_FREE_EXPORT = frozenset({
 })
 
 
-def tracked_binary_artifacts() -> dict[str, bytes]:
-    """The tracked binary files under the artifact folders, by path, except the pinned ONNX above."""
+def tracked_files(*where: str) -> dict[str, bytes]:
+    """The tracked files (under ``where``, else all), their bytes by path relative to the root."""
     try:
-        names = subprocess.run(["git", "ls-files", "-z", *ARTIFACT_DIRS], cwd=ROOT, capture_output=True,
-                               check=True).stdout
+        names = subprocess.run(["git", "ls-files", "-z", *where], cwd=ROOT, capture_output=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
-    out = {}
-    for name in filter(None, names.decode().split("\0")):
-        path = ROOT / name
-        data = path.read_bytes() if path.is_file() else b""
-        if b"\0" in data and hashlib.sha256(data).hexdigest() not in PINNED_BEFORE_PATH_FREE_EXPORT:
-            out[name] = data
-    return out
+    return {name: (ROOT / name).read_bytes() for name in filter(None, names.decode().split("\0"))
+            if (ROOT / name).is_file()}
+
+
+def tracked_binary_artifacts() -> dict[str, bytes]:
+    """The tracked binary files under the artifact folders, by path, except the pinned ONNX above."""
+    return {name: data for name, data in tracked_files(*ARTIFACT_DIRS).items()
+            if b"\0" in data and hashlib.sha256(data).hexdigest() not in PINNED_BEFORE_PATH_FREE_EXPORT}
 
 
 def tracked_text() -> dict[str, str]:
     """The tracked text files, by path relative to the repository root."""
-    try:
-        names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip("not a git checkout")
     out = {}
-    for name in names.decode().split("\0"):
-        path = ROOT / name
-        if not name or not path.is_file():
-            continue
-        data = path.read_bytes()
+    for name, data in tracked_files().items():
         if b"\0" in data:
             continue
         try:
