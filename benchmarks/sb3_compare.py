@@ -76,6 +76,12 @@ def play(task: str, act, episodes: int) -> list[float]:
     return out
 
 
+def _last_alpha(run_dir: Path) -> float:
+    """The temperature of the run's last epoch (its mean, from metrics.jsonl), for the row's curve."""
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return float(json.loads(lines[-1])["alpha"][0])
+
+
 def run_ours(task: str, seed: int, samples: list[int], episodes: int, precision: str, sets: dict,
              work: Path) -> dict:
     import aactool
@@ -90,7 +96,7 @@ def run_ours(task: str, seed: int, samples: list[int], episodes: int, precision:
         policy = run.policy(member="best", ensemble=False)
         train_s = time.monotonic() - t0
         curve.append({"samples": n, "returns": play(task, lambda o: policy.predict(o), episodes),
-                      "train_seconds": train_s})
+                      "train_seconds": train_s, "alpha": _last_alpha(run_dir)})
         t0 = time.monotonic()
     resolved = aactool.load_run(run_dir).config
     return {"curve": curve, "config": {k: getattr(resolved, k) for k in
@@ -116,7 +122,7 @@ def run_sb3(task: str, seed: int, samples: list[int], episodes: int, precision: 
         done = n
         train_s = time.monotonic() - t0
         curve.append({"samples": n, "returns": play(task, lambda o: model.predict(o, deterministic=True)[0], episodes),
-                      "train_seconds": train_s})
+                      "train_seconds": train_s, "alpha": float(model.log_ent_coef.detach().exp())})
         t0 = time.monotonic()
     import stable_baselines3
     return {"curve": curve, "config": {"stable_baselines3": stable_baselines3.__version__,
@@ -289,7 +295,8 @@ def main(argv=None) -> int:
             p.error(f"--set {kv!r}: expected KEY=VALUE, e.g. --set alpha_lr=0.0003")
         sets[key] = yaml.safe_load(value)
     specs = []
-    impls = ["ours", "sb3"] if a.impl == "both" else [a.impl]
+    # SB3 first within a seed: its jobs are the longer ones, so the grid ends sooner on `--jobs 2`
+    impls = ["sb3", "ours"] if a.impl == "both" else [a.impl]
     for task in a.tasks:
         for seed in range(a.first_seed, a.first_seed + a.seeds):
             for impl in impls:

@@ -29,15 +29,21 @@ def _specs(n):
 
 
 class Recorder:
-    def __init__(self, stop: Path | None = None, stop_after: int = 0):
+    def __init__(self, stop: Path | None = None, stop_after: int = 0, together: int = 0):
         self.lock, self.started, self.live, self.most, self.finished = threading.Lock(), [], 0, 0, 0
         self.stop, self.stop_after = stop, stop_after
+        # the first `together` jobs finish only once all of them run (a slow host cannot let the
+        # first finish before the runner has started its partner)
+        self.barrier = threading.Barrier(together) if together else None
 
     def __call__(self, spec):
         with self.lock:
             self.started.append(spec["seed"])
             self.live += 1
             self.most = max(self.most, self.live)
+            first = len(self.started) <= (self.barrier.parties if self.barrier else 0)
+        if first:
+            self.barrier.wait(timeout=30)
         time.sleep(0.05)
         with self.lock:
             self.live -= 1
@@ -55,7 +61,7 @@ def test_runs_every_job_at_most_jobs_at_a_time(sb3_compare, tmp_path):
 
 def test_a_stop_file_lets_the_running_jobs_finish_and_starts_no_more(sb3_compare, tmp_path, capsys):
     stop = tmp_path / "STOP"
-    rec = Recorder(stop, stop_after=1)  # the first job to finish touches STOP; its partner is running
+    rec = Recorder(stop, stop_after=1, together=2)  # the first to finish touches STOP; its partner runs
     left = sb3_compare.run_jobs(_specs(6), 2, stop, fn=rec, executor=cf.ThreadPoolExecutor(8))
     assert sorted(rec.started) == [0, 1], rec.started
     assert [s["seed"] for s in left] == [2, 3, 4, 5]
