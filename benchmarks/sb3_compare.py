@@ -214,12 +214,13 @@ def table(rows: list[dict]) -> list[dict]:
         m, s = mean_se(list(seeds.values()))
         row = {"task": task, "samples": n, "label": label, "seeds": sorted(seeds), "ours": [seeds[k] for k in sorted(seeds)],
                "ours_mean": m, "ours_se": s}
-        if len(ref) >= 2 and len(seeds) >= 2:
+        if ref:
             rm, rs = mean_se(list(ref.values()))
-            diff_se = math.sqrt(s**2 + rs**2)
             row.update(sb3=[ref[k] for k in sorted(ref)], sb3_seeds=sorted(ref), sb3_mean=rm, sb3_se=rs,
-                       ratio=m / rm if rm else float("nan"), diff=m - rm, diff_se=diff_se,
-                       at_least_sb3_minus_2se=bool(m >= rm - 2 * diff_se))
+                       ratio=m / rm if rm else float("nan"), diff=m - rm)
+        if len(ref) >= 2 and len(seeds) >= 2:  # the test needs a spread on both sides
+            diff_se = math.sqrt(s**2 + rs**2)
+            row.update(diff_se=diff_se, at_least_sb3_minus_2se=bool(m >= rm - 2 * diff_se))
         out.append(row)
     return out
 
@@ -227,15 +228,19 @@ def table(rows: list[dict]) -> list[dict]:
 def print_table(t: list[dict]) -> str:
     lines = ["| task | samples | ours | ours (mean ± s.e.) | SB3 (mean ± s.e.) | ours/SB3 | ours − SB3 | ≥ SB3 − 2 s.e. |",
              "|---|---|---|---|---|---|---|---|"]
+    def pm(mean, se):  # one seed has no s.e.
+        return f"{mean:.1f}" if math.isnan(se) else f"{mean:.1f} ± {se:.1f}"
     for r in t:
+        cells = [r["task"], f"{r['samples']:,}", r["label"], f"{pm(r['ours_mean'], r['ours_se'])} (n={len(r['seeds'])})"]
         if "sb3_mean" in r:
-            lines.append(f"| {r['task']} | {r['samples']:,} | {r['label']} | {r['ours_mean']:.1f} ± {r['ours_se']:.1f} "
-                         f"(n={len(r['seeds'])}) | {r['sb3_mean']:.1f} ± {r['sb3_se']:.1f} (n={len(r['sb3_seeds'])}) | "
-                         f"{r['ratio']:.2f} | {r['diff']:+.1f} ± {r['diff_se']:.1f} | "
-                         f"{'yes' if r['at_least_sb3_minus_2se'] else 'NO'} |")
+            cells += [f"{pm(r['sb3_mean'], r['sb3_se'])} (n={len(r['sb3_seeds'])})", f"{r['ratio']:.2f}"]
+            if "diff_se" in r:
+                cells += [f"{r['diff']:+.1f} ± {r['diff_se']:.1f}", "yes" if r["at_least_sb3_minus_2se"] else "NO"]
+            else:
+                cells += [f"{r['diff']:+.1f}", "– (one seed)"]
         else:
-            lines.append(f"| {r['task']} | {r['samples']:,} | {r['label']} | {r['ours_mean']:.1f} ± {r['ours_se']:.1f} "
-                         f"(n={len(r['seeds'])}) | – | – | – | – |")
+            cells += ["–"] * 4
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
