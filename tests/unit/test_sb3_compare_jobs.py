@@ -3,25 +3,11 @@ and a STOP file trims the grid: running jobs finish, no new one starts."""
 from __future__ import annotations
 
 import concurrent.futures as cf
-import importlib.util
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def sb3_compare():
-    spec = importlib.util.spec_from_file_location("sb3_compare_under_test", ROOT / "benchmarks" / "sb3_compare.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop(spec.name, None)
 
 
 def _specs(n):

@@ -2,24 +2,9 @@
 both learners have at least two seeds."""
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def sb3_compare():
-    spec = importlib.util.spec_from_file_location("sb3_compare_table_under_test", ROOT / "benchmarks" / "sb3_compare.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop(spec.name, None)
 
 
 def _row(label, seed, value, samples=100_000):
