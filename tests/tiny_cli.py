@@ -18,10 +18,11 @@ def faulty_env(**extra: str) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(FAULTY_ENVS) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
 
 
-def tiny_train(domain: str, run_dir: str, *extra: str, steps: int = 3 * 40, sets: tuple = ()) -> list[str]:
-    """``python -m aactool.cli train`` of 3 tiny members for ``steps`` steps, then ``extra``."""
+def tiny_train(domain: str, run_dir: str, *extra: str, steps: int | None = 3 * 40, sets: tuple = ()) -> list[str]:
+    """``python -m aactool.cli train`` of 3 tiny members for ``steps`` steps (None: no --steps, for
+    a time budget in ``extra``), then ``extra``."""
     cmd = [sys.executable, "-m", "aactool.cli", "train", "--domain", domain, "--quiet", "--run-dir", run_dir,
-           "--steps", str(steps), "--population", "3", *extra]
+           *(["--steps", str(steps)] if steps is not None else []), "--population", "3", *extra]
     for k, v in TINY_SETS + tuple(sets):
         cmd += ["--set", f"{k}={v}"]
     return cmd

@@ -487,7 +487,11 @@ def test_slices_refuse_bad_input_in_one_line_before_any_work(tmp_path):
 def test_the_cli_resumes_with_a_time_budget_and_names_bad_budgets(tmp_path):
     import sys as _sys
     from tiny_cli import tiny_train
-    r = subprocess.run(tiny_train("gym:Pendulum-v1", str(tmp_path / "r"), "--time-budget", "2s", steps=3 * 10**5),
+    both = subprocess.run(tiny_train("gym:Pendulum-v1", str(tmp_path / "r"), "--time-budget", "2s", steps=3 * 10**5),
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert both.returncode != 0 and not (tmp_path / "r").exists()  # a budget beside --steps would ignore it
+    assert "--steps 300000 and --time-budget 2s" in both.stdout + both.stderr and "Traceback" not in both.stderr
+    r = subprocess.run(tiny_train("gym:Pendulum-v1", str(tmp_path / "r"), "--time-budget", "2s", steps=None),
                        capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     n = len(_metrics(tmp_path / "r"))

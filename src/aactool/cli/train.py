@@ -73,6 +73,9 @@ def train(
         return
     if seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
+    if steps is not None and time_budget is not None:  # a budget fits the epochs to the time; --steps would be ignored
+        raise UsageError(f"--steps {steps} and --time-budget {time_budget}: a run trains to a step count or for "
+                         "a wall time, not both", "give one of them (a budgeted run says the steps it reached)")
     flags = {key: value for key, value in (
         ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
