@@ -72,6 +72,7 @@ Precision = Literal["fp32", "bf16", "auto"]
 KSchedule = Literal["evolved", "fixed", "incremental", "sampled", "delayed-sampled", "learned"]
 CriticSchedule = Literal["fixed", "loss-ratio"]
 ObsScaling = Literal["none", "bounds", "measured"]
+RewardNormalization = Literal["none", "episode"]
 
 
 def choices_of(cls) -> dict[str, tuple[str, ...]]:
@@ -174,6 +175,10 @@ class RunConfig(LearnerConfig):
     """Random transitions before learning, split evenly over k = 1..k_max."""
     reward_scale: float | None = None
     """Reward multiplier for learning; reported returns stay in the env's units."""
+    reward_normalization: RewardNormalization = "none"
+    """episode: the learner's rewards are also divided by the domain's scale of each episode
+    (its reward_normalizer at the episode's first observation), so that episodes whose returns
+    differ by orders of magnitude weigh alike in the critic's loss; none: reward_scale alone."""
     k_max: int | None = None
     """Largest action persistence searched."""
     anchor: str = "none"

@@ -116,6 +116,12 @@ class Domain:
     features: dict[str, int] = field(default_factory=dict)
     """Names of raw observation features (name -> index), for ``aac eval --policy-map NAME``
     and the report's policy map (its first entry)."""
+    reward_normalizer: Callable[[Any], float] | None = None
+    """``reward_normalizer(obs)``: a positive scale of an episode's rewards, from its first raw
+    observation (e.g. Newsvendor's price x mean demand). With ``reward_normalization: episode`` the
+    learner's rewards are divided by it, held for the episode: where it reads only what stays fixed
+    through an episode and the policy sees those features, each episode's best policy is unchanged,
+    and episodes whose returns differ by orders of magnitude weigh alike in the critic's loss."""
     default_anchor: str | None = None
     """The heuristic (a key of :attr:`heuristics`) that ``aac train`` anchors on when no
     ``--anchor`` is given, with the env kwargs it needs (:attr:`Heuristic.env_kwargs`) applied;

@@ -70,7 +70,7 @@ class PersistenceWrapper(gym.Wrapper):
     """Action persistence with a k-aware state and reward arrays (Appendix B)."""
 
     def __init__(self, env: gym.Env, k_max: int, k: int = 1, reward_scale: float = 1.0,
-                 rescale_actions: bool = True, interface=None):
+                 rescale_actions: bool = True, interface=None, reward_normalizer=None):
         check_spaces(env)
         super().__init__(env)
         self.k_max = _check_k(k_max, "k_max")
@@ -79,6 +79,9 @@ class PersistenceWrapper(gym.Wrapper):
         if not np.isfinite(reward_scale) or reward_scale == 0:
             raise ValueError(f"reward_scale must be finite and non-zero, got {reward_scale!r}")
         self.reward_scale = float(reward_scale)
+        # a Domain.reward_normalizer: rewards are also divided by its value at each episode's start
+        self.reward_normalizer = reward_normalizer
+        self._episode_scale = self.reward_scale
         self.rescale_actions = rescale_actions
         # an aactool.anchor.Interface: what the networks see and what their action does (a
         # heuristic anchor, scaled observations); None: the raw observation, actions rescaled
@@ -161,6 +164,12 @@ class PersistenceWrapper(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
+        if self.reward_normalizer is not None:
+            scale = float(self.reward_normalizer(np.asarray(obs, np.float64).reshape(-1)))
+            if not (np.isfinite(scale) and scale > 0):
+                raise ValueError(f"reward_normalizer gave {scale!r} at this episode's first observation; "
+                                 "it must be a positive number (floor it, e.g. max(scale, 1))")
+            self._episode_scale = self.reward_scale / scale
         return self._augment(obs), info
 
     def step(self, action):  # type: ignore[override]
@@ -175,7 +184,7 @@ class PersistenceWrapper(gym.Wrapper):
             obs, r, terminated, truncated, info = self.env.step(env_action)
             r = float(r)  # type: SupportsFloat
             raw_return += r
-            rewards[j] = r * self.reward_scale
+            rewards[j] = r * self._episode_scale
             n = j + 1
             if terminated or truncated:
                 break
@@ -199,13 +208,14 @@ def domain_env(domain, env_kwargs: dict | None) -> gym.Env:
 
 
 def wrap_env(domain, env_kwargs: dict | None, k_max: int, k: int = 1, reward_scale: float = 1.0,
-             interface=None) -> PersistenceWrapper:
+             interface=None, reward_normalizer=None) -> PersistenceWrapper:
     """One env of a run: the domain's env inside the persistence wrapper, with the run's
     ``interface`` as it is (an :class:`aactool.anchor.Interface`, built once for all the run's
     envs: :func:`aactool.runner.anchoring`, :func:`aactool.runner.run_interface`), or None: raw
-    observations, rescaled actions."""
+    observations, rescaled actions. ``reward_normalizer``: the domain's, for a run that
+    normalizes rewards per episode."""
     return PersistenceWrapper(domain_env(domain, env_kwargs), k_max=k_max, k=k, reward_scale=reward_scale,
-                              interface=interface)
+                              interface=interface, reward_normalizer=reward_normalizer)
 
 
 def make_wrapped(domain, env_kwargs: dict | None, k_max: int, k: int = 1,

@@ -32,7 +32,14 @@ def member_env(domain: Domain, cfg: RunConfig, interface=None) -> PersistenceWra
         raise UsageError(f"the run has anchor {cfg.anchor} and obs_scaling {cfg.obs_scaling}, but its envs were "
                          f"given the interface of anchor {given[0]} and obs_scaling {given[1]}",
                          "pass the run's own: interface=aactool.runner.run_interface(cfg, domain)")
-    return wrap_env(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=interface)
+    normalizer = None
+    if cfg.reward_normalization == "episode":
+        normalizer = domain.reward_normalizer
+        if normalizer is None:
+            raise UsageError(f"reward_normalization is episode, but domain {domain.name!r} declares no reward_normalizer",
+                             "drop --set reward_normalization=episode, or declare Domain(reward_normalizer=...)")
+    return wrap_env(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=interface,
+                    reward_normalizer=normalizer)
 
 
 def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:

@@ -218,6 +218,14 @@ def inventory_base_stock_horizon_torch(params, obs):
     return order * (obs[:, -1:] > cut).to(obs.dtype)
 
 
+def newsvendor_reward_normalizer(obs) -> float:
+    """An episode's scale: price x mean demand (floored at 1), over 5,000, about its mean under
+    upstream's draws (price up to 100, mean demand up to 200), so an average episode keeps its
+    scale. Both are drawn at reset and fixed through the episode, and the observation shows them,
+    so dividing the learner's rewards by it leaves each episode's best policy as it is."""
+    return float(obs[0]) * max(float(obs[4]), 1.0) / 5000.0
+
+
 newsvendor = Domain(
     name="newsvendor",
     description="OR-Gym Newsvendor-v0: multi-period newsvendor with a 5-period lead time, "
@@ -232,6 +240,7 @@ newsvendor = Domain(
                                       "critical ratio", torch_policy=newsvendor_fractile_torch, residual_scale=10.0)},
     oracle=newsvendor_oracle,
     oracle_label=NEWSVENDOR_ORACLE,
+    reward_normalizer=newsvendor_reward_normalizer,
     default_anchor="fractile",  # +0.345 ± 0.032 (x1e-4) over the tuned base-stock, untuned
     features={"mean demand": 4, "price": 0, "cost": 1, "holding cost": 2, "lost-sales penalty": 3},
 )
