@@ -504,7 +504,8 @@ def test_the_fractile_rule_is_the_textbook_newsvendor_without_a_purchase_cost_an
 
 def test_observe_periods_left_appends_the_periods_left_and_the_horizon_rule_stops_ordering_at_the_end():
     """InvManagement's observe_periods_left (off by default: upstream's observation) appends
-    periods - t; base-stock-horizon orders as base-stock until H_i or fewer periods are left, then
+    periods - t and ends the episode as a terminal state (the plain env: a time limit);
+    base-stock-horizon orders as base-stock until H_i or fewer periods are left, then
     nothing, and its torch form agrees; base-stock itself ignores the extra feature."""
     import torch
     from aac_orgym import (InvManagementEnv, inventory_base_stock, inventory_base_stock_horizon,
@@ -522,8 +523,9 @@ def test_observe_periods_left_appends_the_periods_left_and_the_horizon_rule_stop
         left = plain.periods - t
         np.testing.assert_array_equal(order, np.where(left > np.array([3.0, 8.0, 18.0]), base, 0.0))
         states.append(np.asarray(b, np.float64)), lefts.append(left)
-        a, *_ = plain.step(order.astype(np.float32))
-        b, *_ = timed.step(order.astype(np.float32))
+        a, ra, ta, sa, _ = plain.step(order.astype(np.float32))
+        b, rb, tb, sb, _ = timed.step(order.astype(np.float32))
+        assert ra == rb and (ta, sa) == (False, left == 1) and (tb, sb) == (left == 1, False)
     got = inventory_base_stock_horizon_torch(params, torch.as_tensor(np.stack(states))).numpy()
     np.testing.assert_allclose(got, np.stack([inventory_base_stock_horizon(params, x) for x in states]), atol=1e-9)
     with pytest.raises(ValueError, match="observe_periods_left=true"):
@@ -534,8 +536,9 @@ def test_observe_periods_left_appends_the_periods_left_and_the_horizon_rule_stop
 
 def test_newsvendor_observe_periods_left_appends_the_calendar_and_the_rules_ignore_it():
     """Newsvendor's observe_periods_left (off by default: upstream's observation) appends
-    step_limit - t as the last feature, inside its declared bounds; the other features, rewards
-    and ends are the plain env's; base-stock and fractile (numpy and torch) order the same with
+    step_limit - t as the last feature, inside its declared bounds; the other features and rewards
+    are the plain env's, and the end it shows is a terminal state where the plain env's is a time
+    limit; base-stock and fractile (numpy and torch) order the same with
     or without it."""
     import torch
     from gymnasium.utils.env_checker import check_env
@@ -558,8 +561,9 @@ def test_newsvendor_observe_periods_left_appends_the_calendar_and_the_rules_igno
         order = newsvendor_fractile({"z_shift": 0.0}, b).astype(np.float32)
         a, ra, ta, sa, _ = plain.step(order)
         b, rb, tb, sb, _ = timed.step(order)
-        assert (ra, ta, sa) == (rb, tb, sb)
-    assert sb and b[-1] == 0 and timed.observation_space.contains(b)
+        # the plain env's end is a time limit; the calendar's is a terminal state (nothing follows it)
+        assert ra == rb and (ta, sa) == (False, t == 39) and (tb, sb) == (t == 39, False)
+    assert b[-1] == 0 and timed.observation_space.contains(b)
     batch = torch.as_tensor(np.stack(seen))
     for rule, torch_rule, params in rules:
         np.testing.assert_allclose(torch_rule(params, batch).numpy(), torch_rule(params, batch[:, :-1]).numpy(),
@@ -575,7 +579,8 @@ def test_newsvendor_observe_periods_left_appends_the_calendar_and_the_rules_igno
 
 def test_newsvendor_with_the_calendar_is_upstream_plus_one_feature(upstream):
     """With observe_periods_left on, everything but the last feature still matches or-gym step
-    for step (and the default, off, is upstream's observation: the conformance tests above)."""
+    for step, its end (upstream's done) reported as terminated (the default, off, is upstream's
+    observation, its end truncated: the conformance tests above)."""
     up = upstream[0]()
     np.random.seed(11)
     ours = NewsvendorEnv(observe_periods_left=True)
@@ -588,4 +593,5 @@ def test_newsvendor_with_the_calendar_is_upstream_plus_one_feature(upstream):
             o, r, term, trunc, _ = ours.step(a)
             theirs = up.step(float(a))
             assert o[-1] == up.step_limit - t - 1
-            _assert_step((o[:-1], r, term, trunc, {}), theirs, f"episode {ep} step {t}")
+            assert not trunc and term == bool(theirs[2])
+            _assert_step((o[:-1], r, False, term, {}), theirs, f"episode {ep} step {t}")

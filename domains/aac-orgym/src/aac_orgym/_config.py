@@ -131,3 +131,11 @@ def make_rng(seed: int) -> np.random.RandomState:
 
 def entropy_rng() -> np.random.RandomState:
     return np.random.RandomState(np.random.MT19937(np.random.SeedSequence()))
+
+
+def episode_end(end: bool, observed: bool) -> tuple[bool, bool]:
+    """``(terminated, truncated)`` for a step that ends the episode (``end``) or not. Without the
+    calendar the last period is a time limit (truncated: upstream's observation does not show it,
+    and a learner bootstraps past it, as the paper's do); with it (``observed``) the end is in the
+    state and nothing follows it, so it is a terminal state."""
+    return (end, False) if observed else (False, end)

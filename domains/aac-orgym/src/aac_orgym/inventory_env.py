@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ._config import (as_int, as_real, as_vector, check_action, entropy_rng, make_rng,
+from ._config import (as_int, as_real, as_vector, check_action, entropy_rng, episode_end, make_rng,
                       merge_kwargs)
 
 # dist code -> (scipy.stats name upstream used, required dist_param keys).
@@ -52,7 +52,8 @@ class InvManagementEnv(gym.Env):
     Such a log entry exceeds the observation's declared bound ``c[i]``, which every action
     inside the box keeps.
 
-    The episode ends after ``periods`` periods with ``truncated=True``.
+    The episode ends after ``periods`` periods with ``truncated=True``, or, with
+    ``observe_periods_left=True`` (the end is then in the observed state), ``terminated=True``.
     """
 
     metadata = {"render_modes": []}
@@ -261,7 +262,7 @@ class InvManagementEnv(gym.Env):
         self._profit[n] = profit
 
         self.period += 1
-        truncated = self.period >= self.periods
-        self._running = not truncated
+        end = self.period >= self.periods
+        self._running = not end
         info = {"demand": float(demand), "sales": sold.copy(), "lost_sales": lost.copy()}
-        return self._obs(), float(profit), False, truncated, info
+        return (self._obs(), float(profit), *episode_end(end, self.observe_periods_left), info)

@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ._config import as_int, as_real, check_action, entropy_rng, make_rng, merge_kwargs
+from ._config import as_int, as_real, check_action, entropy_rng, episode_end, make_rng, merge_kwargs
 
 PURCHASE_COSTS = ("orgym", "textbook")
 
@@ -39,7 +39,10 @@ class NewsvendorEnv(gym.Env):
     formula, the default) or ``cost·q·gamma**lead_time`` (``purchase_cost="textbook"``).
 
     The episode ends after ``step_limit`` periods with ``truncated=True`` (a time limit, not
-    a terminal state).
+    a terminal state), as the paper's agents see it; with ``observe_periods_left=True`` it ends
+    with ``terminated=True`` instead: the calendar puts the end in the observed state, and nothing
+    follows it (an order placed in the last ``lead_time`` periods never arrives), so a learner must
+    not bootstrap past it.
     """
 
     metadata = {"render_modes": []}
@@ -147,8 +150,8 @@ class NewsvendorEnv(gym.Env):
         if self.lead_time > 0:
             self._pipeline = np.concatenate([self._pipeline[1:], [q]])
         self.step_count += 1
-        truncated = self.step_count >= self.step_limit
-        self._running = not truncated
+        end = self.step_count >= self.step_limit
+        self._running = not end
         info = {"demand": int(demand), "order_quantity": float(q),
                 "units_sold": float(min(on_hand, demand))}
-        return self._obs(), reward, False, truncated, info
+        return (self._obs(), reward, *episode_end(end, self.observe_periods_left), info)
