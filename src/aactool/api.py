@@ -66,10 +66,8 @@ class Run:
         ``time_budget``: a new slice, trained on for that much wall time from now (e.g. ``"2h"``),
         so a run can span several sittings and train as one longer run would have."""
         cfg = self.config
-        if total_steps is not None and time_budget is not None:
-            from .errors import UsageError
-            raise UsageError(f"--steps {total_steps} and --time-budget {time_budget} with --resume: a run goes on "
-                             "to a step count or for a time", "give one of them")
+        from .schedules import check_one_length
+        check_one_length(total_steps, time_budget, resuming=True)
         extend = total_steps is not None and (int(total_steps) != cfg.total_steps or cfg.time_budget)
         if extend or time_budget is not None:
             from .config import finalize

@@ -157,6 +157,18 @@ class Domain:
         return env
 
 
+def reward_normalizer_of(domain: "Domain", normalization: str) -> Callable[[Any], float] | None:
+    """The normalizer a run's ``reward_normalization`` asks of ``domain`` (None for ``none``), or
+    one line saying the domain declares none: checked once the config is built, and again where
+    the envs are made (a resumed run's plugin may have changed)."""
+    if normalization != "episode":
+        return None
+    if domain.reward_normalizer is None:
+        raise UsageError(f"reward_normalization is episode, but domain {domain.name!r} declares no reward_normalizer",
+                         "drop --set reward_normalization=episode, or declare Domain(reward_normalizer=...)")
+    return domain.reward_normalizer
+
+
 @dataclass(frozen=True)
 class PluginInfo:
     """One entry point in the listing: what it is and whether it loaded."""

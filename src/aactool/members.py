@@ -12,7 +12,7 @@ import torch
 
 from .collect import Collector
 from .config import RunConfig
-from .domains import Domain
+from .domains import Domain, reward_normalizer_of
 from .envs import PersistenceWrapper, wrap_env
 from .errors import ConfigError, UsageError
 from .evaluation import EnvGrid, action_of_k, run_episodes
@@ -32,14 +32,8 @@ def member_env(domain: Domain, cfg: RunConfig, interface=None) -> PersistenceWra
         raise UsageError(f"the run has anchor {cfg.anchor} and obs_scaling {cfg.obs_scaling}, but its envs were "
                          f"given the interface of anchor {given[0]} and obs_scaling {given[1]}",
                          "pass the run's own: interface=aactool.runner.run_interface(cfg, domain)")
-    normalizer = None
-    if cfg.reward_normalization == "episode":
-        normalizer = domain.reward_normalizer
-        if normalizer is None:
-            raise UsageError(f"reward_normalization is episode, but domain {domain.name!r} declares no reward_normalizer",
-                             "drop --set reward_normalization=episode, or declare Domain(reward_normalizer=...)")
     return wrap_env(domain, cfg.env_kwargs, cfg.k_max, k=1, reward_scale=cfg.reward_scale, interface=interface,
-                    reward_normalizer=normalizer)
+                    reward_normalizer=reward_normalizer_of(domain, cfg.reward_normalization))
 
 
 def warm_up(members: "Members", phases: list[tuple[list[int], int]]) -> int:

@@ -8,7 +8,7 @@ from typing import Any, Mapping
 from . import rundir as ckpt
 from .anchor import from_spec, settle
 from .config import RunConfig, resolve_config
-from .domains import Domain, check_env_kwargs, resolve
+from .domains import Domain, check_env_kwargs, resolve, reward_normalizer_of
 from .envs import domain_env
 from .errors import ConfigError, RunDirError
 from .presets import preset_for
@@ -32,7 +32,9 @@ def build_config(layers: list[Mapping[str, Any]]) -> tuple[RunConfig, Domain]:
     domain = resolve(name)
     algo = merged.get("algo", "aac")
     preset = preset_for(algo, domain, int(merged.get("seed", 0)), paper=bool(merged.get("paper", False)))
-    return resolve_config(layers, domain_defaults(domain), preset), domain
+    cfg = resolve_config(layers, domain_defaults(domain), preset)
+    reward_normalizer_of(domain, cfg.reward_normalization)  # a setting the domain cannot honour, named now
+    return cfg, domain
 
 
 def _one_env(cfg: RunConfig, domain: Domain):

@@ -9,7 +9,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, UsageError
 
 
 def scheduled_k(schedule: str, epoch: int, ks: list[int], k_stats: Mapping[str, Mapping[str, float]],
@@ -126,6 +126,15 @@ def loss_ratio_beta(start: float, end: float, steps_done: int, total_steps: int)
     """SR-SAC's threshold, linear in the run's progress: repeat critic updates on one batch until
     the loss falls below beta times its first value."""
     return start + (end - start) * steps_done / max(1, total_steps)
+
+
+def check_one_length(steps: int | None, budget: str | None, resuming: bool = False) -> None:
+    """A run is as long as ``--steps`` or ``--time-budget`` says, never both: a budget fits the
+    epochs to the time, so a step count beside it would be ignored (new runs and resumed ones)."""
+    if steps is not None and budget is not None:
+        what = " with --resume: a run goes on" if resuming else ": a run trains"
+        raise UsageError(f"--steps {steps} and --time-budget {budget}{what} to a step count or for a wall time, "
+                         "not both", "give one of them (a budgeted run says the steps it reached)")
 
 
 def check_new_budget(cfg, budget: str, epoch: int, epoch_step: int, run: object) -> None:

@@ -46,10 +46,14 @@ def test_a_scale_that_is_not_positive_is_named(bad):
 
 
 def test_a_domain_without_a_normalizer_is_refused_in_one_line():
-    cfg, dom = build_config([{"domain": "gym:Pendulum-v1", "reward_normalization": "episode", "device": "cpu"}])
+    layer = {"domain": "gym:Pendulum-v1", "reward_normalization": "episode", "device": "cpu"}
     with pytest.raises(UsageError, match="declares no reward_normalizer") as err:
-        member_env(dom, cfg)
+        build_config([layer])  # when the config is built, before any run directory
     assert "drop --set reward_normalization=episode" in str(err.value)
+    cfg, dom = build_config([{**layer, "reward_normalization": "none"}])
+    cfg.reward_normalization = "episode"  # a settled config (a resume) whose domain lacks one
+    with pytest.raises(UsageError, match="declares no reward_normalizer"):
+        member_env(dom, cfg)
     with pytest.raises(ConfigError, match="reward_normalization"):
         build_config([{"domain": "gym:Pendulum-v1", "reward_normalization": "per-step"}])
 

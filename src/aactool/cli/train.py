@@ -10,6 +10,7 @@ from rich.markup import escape
 
 from ..config import field_help
 from ..errors import UsageError
+from ..schedules import check_one_length
 from .app import app, console
 from .app import env_kwargs as env_kwargs_of
 
@@ -73,7 +74,7 @@ def train(
         return
     if seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {seeds}", "use --seeds 1 or more")
-    _one_length(steps, time_budget)
+    check_one_length(steps, time_budget)
     flags = {key: value for key, value in (
         ("domain", domain), ("total_steps", steps), ("population", population), ("algo", algo),
         ("k_schedule", k_schedule), ("time_budget", time_budget), ("seed", seed), ("device", device),
@@ -85,14 +86,6 @@ def train(
     layers = [*([load_yaml(config)] if config is not None else []), parse_set_flags(set_), flags]
     _train_from_layers(api, ckpt, layers, flags, seeds, ray if shards is None else None, quiet, trackers,
                        anchor_params, validation_episodes)
-
-
-def _one_length(steps: int | None, time_budget: str | None) -> None:
-    """A new run is as long as --steps or --time-budget says, not both: a budget fits the epochs
-    to the time, so a step count beside it would be ignored."""
-    if steps is not None and time_budget is not None:
-        raise UsageError(f"--steps {steps} and --time-budget {time_budget}: a run trains to a step count or for "
-                         "a wall time, not both", "give one of them (a budgeted run says the steps it reached)")
 
 
 def _checked_trackers(track, tensorboard: bool, ray: str | None, shards: int | None, seeds: int,
