@@ -6,6 +6,13 @@ state: 1 is the rule itself, 0 orders nothing. The exact optimum orders nothing 
 periods left (those orders arrive after the end) and more than the rule just before.
 
     python benchmarks/correction_profile.py runs/anchor/NAME --episodes 100 --seed 2147488648
+
+``--critic`` shows instead what the run's critic (its first member's, the lower of its twins)
+believes, along the rule's own episodes: Q(s, u = -1) - Q(s, u = 0), the value it gives ordering
+nothing instead of the rule's order, beside that difference's true value where it is known
+exactly: with ``lead_time`` or fewer periods left the order never arrives, so ordering nothing
+saves its purchase term, E[excess] * cost * order, in the learner's reward units. Also the u the
+critic ranks best on a grid of 21 and the actor's own u.
 """
 from __future__ import annotations
 
@@ -44,13 +51,69 @@ def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float,
     return {left: (float(np.mean(v)), float(np.std(v)), len(v)) for left, v in sorted(factors.items())}
 
 
+def critic_profile(run: str, episodes: int, seed: int) -> dict[int, dict[str, float]]:
+    """periods left -> means over the rule's states of the critic's Q(u=-1) - Q(u=0), its true
+    value (NaN where an order still arrives), the critic's best u and the actor's u."""
+    import torch
+    from scipy.stats import poisson
+
+    from aactool.population import MLPLayout, mlp_forward
+    from aactool.rundir.reading import load_population
+
+    r = aactool.load_run(run)
+    cfg, pop = r.config, load_population(run)
+    critic = torch.load(r.path / "final.pt", weights_only=False, map_location="cpu")["critic"][:1]
+    q_layers = MLPLayout((pop.obs_dim + pop.act_dim, pop.hidden, pop.hidden, 1), copies=2).layers(critic)
+    a_layers = pop.layout.layers(pop.actor[:1])
+    env = pop.make_env()
+    iface = env.interface.module()
+    env.close()
+    dom = resolve("newsvendor")
+    norm = dom.reward_normalizer if cfg.reward_normalization == "episode" else (lambda obs: 1.0)
+    game = dom.make(**cfg.env_kwargs)
+    grid = torch.linspace(-1.0, 1.0, 21)
+    rows: dict[int, list[tuple[float, float, float, float]]] = {}
+    for ep in range(episodes):
+        obs, _ = game.reset(seed=seed + ep)
+        scale, done = pop.reward_scale / norm(np.asarray(obs, np.float64)), False
+        while not done:
+            raw = torch.as_tensor(obs, dtype=torch.float64).reshape(1, -1)
+            state = torch.cat([torch.ones(1, 1), iface.features(raw)], 1)  # [k, *features], k = 1
+            x = torch.cat([state.expand(len(grid), -1), grid.reshape(-1, 1)], 1).unsqueeze(0).expand(2, -1, -1)
+            with torch.no_grad():
+                q = mlp_forward(x.contiguous(), q_layers).squeeze(-1).min(0).values
+                u = float(torch.tanh(mlp_forward(state.unsqueeze(0), a_layers)[0, 0, 0]))
+            order = float(iface.proposal(raw)[0, 0])
+            left, true = int(obs[-1]), float("nan")
+            if left <= game.lead_time:
+                on_hand, mu = float(obs[5]), float(obs[4])
+                d = np.arange(int(on_hand) + 1)
+                excess = float(np.sum((on_hand - d) * poisson.pmf(d, mu)))
+                true = excess * float(obs[1]) * order * scale
+            rows.setdefault(left, []).append((float(q[0] - q[10]), true, float(grid[int(q.argmax())]), u))
+            obs, _, terminated, truncated, _ = game.step(np.array([order], np.float32))
+            done = terminated or truncated
+    names = ("critic", "true", "critic_best_u", "actor_u")
+    return {left: dict(zip(names, np.mean(np.array(v), axis=0).tolist())) for left, v in sorted(rows.items())}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=2**31 + 5000, help="first episode seed (fresh: not a fitness seed)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    ap.add_argument("--critic", action="store_true", help="what the critic believes along the rule's episodes")
     args = ap.parse_args()
+    if args.critic:
+        prof = critic_profile(args.run, args.episodes, args.seed)
+        if args.json:
+            print(json.dumps({str(k): v for k, v in prof.items()}, indent=1))
+            return
+        print("periods left | critic Q(u=-1) - Q(u=0) | its true value | critic's best u | actor's u")
+        for left, v in prof.items():
+            print(f"{left:12d} | {v['critic']:+.4f} | {v['true']:+.4f} | {v['critic_best_u']:+.2f} | {v['actor_u']:+.3f}")
+        return
     prof = profile(args.run, args.episodes, args.seed)
     if args.json:
         print(json.dumps({str(k): {"mean": m, "sd": s, "states": n} for k, (m, s, n) in prof.items()}, indent=1))
