@@ -25,14 +25,21 @@ import aactool
 from aactool.domains import resolve
 
 
-def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float, int]]:
-    """periods left -> (mean, s.d., states) of policy order / rule order, where the rule orders > 1."""
+def _checked(run: str):
+    """The run, where it is an anchored Newsvendor run with the calendar; else one line why not."""
     r = aactool.load_run(run)
     cfg = r.config
     if cfg.domain != "newsvendor" or cfg.anchor == "none":
         raise SystemExit(f"{run}: an anchored newsvendor run is needed, got domain {cfg.domain}, anchor {cfg.anchor}")
     if not (cfg.env_kwargs or {}).get("observe_periods_left"):
         raise SystemExit(f"{run}: trained without observe_periods_left=true; the profile needs the calendar")
+    return r
+
+
+def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float, int]]:
+    """periods left -> (mean, s.d., states) of policy order / rule order, where the rule orders > 1."""
+    r = _checked(run)
+    cfg = r.config
     dom = resolve("newsvendor")
     rule = dom.heuristics[cfg.anchor]
     policy = r.policy(member="best")
@@ -60,7 +67,7 @@ def critic_profile(run: str, episodes: int, seed: int) -> dict[int, dict[str, fl
     from aactool.population import MLPLayout, mlp_forward
     from aactool.rundir.reading import load_population
 
-    r = aactool.load_run(run)
+    r = _checked(run)
     cfg, pop = r.config, load_population(run)
     critic = torch.load(r.path / "final.pt", weights_only=False, map_location="cpu")["critic"][:1]
     q_layers = MLPLayout((pop.obs_dim + pop.act_dim, pop.hidden, pop.hidden, 1), copies=2).layers(critic)
