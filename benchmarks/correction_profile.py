@@ -64,13 +64,13 @@ def critic_profile(run: str, episodes: int, seed: int) -> dict[int, dict[str, fl
     import torch
     from scipy.stats import poisson
 
-    from aactool.population import MLPLayout, mlp_forward
+    from aactool.population import critic_layout, mlp_forward
     from aactool.rundir.reading import load_population
 
     r = _checked(run)
     cfg, pop = r.config, load_population(run)
     critic = torch.load(r.path / "final.pt", weights_only=False, map_location="cpu")["critic"][:1]
-    q_layers = MLPLayout((pop.obs_dim + pop.act_dim, pop.hidden, pop.hidden, 1), copies=2).layers(critic)
+    q_layers = critic_layout(pop.obs_dim, pop.act_dim, pop.hidden).layers(critic)
     a_layers = pop.layout.layers(pop.actor[:1])
     env = pop.make_env()
     iface = env.interface.module()
