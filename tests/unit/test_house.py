@@ -11,6 +11,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "aactool"
 MAX_CONFIG_LINES = 600
@@ -75,3 +76,21 @@ def test_every_committed_onnx_is_in_the_manifest():
         if path.exists():  # a checkout without the file's content (a sparse one) checks the list alone
             data = path.read_bytes()
             assert (len(data), hashlib.sha256(data).hexdigest()) == (size, digest), f"{name} differs from its row"
+
+
+def test_every_committed_config_names_its_anchor():
+    """``aac train --config`` on a committed config trains that run again. A domain with a default
+    rule anchors on it wherever no layer names an ``anchor`` (:func:`aactool.anchor.default_layer`),
+    so a config without the key, written before anchoring was the default, would train another
+    algorithm: every committed config of such a domain names its anchor (``none`` for the paper's AAC)."""
+    from aactool import domains
+    missing = []
+    for path in sorted(RESULTS.rglob("*config.yaml")):
+        cfg = yaml.safe_load(path.read_text()) or {}
+        try:
+            domain = domains.resolve(str(cfg.get("domain")))
+        except domains.DomainError:  # a domain this checkout cannot load (a removed wrapper) trains nothing
+            continue
+        if domain.default_anchor is not None and "anchor" not in cfg:
+            missing.append(str(path.relative_to(RESULTS)))
+    assert missing == [], f"add 'anchor: none' (the run's own, unanchored) to {missing}"

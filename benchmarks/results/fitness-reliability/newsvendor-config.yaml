@@ -39,3 +39,5 @@ checkpoint_every: 1
 checkpoint_seconds: 600.0
 runs_root: runs
 run_dir: crn/newsvendor
+# unanchored, as trained: written before `aac train` anchored these domains by default
+anchor: none

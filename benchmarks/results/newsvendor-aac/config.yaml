@@ -35,3 +35,5 @@ checkpoint_every: 1
 checkpoint_seconds: 600.0
 runs_root: runs
 run_dir: runs/newsvendor-20261212-063340
+# unanchored, as trained: written before `aac train` anchored these domains by default
+anchor: none

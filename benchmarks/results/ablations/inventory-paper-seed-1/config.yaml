@@ -46,3 +46,5 @@ checkpoint_seconds: 300.0
 runs_root: runs
 run_dir: runs/ablations/inventory-paper-seed-1
 ray: {}
+# unanchored, as trained: written before `aac train` anchored these domains by default
+anchor: none

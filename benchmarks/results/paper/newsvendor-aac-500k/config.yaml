@@ -40,3 +40,5 @@ checkpoint_seconds: 300.0
 runs_root: runs
 run_dir: runs/paper/newsvendor-aac-500k
 ray: {}
+# unanchored, as trained: written before `aac train` anchored these domains by default
+anchor: none

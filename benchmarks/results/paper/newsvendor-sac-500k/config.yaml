@@ -51,3 +51,5 @@ checkpoint_seconds: 300.0
 runs_root: runs
 run_dir: runs/paper/newsvendor-sac-500k
 ray: {}
+# unanchored, as trained: written before `aac train` anchored these domains by default
+anchor: none
