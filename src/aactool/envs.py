@@ -162,6 +162,13 @@ class PersistenceWrapper(gym.Wrapper):
         a = np.clip(a, -1.0, 1.0)
         return self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # a checkpoint pickles its envs mid-episode: one written before reward normalization
+        # existed has neither attribute, and trained with rewards times reward_scale alone
+        state.setdefault("reward_normalizer", None)
+        state.setdefault("_episode_scale", state.get("reward_scale", 1.0))
+        self.__dict__.update(state)
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         if self.reward_normalizer is not None:

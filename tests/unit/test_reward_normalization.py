@@ -70,3 +70,23 @@ def test_newsvendors_scale_is_price_times_mean_demand_and_fixed_through_the_epis
         assert (float(obs[1]), float(obs[5])) == (price, mu)  # what it reads stays as it was
         if term or trunc:
             break
+
+
+def test_an_env_pickled_before_reward_normalization_existed_resumes_as_it_trained():
+    """A checkpoint pickles its envs mid-episode. One written by code older than reward
+    normalization holds a wrapper without its attributes: unpickled, it must step (it raised
+    AttributeError on ``_episode_scale``) and scale its rewards by reward_scale alone, as it trained."""
+    import pickle
+
+    def find(env):
+        while not hasattr(env, "reward_scale"):
+            env = env.env
+        return env
+    plain = wrap_env(resolve("gym:Pendulum-v1"), {}, 1, reward_scale=0.5)
+    plain.reset(seed=5)
+    old = pickle.loads(pickle.dumps(plain))
+    w = find(old)
+    del w.__dict__["_episode_scale"], w.__dict__["reward_normalizer"]  # as the older code pickled it
+    resumed = pickle.loads(pickle.dumps(old))
+    a = np.array([0.3], np.float32)
+    assert resumed.step(a)[1][0] == pytest.approx(plain.step(a)[1][0], rel=1e-12)
