@@ -10,13 +10,25 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture(scope="module")
-def sb3_compare(request):
-    """benchmarks/sb3_compare.py, imported under a name of its own per test module."""
-    name = f"sb3_compare_under_{request.module.__name__.rpartition('.')[2]}"
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "sb3_compare.py")
+def _script(request, script: str):
+    """benchmarks/SCRIPT.py, imported under a name of its own per test module."""
+    name = f"{script}_under_{request.module.__name__.rpartition('.')[2]}"
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{script}.py")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def sb3_compare(request):
+    mod = _script(request, "sb3_compare")
     yield mod
-    sys.modules.pop(spec.name, None)
+    sys.modules.pop(mod.__name__, None)
+
+
+@pytest.fixture(scope="module")
+def dmc_curves(request):
+    mod = _script(request, "dmc_curves")
+    yield mod
+    sys.modules.pop(mod.__name__, None)
