@@ -13,7 +13,7 @@ correction_penalty: 0.0
 target_tau: null
 target_delay: 2
 member_chunk: null
-chunk_bytes: 4194304
+chunk_bytes: 4194304.0
 device: auto
 precision: fp32
 cuda_graphs: true
@@ -21,7 +21,7 @@ domain: dmc:cheetah-run
 env_kwargs: {}
 algo: aac
 paper: false
-total_steps: 500000
+total_steps: 30000
 population: 20
 epoch_steps: 1000
 batch_size: 512
@@ -29,6 +29,7 @@ eval_episodes: 10
 common_eval_seeds: true
 warmup_steps: 10000
 reward_scale: 1.0
+reward_normalization: none
 k_max: 15
 anchor: none
 anchor_params: {}
@@ -52,7 +53,7 @@ threads: null
 seed: 0
 checkpoint_every: 1
 init_from: null
-time_budget: 138m
+time_budget: null
 checkpoint_seconds: 600.0
 runs_root: runs
 run_dir: runs/dmc/aac-cheetah-run-s0

@@ -13,7 +13,7 @@ correction_penalty: 0.0
 target_tau: 0.005
 target_delay: 1
 member_chunk: null
-chunk_bytes: 4194304
+chunk_bytes: 4194304.0
 device: auto
 precision: fp32
 cuda_graphs: true
@@ -21,7 +21,7 @@ domain: dmc:cheetah-run
 env_kwargs: {}
 algo: sac
 paper: false
-total_steps: 29000
+total_steps: 39000
 population: 1
 epoch_steps: 1000
 batch_size: 512
@@ -29,6 +29,7 @@ eval_episodes: 10
 common_eval_seeds: true
 warmup_steps: 1000
 reward_scale: 1.0
+reward_normalization: none
 k_max: 15
 anchor: none
 anchor_params: {}
