@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sb3_compare import mean_se  # noqa: E402  (a sibling script, importable where this one is)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,8 +36,8 @@ def samples_of(cfg: dict, record: dict) -> int:
     return int(cfg["warmup_steps"]) + int(record["steps"])
 
 
-def read_package(folder: Path) -> dict:
-    cfg = yaml.safe_load((folder / "config.yaml").read_text())
+def read_package(folder: Path, cfg: dict | None = None) -> dict:
+    cfg = cfg if cfg is not None else yaml.safe_load((folder / "config.yaml").read_text())
     records = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines() if line.strip()]
     ev = json.loads((folder / "eval.json").read_text())
     return {"name": folder.name, "algo": cfg["algo"], "seed": int(cfg["seed"]), "domain": cfg["domain"],
@@ -54,8 +57,7 @@ def sb3_curves(rows: Path, task: str) -> dict[str, list[tuple[int, float, float,
             by.setdefault((r["label"], int(pt["samples"])), []).append(float(np.mean(pt["returns"])))
     out: dict[str, list[tuple[int, float, float, int]]] = {}
     for (label, n), vals in sorted(by.items()):
-        se = float(np.std(vals, ddof=1) / math.sqrt(len(vals))) if len(vals) > 1 else 0.0
-        out.setdefault(label, []).append((n, float(np.mean(vals)), se, len(vals)))
+        out.setdefault(label, []).append((n, *mean_se(vals), len(vals)))  # s.e. nan for one seed
     return out
 
 
@@ -95,8 +97,9 @@ def main(argv=None) -> int:
     p.add_argument("--sb3", type=Path, default=ROOT / "benchmarks/results/sb3-compare/rows")
     p.add_argument("--out", type=Path, default=None, help="the figure (default: print the table only)")
     a = p.parse_args(argv)
-    packages = [read_package(f) for f in sorted(a.results.iterdir())
-                if (f / "eval.json").exists() and yaml.safe_load((f / "config.yaml").read_text())["domain"] == f"dmc:{a.task}"]
+    configs = {f: yaml.safe_load((f / "config.yaml").read_text())
+               for f in sorted(a.results.iterdir()) if (f / "eval.json").exists()}
+    packages = [read_package(f, cfg) for f, cfg in configs.items() if cfg["domain"] == f"dmc:{a.task}"]
     if not packages:
         raise SystemExit(f"no packaged dmc:{a.task} run in {a.results}: package one with benchmarks/package.py run NAME")
     print("| run | samples | training (s) | best member (100 fresh) | ensemble (100 fresh) |")

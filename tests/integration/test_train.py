@@ -505,3 +505,13 @@ def test_the_cli_resumes_with_a_time_budget_and_names_bad_budgets(tmp_path):
         lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
         assert any("time_budget" in ln and bad in ln for ln in lines), lines
         assert "Traceback" not in r.stderr
+
+
+def test_a_resume_that_extends_a_run_records_its_directory_as_training_did(tmp_path, monkeypatch):
+    """The CLI resolves RUN, so an extension used to write the machine's absolute path into
+    config.yaml; below the working directory it stays the relative path training recorded."""
+    monkeypatch.chdir(tmp_path)
+    run = aactool.train({**TINY, "run_dir": "runs/r"})
+    assert ckpt.read_config(run.path)["run_dir"] == "runs/r"
+    aactool.resume((tmp_path / "runs/r").resolve(), total_steps=300)
+    assert ckpt.read_config(tmp_path / "runs/r")["run_dir"] == "runs/r"

@@ -38,3 +38,10 @@ def test_sb3_curves_are_mean_and_standard_error_over_seeds(dmc_curves, tmp_path)
     (n, m, se, seeds), = dmc_curves.sb3_curves(tmp_path, "cheetah-run")["sb3"]
     assert (n, m, seeds) == (10_000, 20.0, 3) and se == pytest.approx(10.0 / 3 ** 0.5)
     assert set(dmc_curves.sb3_curves(tmp_path, "cheetah-run")) == {"sb3"}
+
+
+def test_one_seed_has_no_standard_error_as_in_the_sb3_table(dmc_curves, tmp_path):
+    tmp_path.joinpath("sb3-cheetah-run-s0.json").write_text(json.dumps(
+        {"label": "sb3", "curve": [{"samples": 10_000, "returns": [4.0, 6.0]}]}))
+    (n, m, se, seeds), = dmc_curves.sb3_curves(tmp_path, "cheetah-run")["sb3"]
+    assert (m, seeds) == (5.0, 1) and se != se  # nan, as sb3_compare.mean_se reports one seed

@@ -1,0 +1,65 @@
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+init_alpha: 0.1
+alpha_beta1: 0.5
+actor_batch: fresh
+sr_anchor: step
+log_std_bound: clamp
+weight_init: linear
+alpha_grad: log-alpha
+correction_penalty: 0.0
+target_tau: 0.005
+target_delay: 1
+member_chunk: null
+chunk_bytes: 4194304.0
+device: auto
+precision: fp32
+cuda_graphs: true
+domain: dmc:cheetah-run
+env_kwargs: {}
+algo: sac
+paper: false
+total_steps: 39000
+population: 1
+epoch_steps: 1000
+batch_size: 512
+eval_episodes: 10
+common_eval_seeds: true
+warmup_steps: 1000
+reward_scale: 1.0
+reward_normalization: none
+k_max: 15
+anchor: none
+anchor_params: {}
+anchor_scale: null
+anchor_form: additive
+anchor_source: {}
+obs_scaling: none
+obs_stats: {}
+buffer_size: 2000000
+elite_fraction: 0.2
+search_space: {}
+fixed_hparams:
+  a: 1
+  c: 1
+  k: 1
+  g: -4.605170185988091
+  h: 1.0
+evolve: false
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+threads: null
+seed: 1
+checkpoint_every: 1
+init_from: null
+time_budget: null
+checkpoint_seconds: 600.0
+runs_root: runs
+run_dir: runs/dmc/sac-cheetah-run-s1
+ray: {}
