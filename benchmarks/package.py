@@ -9,7 +9,9 @@
 ``run`` writes ``OUT/NAME/`` for the finished run ``RUNS/NAME``, with the ``aac`` of this
 environment (``--aac``: another one):
 
-* ``config.yaml``, ``metrics.jsonl``;
+* ``config.yaml``, ``metrics.jsonl``, and for an anchored run its ``validation.json`` (best member,
+  ensemble and the anchor alone on the same fresh validation episodes, paired: what ``aac
+  ensemble`` chose from), named by the run's name;
 * ``eval.json``: best member and whole-population ensemble on fresh episodes (1,000 on
   Newsvendor, 100 elsewhere) from seed 2**31 on (:data:`aactool.compare.FRESH_SEED`: training
   draws every env and fitness seed from [0, 2**31 - 1), so these are disjoint from all of them),
@@ -130,6 +132,9 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "metrics.jsonl"):
         shutil.copy2(run / f, out / f)
+    if (run / "validation.json").exists():  # an anchored run's paired table; no machine path in it
+        val = json.loads((run / "validation.json").read_text())
+        (out / "validation.json").write_text(json.dumps({**val, "run": name}, indent=1) + "\n")
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     domain, algo = info.get("domain"), info.get("algo")
     episodes = episodes or (1000 if domain == "newsvendor" else 100)

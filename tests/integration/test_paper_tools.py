@@ -79,6 +79,28 @@ def test_package_run_exports_the_onnx_only_with_onnx(tmp_path, monkeypatch):
     assert r.returncode == 2 and "give one of them" in r.stderr
 
 
+def test_package_run_keeps_an_anchored_runs_validation_under_its_name(tmp_path, monkeypatch):
+    """An anchored run's paired validation table (what `aac ensemble` chose from) goes into the
+    package, named by the run's name in place of the run's machine path; a run without one has none."""
+    package = bench("package")
+    monkeypatch.setattr(package, "run_aac", lambda aac, *args: "")
+    monkeypatch.setattr(package, "run_json", lambda aac, *args: {"mean": 1.0, "std": 0.0, "max": 1.0, "episodes": 1,
+                                                                 "k": 1, "returns": [1.0]})
+    monkeypatch.setattr(package, "commit", lambda: "0" * 40)
+    for name, anchored in (("a", True), ("b", False)):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        (run / "run.json").write_text(json.dumps({"status": "finished", "domain": "newsvendor", "algo": "sac"}))
+        (run / "config.yaml").write_text("seed: 0\n")
+        (run / "metrics.jsonl").write_text(json.dumps({"epoch": 1, "steps": 10}) + "\n")
+        if anchored:
+            (run / "validation.json").write_text(json.dumps({"run": str(run.resolve()), "rows": {"best": {"mean": 2}}}))
+        package.package(tmp_path / "runs", name, tmp_path / "out", aac=Path("aac"), eval_only=True)
+    val = json.loads((tmp_path / "out" / "a" / "validation.json").read_text())
+    assert val == {"run": "a", "rows": {"best": {"mean": 2}}}
+    assert not (tmp_path / "out" / "b" / "validation.json").exists()
+
+
 def test_package_run_packages_a_finished_run(finished_run):
     runs, out, name, aac = finished_run
     res = out / name
