@@ -94,3 +94,17 @@ def test_every_committed_config_names_its_anchor():
         if domain.default_anchor is not None and "anchor" not in cfg:
             missing.append(str(path.relative_to(RESULTS)))
     assert missing == [], f"add 'anchor: none' (the run's own, unanchored) to {missing}"
+
+
+def test_every_committed_config_is_one_this_code_accepts():
+    """The results READMEs retrain each packaged row with ``aac train --config NAME/config.yaml``:
+    a key renamed or removed since a row was trained would break that command for its row."""
+    from aactool.config import RunConfig, validate_mapping
+    from aactool.config_layers import load_yaml
+    refused = {}
+    for path in sorted(RESULTS.rglob("*config.yaml")):
+        try:
+            RunConfig(**validate_mapping(load_yaml(path)))
+        except Exception as exc:  # noqa: BLE001 - every refusal is reported, by file
+            refused[str(path.relative_to(RESULTS))] = str(getattr(exc, "message", exc))
+    assert refused == {}
