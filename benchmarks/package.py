@@ -120,6 +120,12 @@ def commit() -> str:
                           check=True).stdout.strip()
 
 
+def named(path: Path, name: str) -> dict:
+    """A run's JSON file (sweep-k.json, validation.json) with its ``run``, the run's path on this
+    machine, replaced by the run's name: a package holds no machine path."""
+    return {**json.loads(path.read_text()), "run": name}
+
+
 def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, sweep_episodes: int = 100,
             eval_only: bool = False, aac: Path | None = None, onnx: bool = False) -> Path:
     """``out_root/NAME`` for the finished run ``runs/NAME`` (see the module's docstring)."""
@@ -132,9 +138,8 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "metrics.jsonl"):
         shutil.copy2(run / f, out / f)
-    if (run / "validation.json").exists():  # an anchored run's paired table; no machine path in it
-        val = json.loads((run / "validation.json").read_text())
-        (out / "validation.json").write_text(json.dumps({**val, "run": name}, indent=1) + "\n")
+    if (run / "validation.json").exists():  # an anchored run's paired table
+        (out / "validation.json").write_text(json.dumps(named(run / "validation.json", name), indent=1) + "\n")
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     domain, algo = info.get("domain"), info.get("algo")
     episodes = episodes or (1000 if domain == "newsvendor" else 100)
@@ -163,9 +168,9 @@ def package(runs: Path, name: str, out_root: Path, episodes: int | None = None, 
             run_aac(aac, *sweep, "--json")
             if (run / "sweep-k.png").exists():
                 shutil.copy2(run / "sweep-k.png", out / "sweep-k.png")
-            if (run / "sweep-k.json").exists():  # named by the run's name: a package holds no machine path
-                sw = json.loads((run / "sweep-k.json").read_text())
-                (out / "sweep-k.json").write_text(json.dumps({**sw, "run": name}, indent=2, allow_nan=False))
+            if (run / "sweep-k.json").exists():
+                (out / "sweep-k.json").write_text(json.dumps(named(run / "sweep-k.json", name), indent=2,
+                                                             allow_nan=False))
         run_aac(aac, *report)
     (out / "eval.json").write_text(json.dumps(result, indent=1) + "\n")  # last: the folder is complete
     return out
