@@ -163,7 +163,8 @@ def params_file(path: str | Path, domain: Domain, name: str) -> dict[str, Any]:
         raise ConfigError(f"--anchor-params {path} holds heuristic {data.get('heuristic')!r}, not {name!r}",
                           f"pass --anchor {data.get('heuristic')}, or a file for {name}")
     params = check_params(domain, name, data["params"], where=f"--anchor-params {path}: params")
-    return {"params": params, "source": {"how": "file", "file": str(path.resolve()),
+    from .rundir.files import recorded_path  # (the run directory's readers import this module)
+    return {"params": params, "source": {"how": "file", "file": recorded_path(path),
                                          **{k: data[k] for k in ("mean", "std", "episodes") if k in data}}}
 
 

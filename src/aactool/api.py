@@ -81,7 +81,7 @@ class Run:
             else:
                 check_extension(cfg, int(total_steps), *at, self.path)
                 cfg.total_steps, cfg.time_budget = int(total_steps), None
-            cfg.run_dir = recorded_dir(self.path)  # a copy of another run's directory records its own
+            cfg.run_dir = ckpt.recorded_path(self.path)  # a copy of another run's directory records its own
             cfg = finalize(cfg)  # the runner writes it to config.yaml: later resumes keep it
         if shards is not None or ray_address is not None:
             from .config import finalize
@@ -99,16 +99,6 @@ class Run:
         episodes, paired (``validation.json``, computed and written if missing; :mod:`aactool.validation`)."""
         from .validation import load_or_validate
         return load_or_validate(self.path, episodes)
-
-
-def recorded_dir(path: Path) -> str:
-    """A run directory as config.yaml records it: relative to the working directory where it lies
-    below it, as ``aac train --run-dir runs/NAME`` records it (the CLI hands a resume the resolved
-    path), so that a config copied into a package names no machine path."""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 def _run_trainer(cfg: RunConfig, run_dir: Path, resume: bool, callbacks=None, new_budget: bool = False,

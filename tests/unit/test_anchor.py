@@ -250,6 +250,20 @@ def test_params_file_checks_domain_heuristic_and_values(tmp_path):
         anchor.params_file(tmp_path / "missing.json", SHELF, "order-up-to")
 
 
+def test_params_file_is_recorded_as_given_below_the_working_directory(tmp_path, monkeypatch):
+    """A run's config.yaml, copied into a results package, must not name this machine's path: a
+    file below the working directory is recorded relative to it, one elsewhere as it is."""
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "p.json").write_text(json.dumps({"domain": "shelf", "heuristic": "order-up-to",
+                                                       "params": {"S": 5}}))
+    monkeypatch.chdir(tmp_path)
+    assert anchor.params_file("b/p.json", SHELF, "order-up-to")["source"]["file"] == "b/p.json"
+    assert anchor.params_file(tmp_path / "b" / "p.json", SHELF, "order-up-to")["source"]["file"] == "b/p.json"
+    (tmp_path / "c").mkdir()
+    monkeypatch.chdir(tmp_path / "c")
+    assert anchor.params_file("../b/p.json", SHELF, "order-up-to")["source"]["file"] == "../b/p.json"
+
+
 def test_make_wrapped_without_a_spec_is_the_plain_wrapper():
     w = make_wrapped(SHELF, {}, 3)
     assert w.interface is None and w.observation_space.shape == (3,)

@@ -24,8 +24,8 @@ from typing import Any
 
 from .files import (CHECKPOINT, CONFIG, FINAL, FORMAT_VERSION, METRICS, RUN_JSON, SEED_GROUP, SEEDS, DiskError,
                     append_line, atomic_torch_save, atomic_write_bytes, atomic_write_text, check_out_file,
-                    finite_or_none, is_seed_group, load_state, read_config, read_run_json, to_json, write_config,
-                    write_run_json)
+                    finite_or_none, is_seed_group, load_state, read_config, read_run_json, recorded_path, to_json,
+                    write_config, write_run_json)
 from .lifecycle import (check_free, check_not_training, check_started, clear_unstarted, ended_unstarted,
                         live_owner, make_run_dir, new_run_dir, owner_fields, point_latest, read_seed_group, slug,
                         write_seed_group)

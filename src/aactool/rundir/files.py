@@ -33,6 +33,16 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
+def recorded_path(path) -> str:
+    """A path as a run's config.yaml records it: relative to the working directory where it lies
+    below it (as ``--run-dir runs/NAME`` and ``--anchor-params FILE`` are given), else as it is, so
+    that a config copied into a results package names no machine path."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 class DiskError(AacError):
     """Writing the run directory failed (full disk, permissions)."""
 
