@@ -7,6 +7,12 @@ periods left (those orders arrive after the end) and more than the rule just bef
 
     python benchmarks/correction_profile.py runs/anchor/NAME --episodes 100 --seed 2147488648
 
+``--moves`` works on any anchored run with the calendar (the inventory chain too): for each count
+of periods left, the mean and s.d. of the policy's action minus the rule's (clipped to the env's
+bounds, as the anchored policy plays it at a zero correction), per action dimension, in env units.
+
+    python benchmarks/correction_profile.py runs/anchor/NAME --moves --episodes 50
+
 ``--critic`` shows instead what the run's critic (its first member's, the lower of its twins)
 believes, along the rule's own episodes: Q(s, u = -1) - Q(s, u = 0), the value it gives ordering
 nothing instead of the rule's order, beside that difference's true value where it is known
@@ -25,12 +31,13 @@ import aactool
 from aactool.domains import resolve
 
 
-def _checked(run: str):
-    """The run, where it is an anchored Newsvendor run with the calendar; else one line why not."""
+def _checked(run: str, domain: str | None = "newsvendor"):
+    """The run, where it is an anchored run (of ``domain``, unless None) with the calendar; else one
+    line why not."""
     r = aactool.load_run(run)
     cfg = r.config
-    if cfg.domain != "newsvendor" or cfg.anchor == "none":
-        raise SystemExit(f"{run}: an anchored newsvendor run is needed, got domain {cfg.domain}, anchor {cfg.anchor}")
+    if domain not in (None, cfg.domain) or cfg.anchor == "none":
+        raise SystemExit(f"{run}: an anchored {domain or 'domain'} run is needed, got domain {cfg.domain}, anchor {cfg.anchor}")
     if not (cfg.env_kwargs or {}).get("observe_periods_left"):
         raise SystemExit(f"{run}: trained without observe_periods_left=true; the profile needs the calendar")
     return r
@@ -56,6 +63,29 @@ def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float,
             obs, _, terminated, truncated, _ = env.step(np.array([a], np.float32))
             done = terminated or truncated
     return {left: (float(np.mean(v)), float(np.std(v)), len(v)) for left, v in sorted(factors.items())}
+
+
+def moves(run: str, episodes: int, seed: int) -> dict[int, tuple[list[float], list[float], int]]:
+    """periods left -> (mean, s.d., states) of policy action - rule action per action dimension,
+    the rule's clipped to the env's bounds, both at the states the policy visits."""
+    r = _checked(run, domain=None)
+    cfg = r.config
+    dom = resolve(cfg.domain)
+    rule = dom.heuristics[cfg.anchor]
+    policy = r.policy(member="best")
+    env = dom.make(**cfg.env_kwargs)
+    lo, hi = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
+    diffs: dict[int, list[np.ndarray]] = {}
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        done = False
+        while not done:
+            h = np.clip(np.asarray(rule.policy(cfg.anchor_params, obs), np.float64).reshape(-1), lo, hi)
+            a = np.asarray(policy.predict(obs), np.float64).reshape(-1)
+            diffs.setdefault(int(obs[-1]), []).append(a - h)
+            obs, _, terminated, truncated, _ = env.step(a.astype(np.float32))
+            done = terminated or truncated
+    return {left: (np.mean(v, 0).tolist(), np.std(v, 0).tolist(), len(v)) for left, v in sorted(diffs.items())}
 
 
 def critic_profile(run: str, episodes: int, seed: int) -> dict[int, dict[str, float]]:
@@ -111,7 +141,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2**31 + 5000, help="first episode seed (fresh: not a fitness seed)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     ap.add_argument("--critic", action="store_true", help="what the critic believes along the rule's episodes")
+    ap.add_argument("--moves", action="store_true", help="any anchored domain: policy - rule per action, env units")
     args = ap.parse_args()
+    if args.moves:
+        got = moves(args.run, args.episodes, args.seed)
+        if args.json:
+            print(json.dumps({str(k): {"mean": m, "sd": s, "states": n} for k, (m, s, n) in got.items()}, indent=1))
+            return
+        print("periods left | policy - rule per action: mean (s.d.), states")
+        for left, (m, s, n) in got.items():
+            print(f"{left:12d} | " + "  ".join(f"{a:+.2f} ({b:.2f})" for a, b in zip(m, s)) + f"  {n}")
+        return
     if args.critic:
         prof = critic_profile(args.run, args.episodes, args.seed)
         if args.json:

@@ -1,6 +1,7 @@
 """The tooling behind the committed results tables, on a finished (tiny) run:
 ``benchmarks/package.py`` (run, add-returns, recover, check) -> ``benchmarks/tables.py`` (paper,
-log, ablations, anchor), and the run readers ``training_spread.py`` and ``search_edges.py``."""
+log, ablations, anchor), and the run readers ``training_spread.py``, ``search_edges.py`` and
+``correction_profile.py``."""
 from __future__ import annotations
 
 import importlib
@@ -499,3 +500,24 @@ def test_tables_anchor_pairs_each_ablation_against_its_own_anchor():
         assert got == json.loads((results / rule).read_text())["returns"]
         assert tables.anchor_returns(domain, "scaling-only", results, base, results) is None
         assert tables.anchor_returns(domain, "anchored2", results, base, results) is base["returns"]
+
+
+@pytest.mark.parametrize("scale", [1e-4, 5.0])
+def test_correction_profile_moves_are_the_policy_minus_the_clipped_rule_at_each_period(tmp_path, scale):
+    """--moves on an inventory run: every period of every episode is there once, and the moves
+    stay within the correction's reach (a rule read at another state than the policy's moves by
+    far more than a 1e-4 reach)."""
+    pytest.importorskip("aac_orgym")
+    import aactool
+    params = json.loads((ROOT / "benchmarks/results/anchor/inventory-base-stock-horizon-1000.json").read_text())["params"]
+    run = aactool.train({"domain": "inventory", "env_kwargs": {"observe_periods_left": True}, "algo": "sac",
+                         "total_steps": 60, "epoch_steps": 30, "warmup_steps": 30, "hidden": 16, "eval_episodes": 1,
+                         "batch_size": 16, "device": "cpu", "seed": 1, "anchor": "base-stock-horizon",
+                         "anchor_params": params, "anchor_scale": scale, "obs_scaling": "bounds",
+                         "run_dir": str(tmp_path / "run")}).path
+    got = bench("correction_profile").moves(str(run), episodes=3, seed=2**31 + 5000)
+    assert sorted(got) == list(range(1, 31)) and all(n == 3 for _, _, n in got.values())
+    worst = max(max(abs(m), sd) for mean, sds, _ in got.values() for m, sd in zip(mean, sds))
+    assert worst <= scale * 1.001 + 1e-4
+    if scale > 1:
+        assert worst > 1e-3  # a trained correction does move the orders

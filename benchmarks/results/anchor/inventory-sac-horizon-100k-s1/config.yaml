@@ -1,0 +1,77 @@
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+init_alpha: 0.1
+alpha_beta1: 0.5
+actor_batch: fresh
+sr_anchor: step
+log_std_bound: clamp
+weight_init: linear
+alpha_grad: log-alpha
+correction_penalty: 1.0
+target_tau: 0.005
+target_delay: 1
+member_chunk: null
+chunk_bytes: 4194304
+device: auto
+precision: fp32
+cuda_graphs: true
+domain: inventory
+env_kwargs:
+  observe_periods_left: true
+algo: sac
+paper: false
+total_steps: 100000
+population: 1
+epoch_steps: 500
+batch_size: 128
+eval_episodes: 10
+common_eval_seeds: true
+warmup_steps: 1000
+reward_scale: 1.0
+reward_normalization: none
+k_max: 5
+anchor: base-stock-horizon
+anchor_params:
+  S1: 97.58619684157891
+  S2: 137.20921749490762
+  S3: 219.7651422694627
+  H1: 3.002566383404463
+  H2: 9.576065602488875
+  H3: 21.38993574879323
+anchor_scale: 5.0
+anchor_form: additive
+anchor_source:
+  how: file
+  file: benchmarks/results/anchor/inventory-base-stock-horizon-1000.json
+  mean: 516.6440894474872
+  std: 31.355225823277088
+  episodes: 100
+obs_scaling: bounds
+obs_stats: {}
+buffer_size: 2000000
+elite_fraction: 0.2
+search_space: {}
+fixed_hparams:
+  a: 1
+  c: 1
+  k: 1
+  g: -4.605170185988091
+  h: 1.0
+evolve: false
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+threads: null
+seed: 1
+checkpoint_every: 1
+init_from: null
+time_budget: null
+checkpoint_seconds: 600.0
+runs_root: runs
+run_dir: runs/anchor/inventory-sac-horizon-100k-s1
+ray: {}
