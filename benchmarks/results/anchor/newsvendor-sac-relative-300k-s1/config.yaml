@@ -1,0 +1,102 @@
+hidden: 256
+actor_lr: 0.0003
+critic_lr: 0.0003
+alpha_lr: 0.0003
+init_alpha: 0.1
+alpha_beta1: 0.5
+actor_batch: fresh
+sr_anchor: step
+log_std_bound: clamp
+weight_init: linear
+alpha_grad: log-alpha
+correction_penalty: 0.0
+target_tau: 0.005
+target_delay: 1
+member_chunk: null
+chunk_bytes: 4194304
+device: auto
+precision: fp32
+cuda_graphs: true
+domain: newsvendor
+env_kwargs:
+  observe_periods_left: true
+algo: sac
+paper: false
+total_steps: 300000
+population: 1
+epoch_steps: 500
+batch_size: 128
+eval_episodes: 10
+common_eval_seeds: true
+warmup_steps: 1000
+reward_scale: 0.0001
+reward_normalization: episode
+k_max: 5
+anchor: fractile
+anchor_params:
+  z_shift: 0.0
+anchor_scale: 0.5
+anchor_form: relative
+anchor_source:
+  how: file
+  file: benchmarks/results/anchor/newsvendor-fractile.json
+  mean: 136234.00185079855
+  std: 124453.2921948952
+  episodes: 1000
+obs_scaling: measured
+obs_stats:
+  center:
+  - 51.16638390541077
+  - 24.340472044944764
+  - 2.25701097458601
+  - 4.60477502822876
+  - 95.37714108467102
+  - 69.09557000160217
+  - 71.06894696998596
+  - 73.04232393836975
+  - 75.01570090675354
+  - 76.98907787513733
+  - 20.5
+  - 78.96245502044482
+  half:
+  - 28.770675829970088
+  - 21.44592311399829
+  - 1.533039295531634
+  - 2.772668965556491
+  - 56.94555756092169
+  - 52.375504629307976
+  - 51.78098508300832
+  - 51.10341391570728
+  - 50.33943760308406
+  - 49.4850544026254
+  - 11.543396380615196
+  - 48.53549040026966
+  episodes: 50
+  states: 2000
+  seed: 1073741824
+  policy: fractile
+buffer_size: 2000000
+elite_fraction: 0.2
+search_space: {}
+fixed_hparams:
+  a: 1
+  c: 1
+  k: 1
+  g: -4.605170185988091
+  h: 3
+evolve: false
+k_schedule: evolved
+critic_schedule: fixed
+loss_ratio_start: 0.7
+loss_ratio_end: 0.9
+max_critic_updates: 20
+eval_all_k: false
+threads: null
+seed: 1
+checkpoint_every: 1
+init_from: null
+time_budget: null
+checkpoint_seconds: 600.0
+runs_root: runs
+run_dir: runs/anchor/newsvendor-sac-relative-300k-s1
+ray: {}
