@@ -43,48 +43,41 @@ def _checked(run: str, domain: str | None = "newsvendor"):
     return r
 
 
-def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float, int]]:
-    """periods left -> (mean, s.d., states) of policy order / rule order, where the rule orders > 1."""
-    r = _checked(run)
+def _played(r, episodes: int, seed: int):
+    """Each state of the run's best member's own fresh episodes: (obs, the rule's action there, the
+    member's action, the env's action space), actions flat float64."""
     cfg = r.config
-    dom = resolve("newsvendor")
+    dom = resolve(cfg.domain)
     rule = dom.heuristics[cfg.anchor]
     policy = r.policy(member="best")
     env = dom.make(**cfg.env_kwargs)
-    factors: dict[int, list[float]] = {}
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
         done = False
         while not done:
-            q = float(np.asarray(rule.policy(cfg.anchor_params, obs)).reshape(-1)[0])
-            a = float(np.asarray(policy.predict(obs)).reshape(-1)[0])
-            if q > 1.0:
-                factors.setdefault(int(obs[-1]), []).append(a / q)
-            obs, _, terminated, truncated, _ = env.step(np.array([a], np.float32))
+            h = np.asarray(rule.policy(cfg.anchor_params, obs), np.float64).reshape(-1)
+            a = np.asarray(policy.predict(obs), np.float64).reshape(-1)
+            yield obs, h, a, env.action_space
+            obs, _, terminated, truncated, _ = env.step(a.astype(np.float32))
             done = terminated or truncated
+
+
+def profile(run: str, episodes: int, seed: int) -> dict[int, tuple[float, float, int]]:
+    """periods left -> (mean, s.d., states) of policy order / rule order, where the rule orders > 1."""
+    factors: dict[int, list[float]] = {}
+    for obs, rule_action, action, _ in _played(_checked(run), episodes, seed):
+        q, a = float(rule_action[0]), float(action[0])
+        if q > 1.0:
+            factors.setdefault(int(obs[-1]), []).append(a / q)
     return {left: (float(np.mean(v)), float(np.std(v)), len(v)) for left, v in sorted(factors.items())}
 
 
 def moves(run: str, episodes: int, seed: int) -> dict[int, tuple[list[float], list[float], int]]:
     """periods left -> (mean, s.d., states) of policy action - rule action per action dimension,
     the rule's clipped to the env's bounds, both at the states the policy visits."""
-    r = _checked(run, domain=None)
-    cfg = r.config
-    dom = resolve(cfg.domain)
-    rule = dom.heuristics[cfg.anchor]
-    policy = r.policy(member="best")
-    env = dom.make(**cfg.env_kwargs)
-    lo, hi = np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
     diffs: dict[int, list[np.ndarray]] = {}
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        done = False
-        while not done:
-            h = np.clip(np.asarray(rule.policy(cfg.anchor_params, obs), np.float64).reshape(-1), lo, hi)
-            a = np.asarray(policy.predict(obs), np.float64).reshape(-1)
-            diffs.setdefault(int(obs[-1]), []).append(a - h)
-            obs, _, terminated, truncated, _ = env.step(a.astype(np.float32))
-            done = terminated or truncated
+    for obs, rule_action, action, space in _played(_checked(run, domain=None), episodes, seed):
+        diffs.setdefault(int(obs[-1]), []).append(action - np.clip(rule_action, space.low, space.high))
     return {left: (np.mean(v, 0).tolist(), np.std(v, 0).tolist(), len(v)) for left, v in sorted(diffs.items())}
 
 
